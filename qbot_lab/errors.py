@@ -1,0 +1,23 @@
+"""Errors that reach the user as one line and exit code 2."""
+
+__all__ = ["QbotLabError", "ConfigError", "AssetError", "RunFileError", "SimulationError"]
+
+
+class QbotLabError(Exception):
+    """A problem the user can fix: the CLI prints its message and exits with code 2."""
+
+
+class ConfigError(QbotLabError, ValueError):
+    """An invalid configuration value or key."""
+
+
+class AssetError(QbotLabError, FileNotFoundError):
+    """A model asset (MJCF file) is missing or does not compile."""
+
+
+class RunFileError(QbotLabError):
+    """A run file is missing, truncated, corrupt or of an incompatible schema."""
+
+
+class SimulationError(QbotLabError, RuntimeError):
+    """MuJoCo warned, or the state became non-finite: the run is not trustworthy."""

@@ -1,0 +1,147 @@
+"""The Run record: one simulated run's signals and metadata, saved atomically as ``.npz``."""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+import zipfile
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .errors import RunFileError
+
+__all__ = ["SCHEMA_VERSION", "Run", "save_run", "load_run", "atomic_write", "check_writable"]
+
+#: Version of the run-file layout; a file with another version is refused on load.
+SCHEMA_VERSION = 1
+
+
+@dataclass(frozen=True)
+class Run:
+    """One run of the platoon, sampled every ``meta["config"]["sim"]["sample_time"]`` s.
+
+    Attributes
+    ----------
+    t : ndarray, shape (N,)
+        Sample times in s.
+    v : ndarray, shape (R, N)
+        Measured forward speed of each robot (from its wheel encoders) in m/s.
+    yaw_rate : ndarray, shape (R, N)
+        Measured turn rate of each robot (from its wheel encoders) in rad/s.
+    v_ref : ndarray, shape (N,)
+        qbot1's desired speed (the reference) in m/s.
+    v_des : ndarray, shape (R, N)
+        The desired speed each robot's controller used over the following sample, in m/s.
+    pose : ndarray, shape (R, N, 3)
+        True planar pose of each robot (x in m, y in m, heading in rad), for replay and figures.
+    label : str
+        The fault class (``"none"`` for a healthy run).
+    meta : dict
+        Configuration, seed, drawn fault parameters, model digest and package versions.
+    """
+
+    t: np.ndarray
+    v: np.ndarray
+    yaw_rate: np.ndarray
+    v_ref: np.ndarray
+    v_des: np.ndarray
+    pose: np.ndarray
+    label: str
+    meta: dict[str, Any]
+
+    @property
+    def robots(self) -> int:
+        """Number of robots."""
+        return self.v.shape[0]
+
+    @property
+    def samples(self) -> int:
+        """Number of samples N."""
+        return self.t.shape[0]
+
+
+_ARRAYS = ("t", "v", "yaw_rate", "v_ref", "v_des", "pose")
+
+
+def _shapes(robots: int, samples: int) -> dict[str, tuple[int, ...]]:
+    return {
+        "t": (samples,),
+        "v": (robots, samples),
+        "yaw_rate": (robots, samples),
+        "v_ref": (samples,),
+        "v_des": (robots, samples),
+        "pose": (robots, samples, 3),
+    }
+
+
+def check_writable(path: Path) -> Path:
+    """Fail early, before any work, if ``path`` cannot be written (its folder is missing or read-only)."""
+    path = Path(path)
+    folder = path.parent if str(path.parent) else Path(".")
+    if path.is_dir():
+        raise RunFileError(f"output {path} is a folder, not a file")
+    if not folder.is_dir():
+        raise RunFileError(f"output folder {folder} does not exist")
+    if not os.access(folder, os.W_OK | os.X_OK):
+        raise RunFileError(f"output folder {folder} is not writable")
+    return path
+
+
+def atomic_write(path: Path, write) -> None:
+    """Call ``write(file_object)`` on a temporary file beside ``path``, then rename it into place.
+
+    A reader never sees a half-written file, and a failure leaves any earlier file untouched.
+    """
+    path = Path(path)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "wb") as handle:
+            write(handle)
+            handle.flush()
+            os.fsync(handle.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def save_run(run: Run, path: Path) -> None:
+    """Write ``run`` to ``path`` (``.npz``), atomically. The same run gives the same bytes."""
+    meta = dict(run.meta, schema_version=SCHEMA_VERSION)
+    arrays = {name: np.ascontiguousarray(getattr(run, name), dtype=np.float64) for name in _ARRAYS}
+    arrays["label"] = np.array(run.label)
+    arrays["meta"] = np.array(json.dumps(meta, sort_keys=True))
+    atomic_write(path, lambda handle: np.savez(handle, **arrays))
+
+
+def load_run(path: Path) -> Run:
+    """Read and validate a run file; any problem raises :class:`RunFileError` naming the file."""
+    path = Path(path)
+    if not path.is_file():
+        raise RunFileError(f"run file not found: {path}")
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            contents = {name: data[name] for name in data.files}
+    except (OSError, ValueError, zipfile.BadZipFile, EOFError) as exc:
+        raise RunFileError(f"run file {path} is corrupt or truncated ({exc})") from None
+    missing = [name for name in (*_ARRAYS, "label", "meta") if name not in contents]
+    if missing:
+        raise RunFileError(f"run file {path} lacks {', '.join(missing)}")
+    try:
+        meta = json.loads(str(contents["meta"]))
+    except json.JSONDecodeError:
+        raise RunFileError(f"run file {path} has unreadable metadata") from None
+    version = meta.get("schema_version") if isinstance(meta, dict) else None
+    if version != SCHEMA_VERSION:
+        raise RunFileError(f"run file {path} has schema version {version!r}; this qbot_lab reads {SCHEMA_VERSION}")
+    robots, samples = contents["v"].shape if contents["v"].ndim == 2 else (0, 0)
+    for name, shape in _shapes(robots, samples).items():
+        if contents[name].shape != shape or robots == 0:
+            raise RunFileError(f"run file {path}: {name} has shape {contents[name].shape}, expected {shape}")
+        if not np.all(np.isfinite(contents[name])):
+            raise RunFileError(f"run file {path}: {name} holds non-finite values")
+    return Run(**{name: contents[name] for name in _ARRAYS}, label=str(contents["label"]), meta=meta)

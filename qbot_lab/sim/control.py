@@ -1,0 +1,88 @@
+"""The QBot 2e's own control: inverse kinematics, the PI wheel-speed loop, and the wheel encoders.
+
+All functions are vectorised: arrays may carry any leading shape (runs, robots) before the wheel axis,
+whose last entry order is (left, right).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .scene import RobotGeometry
+
+__all__ = [
+    "COUNTS_PER_WHEEL_TURN",
+    "wheel_setpoints",
+    "body_speeds",
+    "encoder_counts",
+    "counts_to_speed",
+    "WheelSpeedPI",
+]
+
+#: Encoder ticks per wheel turn: 52 ticks per motor turn times the 6545/132 gearbox (kobuki conversions.rst).
+COUNTS_PER_WHEEL_TURN = 52 * 6545 / 132
+
+
+def wheel_setpoints(geometry: RobotGeometry, v: np.ndarray, omega: np.ndarray) -> np.ndarray:
+    """Inverse kinematics: wheel speeds (left, right) in rad/s for forward speed ``v`` (m/s) and turn rate
+    ``omega`` (rad/s, positive counter-clockwise). Returns shape ``v.shape + (2,)``."""
+    v, omega = np.asarray(v, dtype=float), np.asarray(omega, dtype=float)
+    half = 0.5 * geometry.track * omega
+    return np.stack([(v - half), (v + half)], axis=-1) / geometry.wheel_radius
+
+
+def body_speeds(geometry: RobotGeometry, wheel_speeds: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Forward kinematics: (forward speed in m/s, turn rate in rad/s) from wheel speeds (left, right) in rad/s."""
+    left, right = wheel_speeds[..., 0], wheel_speeds[..., 1]
+    r = geometry.wheel_radius
+    return 0.5 * r * (right + left), r * (right - left) / geometry.track
+
+
+def encoder_counts(wheel_angle: np.ndarray) -> np.ndarray:
+    """Quantised encoder counts for wheel angles in rad (floor, as an incremental counter accumulates)."""
+    return np.floor(wheel_angle * (COUNTS_PER_WHEEL_TURN / (2.0 * np.pi)))
+
+
+def counts_to_speed(delta_counts: np.ndarray, interval: float) -> np.ndarray:
+    """Wheel speed in rad/s from a count difference over ``interval`` s."""
+    return delta_counts * (2.0 * np.pi / COUNTS_PER_WHEEL_TURN) / interval
+
+
+class WheelSpeedPI:
+    """PI wheel-speed loop on motor voltage, with anti-windup by back-calculation.
+
+    ``u = kp * e + I``, ``I <- I + ki * e * dt``; when ``u`` exceeds the supply ``voltage_limit`` it is clamped
+    and the integrator is reset to the value that makes the unclamped output equal the clamp, so it never
+    winds up.
+
+    Parameters
+    ----------
+    kp : float
+        Proportional gain in V per rad/s.
+    ki : float
+        Integral gain in V per rad.
+    dt : float
+        Controller period in s.
+    voltage_limit : float
+        Supply voltage in V; the output lies in ``[-voltage_limit, voltage_limit]``.
+    shape : tuple of int
+        Shape of the state: ``(runs, robots, 2)``.
+    """
+
+    def __init__(self, kp: float, ki: float, dt: float, voltage_limit: float, shape: tuple[int, ...]):
+        self.kp, self.ki, self.dt, self.voltage_limit = kp, ki, dt, voltage_limit
+        self.integral = np.zeros(shape)
+
+    def reset(self) -> None:
+        """Zero the integrators."""
+        self.integral[...] = 0.0
+
+    def __call__(self, setpoint: np.ndarray, measured: np.ndarray) -> np.ndarray:
+        """Motor voltage in V for wheel-speed set-points and measurements in rad/s."""
+        error = setpoint - measured
+        self.integral += (self.ki * self.dt) * error
+        proportional = self.kp * error
+        raw = proportional + self.integral
+        voltage = np.clip(raw, -self.voltage_limit, self.voltage_limit)
+        np.subtract(voltage, proportional, out=self.integral, where=voltage != raw)
+        return voltage

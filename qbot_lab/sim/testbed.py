@@ -1,0 +1,159 @@
+"""The physics and the robots' own control loops, for a batch of platoon runs stepped together.
+
+One :class:`Testbed` holds ``runs`` copies of the composed platoon in a :class:`mujoco.batch.Batch` and runs each
+robot's wheel-speed loop, vectorised over runs, robots and wheels, at the controller rate. It knows nothing of
+references, messages or faults: it takes desired (v, omega) per robot and returns encoder measurements, one
+logging sample at a time. The platoon logic lives in :mod:`qbot_lab.experiment`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import mujoco
+import mujoco.batch
+import numpy as np
+
+from ..config import ExperimentConfig
+from ..errors import SimulationError
+from .control import WheelSpeedPI, body_speeds, counts_to_speed, encoder_counts, wheel_setpoints
+from .scene import compose_platoon, robot_geometry, robot_prefix
+
+__all__ = ["Measurement", "Testbed"]
+
+WHEELS = ("left_wheel", "right_wheel")
+
+
+@dataclass(frozen=True)
+class Measurement:
+    """What the robots measure at one logging sample, plus the true pose for the record.
+
+    Attributes
+    ----------
+    time : float
+        Simulation time in s.
+    v : ndarray, shape (runs, robots)
+        Forward speed from encoder-count differences over the last sample period, in m/s.
+    yaw_rate : ndarray, shape (runs, robots)
+        Turn rate from the same counts, in rad/s.
+    pose : ndarray, shape (runs, robots, 3)
+        True x (m), y (m) and heading (rad) of each robot.
+    """
+
+    time: float
+    v: np.ndarray
+    yaw_rate: np.ndarray
+    pose: np.ndarray
+
+
+class Testbed:
+    """``runs`` platoons stepped together in C, with the robots' PI wheel loops vectorised in numpy.
+
+    Parameters
+    ----------
+    config : ExperimentConfig
+        Time grid, controller gains and platoon layout.
+    runs : int
+        Number of independent runs stepped together.
+    threads : int
+        MuJoCo batch threads (results are bit-identical for any count).
+    robot_xml : Path, optional
+        Robot MJCF to use instead of the packaged QBot 2e.
+    """
+
+    def __init__(self, config: ExperimentConfig, runs: int = 1, threads: int = 1, robot_xml: Path | None = None):
+        if runs < 1:
+            raise ValueError(f"runs must be at least 1, got {runs}")
+        self.config = config
+        self.runs = runs
+        self.robots = config.platoon.robots
+        self.model = compose_platoon(self.robots, config.platoon.spacing, config.sim.timestep, robot_xml)
+        # The controller's kinematic constants are the nominal robot's, as in the robot's own software.
+        self.geometry = robot_geometry(self.model, robot_prefix(0))
+        names = [[f"{robot_prefix(i)}{wheel}" for wheel in WHEELS] for i in range(self.robots)]
+        self._wheel_qpos = np.array([[self.model.joint(n).qposadr[0] for n in row] for row in names])
+        self._actuators = np.array([[self.model.actuator(n).id for n in row] for row in names])
+        self._root_qpos = np.array([self.model.joint(f"{robot_prefix(i)}root").qposadr[0] for i in range(self.robots)])
+        voltage_limit = self.model.actuator_ctrlrange[self._actuators, 1]
+        self.batch = mujoco.batch.Batch(self.model, nsim=runs, nthread=threads)
+        self._qpos = self.batch.bind("qpos")
+        self._ctrl = self.batch.bind("ctrl")
+        shape = (runs, self.robots, 2)
+        self.wheel_loop = WheelSpeedPI(
+            config.controller.kp, config.controller.ki, config.controller.period, voltage_limit, shape
+        )
+        self._tick_counts = np.zeros(shape)
+        self._sample_counts = np.zeros(shape)
+        self._ticks = 0
+
+    @property
+    def time(self) -> float:
+        """Simulation time in s."""
+        return self._ticks * self.config.controller.period
+
+    def reset(self) -> Measurement:
+        """Put every run back at the start (robots at rest in a line) and return the first sample."""
+        self.batch.reset()
+        self.wheel_loop.reset()
+        self._ticks = 0
+        self._tick_counts[...] = self._sample_counts[...] = self._counts()
+        return self._measure()
+
+    def advance(self, v_des: np.ndarray, omega_des: np.ndarray, wheel_offset: np.ndarray | None = None) -> Measurement:
+        """Run one logging sample period and return the measurement at its end.
+
+        Parameters
+        ----------
+        v_des, omega_des : ndarray, shape (runs, robots)
+            Desired forward speed (m/s) and turn rate (rad/s), held over the sample period.
+        wheel_offset : ndarray, shape (runs, robots, 2) or callable, optional
+            Added to the wheel-speed commands in m/s (motor faults use the right wheel). A callable is called
+            with the controller tick's time in s and returns such an array.
+        """
+        setpoint = wheel_setpoints(self.geometry, v_des, omega_des)
+        period = self.config.controller.period
+        for _ in range(self.config.ticks_per_sample):
+            command = setpoint
+            if wheel_offset is not None:
+                offset = wheel_offset(self.time) if callable(wheel_offset) else wheel_offset
+                command = setpoint + offset / self.geometry.wheel_radius
+            counts = self._counts()
+            measured = counts_to_speed(counts - self._tick_counts, period)
+            self._tick_counts = counts
+            self._ctrl[:, self._actuators] = self.wheel_loop(command, measured)
+            self.batch.step(nstep=self.config.substeps)
+            self._ticks += 1
+        self._check()
+        return self._measure()
+
+    def _counts(self) -> np.ndarray:
+        return encoder_counts(self._qpos[:, self._wheel_qpos])
+
+    def _measure(self) -> Measurement:
+        counts = self._counts()
+        wheel_speed = counts_to_speed(counts - self._sample_counts, self.config.sim.sample_time)
+        self._sample_counts = counts
+        v, yaw_rate = body_speeds(self.geometry, wheel_speed)
+        return Measurement(time=self.time, v=v, yaw_rate=yaw_rate, pose=self.poses())
+
+    def poses(self) -> np.ndarray:
+        """True planar poses (x, y, heading), shape (runs, robots, 3)."""
+        root = self._qpos[:, self._root_qpos[:, None] + np.arange(7)]
+        w, x, y, z = root[..., 3], root[..., 4], root[..., 5], root[..., 6]
+        heading = np.arctan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+        return np.stack([root[..., 0], root[..., 1], heading], axis=-1)
+
+    def _check(self) -> None:
+        """Raise if MuJoCo warned or the state went non-finite in any run: a bad run is never logged."""
+        warned = np.flatnonzero(self.batch.warning[..., 1].sum(axis=1))
+        bad = np.flatnonzero(~np.isfinite(self._qpos).all(axis=1))
+        if warned.size or bad.size or np.any(self.batch.status):
+            names = [
+                mujoco.mjtWarning(k).name for k in range(mujoco.mjtWarning.mjNWARNING) if self.batch.warning[:, k, 1].any()
+            ]
+            runs = sorted(set(warned.tolist()) | set(bad.tolist()))
+            raise SimulationError(
+                f"physics failed at t = {self.time:.2f} s in run(s) {runs}: "
+                f"warnings {names or 'none'}, non-finite state in {bad.tolist() or 'none'}"
+            )
