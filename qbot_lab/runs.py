@@ -115,7 +115,10 @@ def save_run(run: Run, path: Path) -> None:
     arrays = {name: np.ascontiguousarray(getattr(run, name), dtype=np.float64) for name in _ARRAYS}
     arrays["label"] = np.array(run.label)
     arrays["meta"] = np.array(json.dumps(meta, sort_keys=True))
-    atomic_write(path, lambda handle: np.savez(handle, **arrays))
+    try:
+        atomic_write(path, lambda handle: np.savez(handle, **arrays))
+    except OSError as exc:
+        raise RunFileError(f"cannot write run file {path}: {exc.strerror or exc}") from None
 
 
 def load_run(path: Path) -> Run:

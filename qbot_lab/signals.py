@@ -2,11 +2,12 @@
 
 Construction (read as Simulink's *Band-Limited White Noise* block, then scaled to a stated maximum):
 
-1. Draw one standard normal sample per hold period ``T``, enough to cover ``[0, duration]``:
-   ``n = floor(duration / T) + 1`` samples ``g_0 .. g_{n-1}``.
+1. Draw one standard normal sample per hold period ``T``, enough to cover the run:
+   ``n = max(1, ceil(duration / T))`` samples ``g_0 .. g_{n-1}``.
 2. Scale so the largest absolute sample equals the stated maximum amplitude ``A``:
    ``s_j = A * g_j / max_j |g_j|``. No clipping is needed and none is done; ``max |s| = A`` exactly.
-3. Zero-order hold: ``s(t) = s_j`` for ``j T <= t < (j + 1) T``. No smoothing.
+3. Zero-order hold: ``s(t) = s_j`` for ``j T <= t < (j + 1) T``; the run's last instant ``t = duration`` keeps
+   the last sample. No smoothing.
 
 With a fault frequency ``f`` the hold period is ``T = 1 / f`` (0.02 to 1 Hz gives 1 to 50 s).
 """
@@ -51,5 +52,5 @@ def band_limited_noise(
     """
     if not (duration >= 0 and period > 0 and amplitude >= 0):
         raise ValueError(f"need duration >= 0, period > 0, amplitude >= 0; got {duration}, {period}, {amplitude}")
-    samples = rng.standard_normal(int(np.floor(duration / period + 1e-9)) + 1)
+    samples = rng.standard_normal(max(1, int(np.ceil(duration / period - 1e-9))))
     return HeldNoise(values=amplitude * samples / np.max(np.abs(samples)), period=float(period))
