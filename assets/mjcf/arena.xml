@@ -1,5 +1,10 @@
 <mujoco model="arena">
   <!-- The lab floor and light shared by every scene: scene.xml of a robot includes it, the platoon composes on it. -->
+  <!-- A handful of geoms: the bounding-volume midphase costs more than it saves here. -->
+  <option>
+    <flag midphase="disable"/>
+  </option>
+
   <visual>
     <headlight diffuse="0.6 0.6 0.6" ambient="0.3 0.3 0.3" specular="0 0 0"/>
     <quality shadowsize="1024"/>

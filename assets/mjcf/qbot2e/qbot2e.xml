@@ -10,9 +10,14 @@
   <default>
     <default class="qbot2e">
       <default class="wheel">
-        <joint type="hinge" axis="0 1 0" damping="0.0"/>
-        <geom type="cylinder" size="0.035 0.0103" euler="1.5707963267948966 0 0" friction="1.0 0.005 0.0001"
-          mass="0.1" rgba="0.15 0.15 0.15 1"/>
+        <joint type="hinge" axis="0 1 0"/>
+        <!-- The tyre: its mass and inertia, drawn as a cylinder. -->
+        <geom type="cylinder" size="0.035 0.0103" euler="1.5707963267948966 0 0" mass="0.1" contype="0"
+          conaffinity="0" group="2" rgba="0.15 0.15 0.15 1"/>
+        <!-- Its contact: a sphere of the wheel's radius touches the floor at one point under the axle. -->
+        <default class="tyre">
+          <geom type="sphere" size="0.035" mass="0" contype="1" conaffinity="1" group="3" friction="1.0 0.005 0.0001"/>
+        </default>
       </default>
       <default class="caster">
         <geom type="sphere" size="0.017" condim="1" priority="1" mass="0" rgba="0.6 0.6 0.6 1"/>
@@ -41,10 +46,12 @@
       <body name="left_wheel" pos="0 0.1175 0.025">
         <joint name="left_wheel" class="wheel"/>
         <geom name="left_wheel" class="wheel"/>
+        <geom name="left_tyre" class="tyre"/>
       </body>
       <body name="right_wheel" pos="0 -0.1175 0.025">
         <joint name="right_wheel" class="wheel"/>
         <geom name="right_wheel" class="wheel"/>
+        <geom name="right_tyre" class="tyre"/>
       </body>
       <!-- QBot 2e frame, computer and Kinect: 2.15 kg, bringing the robot to 4.5 kg. -->
       <body name="frame">
