@@ -7,6 +7,7 @@ Physical constants of the robot (masses, motor constants, geometry) live in the 
 from __future__ import annotations
 
 import dataclasses
+import json
 import math
 import typing
 from collections.abc import Mapping
@@ -20,12 +21,21 @@ __all__ = [
     "ReferenceConfig",
     "ControllerConfig",
     "PlatoonConfig",
+    "MotorFaultConfig",
+    "FdiFaultConfig",
+    "DelayFaultConfig",
     "FaultConfig",
+    "ChannelConfig",
+    "ToleranceConfig",
     "ExperimentConfig",
     "from_mapping",
     "to_mapping",
     "load_config",
 ]
+
+
+def _is_number(value: object) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool)
 
 
 def _check_finite(name: str, value: float) -> None:
@@ -157,17 +167,171 @@ class PlatoonConfig:
             raise ConfigError(f"platoon.spacing must be at least 0.4 m so robots do not overlap, got {self.spacing!r}")
 
 
-@dataclass(frozen=True)
-class FaultConfig:
-    """Which fault a run carries. Only ``none`` exists until the wireless layer lands."""
+def _check_range(name: str, value: tuple[float, float], low: float = 0.0, strict: bool = False) -> None:
+    if len(value) != 2:
+        raise ConfigError(f"{name} must be a [low, high] pair, got {list(value)!r}")
+    for item in value:
+        _check_finite(name, item)
+    if value[0] > value[1]:
+        raise ConfigError(f"{name} is reversed: {list(value)!r} (low must not exceed high)")
+    if value[0] < low or (strict and value[0] <= low):
+        raise ConfigError(f"{name} must lie above {low}, got {list(value)!r}")
 
-    name: str = "none"
+
+def _check_choices(name: str, value: tuple[int, ...]) -> None:
+    if not value or any(isinstance(v, bool) or not isinstance(v, int) or v < 1 for v in value):
+        raise ConfigError(f"{name} must be a non-empty list of positive whole numbers, got {list(value)!r}")
+
+
+@dataclass(frozen=True)
+class MotorFaultConfig:
+    """Motor (internal noise) fault: band-limited noise on one robot's right-wheel command.
+
+    Parameters
+    ----------
+    amplitude : float
+        Maximum absolute added wheel command in m/s (paper: 0.05 m/s).
+    robots : tuple of int
+        Robots (1-based) that may carry it, one drawn uniformly per run (paper: qbot2 or qbot3).
+    """
+
+    amplitude: float = 0.05
+    robots: tuple[int, ...] = (2, 3)
 
     def __post_init__(self) -> None:
-        from .faults import fault_names  # local: faults imports config
+        _check_non_negative("fault.motor.amplitude", self.amplitude)
+        _check_choices("fault.motor.robots", self.robots)
+
+
+@dataclass(frozen=True)
+class FdiFaultConfig:
+    """False data injection: band-limited noise added to the speed carried on one V2V link.
+
+    Parameters
+    ----------
+    amplitude : float
+        Maximum absolute added speed in m/s (paper: 0.05 m/s).
+    links : tuple of int
+        Links that may carry it, one drawn per run; link i carries qbot i's speed to qbot i+1 (paper: 1 or 2).
+    """
+
+    amplitude: float = 0.05
+    links: tuple[int, ...] = (1, 2)
+
+    def __post_init__(self) -> None:
+        _check_non_negative("fault.fdi.amplitude", self.amplitude)
+        _check_choices("fault.fdi.links", self.links)
+
+
+@dataclass(frozen=True)
+class DelayFaultConfig:
+    """Communication delay on one V2V link.
+
+    Parameters
+    ----------
+    delay : tuple of float
+        Range in s from which the run's delay is drawn uniformly (paper: 1 to 3 s).
+    mode : str
+        ``"constant"`` (the paper's experiment) or ``"varying"``: the delay wanders over the whole range as
+        band-limited noise at the run's fault frequency (the paper's simulation, (4.3)).
+    links : tuple of int
+        Links that may carry it, one drawn per run.
+    """
+
+    delay: tuple[float, float] = (1.0, 3.0)
+    mode: str = "constant"
+    links: tuple[int, ...] = (1, 2)
+
+    def __post_init__(self) -> None:
+        _check_range("fault.delay.delay", self.delay)
+        if self.mode not in ("constant", "varying"):
+            raise ConfigError(f"fault.delay.mode must be 'constant' or 'varying', got {self.mode!r}")
+        _check_choices("fault.delay.links", self.links)
+
+
+@dataclass(frozen=True)
+class FaultConfig:
+    """Which fault a run carries, and how each fault class is drawn.
+
+    Parameters
+    ----------
+    name : str
+        A registered fault class (``none``, ``motor``, ``fdi``, ``delay``, ...).
+    frequency : tuple of float
+        Range in Hz of the fault signal's frequency, drawn uniformly per run (paper: 0.02 to 1 Hz); the noise
+        is held for 1 / frequency s.
+    """
+
+    name: str = "none"
+    frequency: tuple[float, float] = (0.02, 1.0)
+    motor: MotorFaultConfig = field(default_factory=MotorFaultConfig)
+    fdi: FdiFaultConfig = field(default_factory=FdiFaultConfig)
+    delay: DelayFaultConfig = field(default_factory=DelayFaultConfig)
+
+    def __post_init__(self) -> None:
+        from .faults import fault_names  # local: the fault registry imports this module
 
         if self.name not in fault_names():
             raise ConfigError(f"unknown fault {self.name!r}; known: {', '.join(fault_names())}")
+        _check_range("fault.frequency", self.frequency, strict=True)
+
+
+@dataclass(frozen=True)
+class ChannelConfig:
+    """The V2V channel's imperfections, all off by default (a message sent at t arrives at t).
+
+    Parameters
+    ----------
+    latency : float
+        Constant delivery latency in s.
+    jitter : float
+        Extra latency drawn uniformly in [0, jitter] s per message; above the 0.1 s message period, messages
+        overtake each other and the receiver discards the late ones.
+    loss : float
+        Probability that a message is lost.
+    duplication : float
+        Probability that a message is delivered a second time, up to one message period later.
+    """
+
+    latency: float = 0.0
+    jitter: float = 0.0
+    loss: float = 0.0
+    duplication: float = 0.0
+
+    def __post_init__(self) -> None:
+        _check_non_negative("channel.latency", self.latency)
+        _check_non_negative("channel.jitter", self.jitter)
+        for name in ("loss", "duplication"):
+            value = getattr(self, name)
+            _check_finite(f"channel.{name}", value)
+            if not 0.0 <= value < 1.0:
+                raise ConfigError(f"channel.{name} must be a probability in [0, 1), got {value!r}")
+
+
+@dataclass(frozen=True)
+class ToleranceConfig:
+    """Manufacturing tolerances, drawn once per run and robot from the ``robot`` stream (uniform, relative).
+
+    Parameters
+    ----------
+    mass : float
+        Half-width of the relative spread of each robot's masses and inertias (0.05: within 5 %).
+    wheel_radius : float
+        Half-width of the relative spread of each robot's wheel radius (both wheels alike).
+    motor_constant : float
+        Half-width of the relative spread of each motor's constant K (per wheel).
+    """
+
+    mass: float = 0.05
+    wheel_radius: float = 0.005
+    motor_constant: float = 0.02
+
+    def __post_init__(self) -> None:
+        for name in ("mass", "wheel_radius", "motor_constant"):
+            value = getattr(self, name)
+            _check_non_negative(f"tolerance.{name}", value)
+            if value >= 0.5:
+                raise ConfigError(f"tolerance.{name} must be below 0.5 (a relative spread), got {value!r}")
 
 
 @dataclass(frozen=True)
@@ -179,8 +343,22 @@ class ExperimentConfig:
     controller: ControllerConfig = field(default_factory=ControllerConfig)
     platoon: PlatoonConfig = field(default_factory=PlatoonConfig)
     fault: FaultConfig = field(default_factory=FaultConfig)
+    channel: ChannelConfig = field(default_factory=ChannelConfig)
+    tolerance: ToleranceConfig = field(default_factory=ToleranceConfig)
 
     def __post_init__(self) -> None:
+        # Checks that need several sections, for the fault class this configuration runs.
+        robots, fault = self.platoon.robots, self.fault
+        where = {"motor": ("fault.motor.robots", fault.motor.robots, robots),
+                 "fdi": ("fault.fdi.links", fault.fdi.links, robots - 1),
+                 "delay": ("fault.delay.links", fault.delay.links, robots - 1)}.get(fault.name)
+        if where is not None and max(where[1]) > where[2]:
+            raise ConfigError(f"{where[0]} names {max(where[1])}, but a platoon of {robots} has only {where[2]}")
+        if fault.name == "delay" and fault.delay.delay[1] >= self.sim.duration:
+            raise ConfigError(
+                f"fault.delay.delay reaches {self.fault.delay.delay[1]} s, not shorter than the "
+                f"{self.sim.duration} s run"
+            )
         if not _is_multiple(self.controller.period, self.sim.timestep):
             raise ConfigError(
                 f"controller period ({self.controller.period} s) must be a whole number of "
@@ -218,8 +396,8 @@ def _merge(base: dict, update: Mapping) -> dict:
 
 
 def to_mapping(config: Any) -> dict:
-    """The configuration as plain nested dicts (JSON- and TOML-ready)."""
-    return dataclasses.asdict(config)
+    """The configuration as plain nested dicts of JSON- and TOML-ready values (tuples become lists)."""
+    return json.loads(json.dumps(dataclasses.asdict(config)))
 
 
 def from_mapping(values: Mapping[str, Any], cls: type = ExperimentConfig, prefix: str = "") -> Any:
@@ -239,6 +417,11 @@ def from_mapping(values: Mapping[str, Any], cls: type = ExperimentConfig, prefix
         kind = hints[name]
         if dataclasses.is_dataclass(kind):
             kwargs[name] = from_mapping(value, kind, f"{prefix}{name}.")
+        elif typing.get_origin(kind) is tuple:
+            if not isinstance(value, (list, tuple)):
+                raise ConfigError(f"{prefix}{name} must be a list, got {value!r}")
+            item = typing.get_args(kind)[0]
+            kwargs[name] = tuple(float(v) if item is float and _is_number(v) else v for v in value)
         elif kind is float and isinstance(value, int) and not isinstance(value, bool):
             kwargs[name] = float(value)
         elif kind is str and not isinstance(value, str):

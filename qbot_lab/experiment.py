@@ -16,13 +16,14 @@ import numpy as np
 
 from . import __version__
 from .config import ExperimentConfig, to_mapping
-from .faults import get_fault
+from .faults import TimeGrid, get_fault
 from .paths import ROBOT_XML, asset_path
 from .runs import Run
 from .seeding import check_seed, streams
 from .signals import band_limited_noise
 from .sim.scene import file_digest
 from .sim.testbed import Measurement, Testbed
+from .v2v import Channel
 
 __all__ = ["Observation", "Experiment", "simulate"]
 
@@ -60,7 +61,7 @@ class Experiment:
     Parameters
     ----------
     config : ExperimentConfig
-        The experiment's configuration.
+        The experiment's configuration (its ``fault.name`` is the fault class of every run).
     runs : int
         How many runs to step together (one per seed given to :meth:`reset`).
     threads : int
@@ -74,8 +75,9 @@ class Experiment:
         self.robot_xml = Path(robot_xml) if robot_xml is not None else asset_path(ROBOT_XML)
         self.testbed = Testbed(config, runs=runs, threads=threads, robot_xml=self.robot_xml)
         self.fault = get_fault(config.fault.name)
+        self.grid = TimeGrid.of(config)
         self.samples = config.sim.samples
-        self.times = np.arange(self.samples) * config.sim.sample_time
+        self.times = self.grid.samples
         self._k = -1
 
     @property
@@ -95,35 +97,52 @@ class Experiment:
             raise ValueError(f"need {self.runs} seeds, got {len(seeds)}")
         self.seeds = seeds
         rngs = [streams(seed) for seed in seeds]
-        ref = self.config.reference
-        self.v_ref = np.stack(
-            [
-                band_limited_noise(r["reference"], duration=self.config.sim.duration, amplitude=ref.amplitude,
-                                   period=ref.period)(self.times)
-                for r in rngs
-            ]
-        )
-        self.fault_params = [self.fault.draw(r["fault"]) for r in rngs]
+        cfg, ref = self.config, self.config.reference
+        self.v_ref = np.stack([
+            band_limited_noise(r["reference"], duration=cfg.sim.duration, amplitude=ref.amplitude,
+                               period=ref.period)(self.times)
+            for r in rngs
+        ])
+        self.tolerances = [_draw_tolerances(r["robot"], cfg) for r in rngs]
+        self.testbed.set_tolerances(*(np.stack([t[name] for t in self.tolerances]) for name in _TOLERANCES))
+        realizations = [self.fault.realize(r["fault"], cfg, self.grid) for r in rngs]
+        self.fault_params = [f.params for f in realizations]
+        effects = [f.effects for f in realizations]
+        ticks = cfg.ticks_per_sample
+        wheel = np.stack([e.wheel_offset for e in effects], axis=1)  # (T, runs, robots, 2)
+        self._wheel_offset = wheel.reshape((self.samples - 1, ticks) + wheel.shape[1:])
+        self._payload_offset = np.stack([e.payload_offset for e in effects])
+        self.channel = Channel(cfg.channel, [r["channel"] for r in rngs], self.times,
+                               np.stack([e.link_delay for e in effects]), np.stack([e.link_drop for e in effects]))
+        self._tick_times = self.grid.ticks.reshape(self.samples - 1, ticks)
         shape = (self.runs, self.testbed.robots, self.samples)
+        links = (self.runs, self.testbed.robots - 1, self.samples)
         self._log = {"v": np.zeros(shape), "yaw_rate": np.zeros(shape), "v_des": np.zeros(shape),
-                     "pose": np.zeros(shape + (3,))}
+                     "pose": np.zeros(shape + (3,)), "msg_seq": np.zeros(links)}
         self._k = 0
         return self._observe(self.testbed.reset())
 
     def step(self, v_des: np.ndarray | None = None, omega_des: np.ndarray | None = None) -> Observation:
         """Advance one sample period.
 
-        By default each robot tracks what it received (the platoon law); pass ``v_des`` (runs, robots) in m/s
-        and/or ``omega_des`` (runs, robots) in rad/s to drive the robots with a controller of your own.
+        By default qbot1 tracks the reference and each follower the speed it holds from the V2V link, checked
+        at every controller tick (the platoon law); pass ``v_des`` (runs, robots) in m/s and/or ``omega_des``
+        (runs, robots) in rad/s to drive the robots with a controller of your own.
         """
         if self._k < 0:
             raise RuntimeError("call reset() before step()")
         if self.done:
             raise RuntimeError(f"the run has ended at {self.config.sim.duration} s; call reset()")
-        v = self._received if v_des is None else np.broadcast_to(np.asarray(v_des, dtype=float), self._received.shape)
-        omega = np.zeros_like(v) if omega_des is None else np.broadcast_to(np.asarray(omega_des, dtype=float), v.shape)
-        self._log["v_des"][:, :, self._k] = v
-        measurement = self.testbed.advance(v, omega)
+        k = self._k
+        if v_des is None:
+            held, _ = self.channel.receive(k, self._tick_times[k])  # (ticks, runs, links)
+            leader = np.broadcast_to(self.v_ref[None, :, k, None], held.shape[:2] + (1,))
+            v = np.concatenate([leader, held], axis=-1)
+        else:
+            v = np.broadcast_to(np.asarray(v_des, dtype=float), self._received.shape)
+        omega = 0.0 if omega_des is None else np.broadcast_to(np.asarray(omega_des, dtype=float), self._received.shape)
+        self._log["v_des"][:, :, k] = v[0] if v.ndim == 3 else v
+        measurement = self.testbed.advance(v, omega, self._wheel_offset[k])
         self._k += 1
         return self._observe(measurement)
 
@@ -131,10 +150,11 @@ class Experiment:
         k = self._k
         for name in ("v", "yaw_rate", "pose"):
             self._log[name][:, :, k] = getattr(m, name)
-        # V2V: each follower receives its predecessor's measured speed at this sample (a pass-through link).
-        received = np.empty_like(m.v)
-        received[:, 0] = self.v_ref[:, k]
-        received[:, 1:] = m.v[:, :-1]
+        # V2V: robots 1 .. R-1 send their measured speed (plus any injected data) at every sample.
+        self.channel.send(k, m.v[:, :-1] + self._payload_offset[:, :, k])
+        held, seq = self.channel.receive(k, self.times[k : k + 1])
+        self._log["msg_seq"][:, :, k] = seq[0]
+        received = np.concatenate([self.v_ref[:, k, None], held[0]], axis=-1)
         self._received = received
         if self.done:
             self._log["v_des"][:, :, k] = received
@@ -147,7 +167,8 @@ class Experiment:
             raise RuntimeError("the runs are not finished")
         return [
             Run(t=self.times.copy(), v=self._log["v"][i], yaw_rate=self._log["yaw_rate"][i], v_ref=self.v_ref[i],
-                v_des=self._log["v_des"][i], pose=self._log["pose"][i], label=self.fault.name, meta=self._meta(i))
+                v_des=self._log["v_des"][i], pose=self._log["pose"][i], msg_seq=self._log["msg_seq"][i],
+                label=self.fault.name, meta=self._meta(i))
             for i in range(self.runs)
         ]
 
@@ -158,10 +179,25 @@ class Experiment:
             "seed": self.seeds[i],
             "config": to_mapping(self.config),
             "fault": {"name": self.fault.name, **self.fault_params[i]},
+            "tolerances": {name: np.asarray(value).tolist() for name, value in self.tolerances[i].items()},
+            "channel": self.channel.statistics(i),
             "robots": [f"qbot{j + 1}" for j in range(self.testbed.robots)],
             "model": {"robot_xml": self.robot_xml.name, "sha256": file_digest(self.robot_xml)},
             "versions": {"qbot_lab": __version__, "mujoco": mujoco.__version__, "numpy": np.__version__},
         }
+
+
+_TOLERANCES = ("mass", "wheel_radius", "motor_constant")
+
+
+def _draw_tolerances(rng: np.random.Generator, config: ExperimentConfig) -> dict[str, np.ndarray]:
+    """One run's relative scales: mass and wheel radius per robot, motor constant per wheel (uniform)."""
+    tol, robots = config.tolerance, config.platoon.robots
+    return {
+        "mass": 1.0 + tol.mass * rng.uniform(-1, 1, robots),
+        "wheel_radius": 1.0 + tol.wheel_radius * rng.uniform(-1, 1, robots),
+        "motor_constant": 1.0 + tol.motor_constant * rng.uniform(-1, 1, (robots, 2)),
+    }
 
 
 def simulate(

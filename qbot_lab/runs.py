@@ -38,6 +38,9 @@ class Run:
         The desired speed each robot's controller used over the following sample, in m/s.
     pose : ndarray, shape (R, N, 3)
         True planar pose of each robot (x in m, y in m, heading in rad), for replay and figures.
+    msg_seq : ndarray, shape (R - 1, N)
+        Sequence number (sample index) of the V2V message each follower holds at each sample; -1 before the
+        first arrives.
     label : str
         The fault class (``"none"`` for a healthy run).
     meta : dict
@@ -50,6 +53,7 @@ class Run:
     v_ref: np.ndarray
     v_des: np.ndarray
     pose: np.ndarray
+    msg_seq: np.ndarray
     label: str
     meta: dict[str, Any]
 
@@ -64,7 +68,7 @@ class Run:
         return self.t.shape[0]
 
 
-_ARRAYS = ("t", "v", "yaw_rate", "v_ref", "v_des", "pose")
+_ARRAYS = ("t", "v", "yaw_rate", "v_ref", "v_des", "pose", "msg_seq")
 
 
 def _shapes(robots: int, samples: int) -> dict[str, tuple[int, ...]]:
@@ -75,6 +79,7 @@ def _shapes(robots: int, samples: int) -> dict[str, tuple[int, ...]]:
         "v_ref": (samples,),
         "v_des": (robots, samples),
         "pose": (robots, samples, 3),
+        "msg_seq": (robots - 1, samples),
     }
 
 

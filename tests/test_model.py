@@ -64,6 +64,25 @@ def test_masses_and_inertias_add_up():
         assert inertia.max() <= inertia.sum() - inertia.max() + 1e-12, "triangle inequality"
 
 
+def test_robot_rests_on_its_wheels_and_front_caster():
+    model = mujoco.MjModel.from_xml_path(str(asset_path(SCENE_XML)))
+    data = mujoco.MjData(model)
+    for _ in range(400):
+        mujoco.mj_step(model, data)
+    normal = {}
+    for i in range(data.ncon):
+        force = np.zeros(6)
+        mujoco.mj_contactForce(model, data, i, force)
+        geom = data.contact[i].geom
+        name = model.geom(geom[0] if geom[1] == model.geom("floor").id else geom[1]).name
+        normal[name] = normal.get(name, 0.0) + force[0]
+    weight = model.body_mass.sum() * 9.81
+    assert sum(normal.values()) == pytest.approx(weight, rel=1e-3)
+    assert normal["left_tyre"] == pytest.approx(normal["right_tyre"], rel=1e-6)
+    assert normal["left_tyre"] + normal["right_tyre"] > 0.9 * weight, normal
+    assert "back_caster" not in normal
+
+
 def test_motor_no_load_speed_and_current_limit():
     """At the 14.8 V supply the wheel's no-load speed is 0.7 m/s; the current limit is 3 A."""
     model = mujoco.MjModel.from_xml_path(str(asset_path(SCENE_XML)))

@@ -39,9 +39,11 @@ def test_leader_tracks_the_reference(runs):
 
 
 def test_healthy_robots_drive_straight(runs):
+    """Per-wheel motor tolerances leave at most a few encoder quanta of yaw rate (one is 0.0036 rad/s)."""
     for run in runs:
-        assert np.abs(run.yaw_rate).max() < 1e-9
-        assert np.abs(run.pose[:, :, 1]).max() < 1e-3, "no lateral drift"
+        assert np.abs(run.yaw_rate).max() < 0.02
+        assert np.degrees(np.abs(run.pose[:, :, 2]).max()) < 1.0, "heading drift"
+        assert np.abs(run.pose[:, :, 1]).max() < 0.005, "lateral drift"
 
 
 def test_robots_never_collide(runs):

@@ -23,6 +23,8 @@ from .scene import compose_platoon, robot_geometry, robot_prefix
 __all__ = ["Measurement", "Testbed"]
 
 WHEELS = ("left_wheel", "right_wheel")
+#: Model fields that manufacturing tolerances change, per run.
+_TOLERANCED = ("body_mass", "body_inertia", "geom_size", "geom_rbound", "geom_aabb", "actuator_gainprm")
 
 
 @dataclass(frozen=True)
@@ -86,11 +88,34 @@ class Testbed:
         self._tick_counts = np.zeros(shape)
         self._sample_counts = np.zeros(shape)
         self._ticks = 0
+        self._nominal = {name: getattr(self.model, name).copy() for name in _TOLERANCED}
+        prefixes = [robot_prefix(i) for i in range(self.robots)]
+        self._robot_bodies = [[b for b in range(self.model.nbody) if self.model.body(b).name.startswith(p)]
+                              for p in prefixes]
+        self._robot_wheel_geoms = [[g for g in range(self.model.ngeom) if self.model.geom(g).name.startswith(p)
+                                    and self.model.geom(g).name.endswith(("_wheel", "_tyre"))] for p in prefixes]
 
     @property
     def time(self) -> float:
         """Simulation time in s."""
         return self._ticks * self.config.controller.period
+
+    def set_tolerances(self, mass: np.ndarray, wheel_radius: np.ndarray, motor_constant: np.ndarray) -> None:
+        """Give every run its own robots: relative scales of masses and inertias (runs, robots), wheel radii
+        (runs, robots) and motor constants (runs, robots, 2). Ones restore the nominal robot. Call before
+        :meth:`reset`. The controllers keep the nominal constants, as real robots' software does."""
+        fields = {name: self.batch.expand(name) for name in _TOLERANCED}
+        for name, values in fields.items():
+            values[...] = self._nominal[name]
+        for i in range(self.robots):
+            bodies, geoms = self._robot_bodies[i], self._robot_wheel_geoms[i]
+            fields["body_mass"][:, bodies] *= mass[:, i, None]
+            fields["body_inertia"][:, bodies] *= mass[:, i, None, None]
+            fields["geom_size"][:, geoms, 0] *= wheel_radius[:, i, None]
+            fields["geom_rbound"][:, geoms] *= wheel_radius[:, i, None]
+            fields["geom_aabb"][:, geoms, 3:] *= wheel_radius[:, i, None, None]
+            fields["actuator_gainprm"][:, self._actuators[i], 1] *= motor_constant[:, i]
+        self.batch.set_const()
 
     def reset(self) -> Measurement:
         """Put every run back at the start (robots at rest in a line) and return the first sample."""
@@ -105,23 +130,23 @@ class Testbed:
 
         Parameters
         ----------
-        v_des, omega_des : ndarray, shape (runs, robots)
-            Desired forward speed (m/s) and turn rate (rad/s), held over the sample period.
-        wheel_offset : ndarray, shape (runs, robots, 2) or callable, optional
-            Added to the wheel-speed commands in m/s (motor faults use the right wheel). A callable is called
-            with the controller tick's time in s and returns such an array.
+        v_des, omega_des : ndarray, shape (runs, robots) or (ticks, runs, robots)
+            Desired forward speed (m/s) and turn rate (rad/s): held over the sample period, or one row per
+            controller tick (``ticks = config.ticks_per_sample``).
+        wheel_offset : ndarray, shape (runs, robots, 2) or (ticks, runs, robots, 2), optional
+            Added to the wheel-speed commands (left, right) in m/s; motor faults use the right wheel.
         """
-        setpoint = wheel_setpoints(self.geometry, v_des, omega_des)
+        ticks = self.config.ticks_per_sample
+        shape = (ticks, self.runs, self.robots)
+        setpoint = wheel_setpoints(self.geometry, np.broadcast_to(v_des, shape), np.broadcast_to(omega_des, shape))
+        if wheel_offset is not None:
+            setpoint = setpoint + np.broadcast_to(wheel_offset, shape + (2,)) / self.geometry.wheel_radius
         period = self.config.controller.period
-        for _ in range(self.config.ticks_per_sample):
-            command = setpoint
-            if wheel_offset is not None:
-                offset = wheel_offset(self.time) if callable(wheel_offset) else wheel_offset
-                command = setpoint + offset / self.geometry.wheel_radius
+        for tick in range(ticks):
             counts = self._counts()
             measured = counts_to_speed(counts - self._tick_counts, period)
             self._tick_counts = counts
-            self._ctrl[:, self._actuators] = self.wheel_loop(command, measured)
+            self._ctrl[:, self._actuators] = self.wheel_loop(setpoint[tick], measured)
             self.batch.step(nstep=self.config.substeps)
             self._ticks += 1
         self._check()

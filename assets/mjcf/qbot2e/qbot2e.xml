@@ -40,8 +40,8 @@
       <!-- Kobuki body: 2.15 kg (2.35 kg base less its two wheels), radius 0.176 m, height 0.10938 m. -->
       <geom name="base" class="collision" type="cylinder" size="0.176 0.05469" pos="0 0 0.05949" mass="2.15"
         rgba="0.2 0.2 0.2 1"/>
-      <geom name="front_caster" class="caster" pos="0.115 0 0.0068"/>
-      <geom name="back_caster" class="caster" pos="-0.135 0 0.0068"/>
+      <geom name="front_caster" class="caster" pos="0.115 0 0.0078"/>
+      <geom name="back_caster" class="caster" pos="-0.135 0 0.0078"/>
       <site name="imu" pos="0 0 0.05"/>
       <body name="left_wheel" pos="0 0.1175 0.025">
         <joint name="left_wheel" class="wheel"/>
