@@ -157,7 +157,7 @@ class PlatoonConfig:
     """
 
     robots: int = 3
-    spacing: float = 1.0
+    spacing: float = 3.0
 
     def __post_init__(self) -> None:
         if isinstance(self.robots, bool) or not isinstance(self.robots, int) or self.robots < 1:
