@@ -41,6 +41,7 @@ def _seed(text: str) -> int:
 
 
 def _build_parser() -> argparse.ArgumentParser:
+    from .dataset import DEFAULT_CLASSES
     from .faults import fault_names
 
     parser = _Parser(prog="qbot-lab", description="The QBot 2e platoon fault-classification testbed.")
@@ -54,24 +55,46 @@ def _build_parser() -> argparse.ArgumentParser:
     sim.add_argument("--robot", type=Path, help="robot MJCF to use instead of the packaged QBot 2e")
     sim.add_argument("--out", type=Path, required=True, help="output run file (.npz)")
     sim.set_defaults(handler=_simulate)
+
+    data = commands.add_parser("dataset", help="generate a labelled dataset of runs (resumable)")
+    data.add_argument("--per-class", type=int, required=True, help="runs per fault class")
+    data.add_argument("--seed", type=_seed, default=0, help="dataset seed (default 0); run seeds derive from it")
+    data.add_argument("--workers", type=int, default=1, help="parallel workers (default 1)")
+    data.add_argument("--out", type=Path, required=True, help="dataset folder (created; resumed if unfinished)")
+    data.add_argument("--config", type=Path, help="TOML file with configuration overrides")
+    data.add_argument("--classes", default=",".join(DEFAULT_CLASSES),
+                      help=f"comma-separated fault classes (default {','.join(DEFAULT_CLASSES)})")
+    data.add_argument("--duration", type=_duration, help="run length in s (default: the configuration's, 50 s)")
+    data.add_argument("--executor", choices=("process", "dask"), default="process",
+                      help="local process pool (default) or a Dask cluster")
+    data.add_argument("--scheduler", help="Dask scheduler address (default: a local cluster on 127.0.0.1)")
+    data.add_argument("--chunk-size", type=int, default=32, help="runs simulated together per task (default 32)")
+    data.set_defaults(handler=_dataset)
+
+    verify = commands.add_parser("verify", help="check every run file of a dataset against its checksum")
+    verify.add_argument("folder", type=Path, help="dataset folder")
+    verify.set_defaults(handler=_verify)
     return parser
+
+
+def _config(args: argparse.Namespace, **overrides):
+    """The configuration from ``--config``, with ``--duration`` (and other given overrides) applied."""
+    from .config import ExperimentConfig, load_config
+
+    config = load_config(args.config) if args.config else ExperimentConfig()
+    if args.duration is not None:
+        overrides["sim"] = {"duration": args.duration}
+    return config.replace(**overrides)
 
 
 def _simulate(args: argparse.Namespace) -> None:
     from tqdm import tqdm
 
-    from .config import ExperimentConfig, load_config
     from .experiment import simulate
     from .metrics import summary
     from .runs import check_writable, save_run
 
-    config = load_config(args.config) if args.config else ExperimentConfig()
-    overrides: dict = {}
-    if args.duration is not None:
-        overrides["sim"] = {"duration": args.duration}
-    if args.fault is not None:
-        overrides["fault"] = {"name": args.fault}
-    config = config.replace(**overrides)
+    config = _config(args, **({"fault": {"name": args.fault}} if args.fault else {}))
     out = check_writable(args.out)
     start = time.perf_counter()
     with tqdm(total=config.sim.samples - 1, unit="sample", desc="simulate", leave=False, disable=None) as bar:
@@ -80,6 +103,45 @@ def _simulate(args: argparse.Namespace) -> None:
     save_run(run, out)
     print(summary(run))
     print(f"wall time {wall:.2f} s ({config.sim.duration / wall:.0f}x real time); saved {out}")
+
+
+def _dataset(args: argparse.Namespace) -> None:
+    import signal
+
+    from tqdm import tqdm
+
+    from .dataset import DatasetSpec, generate
+    from .errors import ConfigError
+    from .executors import make_executor
+
+    if args.chunk_size < 1:
+        raise ConfigError(f"--chunk-size must be at least 1, got {args.chunk_size}")
+    spec = DatasetSpec(config=_config(args), classes=tuple(c.strip() for c in args.classes.split(",") if c.strip()),
+                       per_class=args.per_class, seed=args.seed)
+    executor = make_executor(args.executor, args.workers, args.scheduler)
+    signal.signal(signal.SIGTERM, signal.default_int_handler)  # SIGTERM stops cleanly, like Ctrl-C
+    start = time.perf_counter()
+    with tqdm(unit="run", desc="dataset", disable=None, smoothing=0.1) as bar:
+
+        def progress(done: int, total: int) -> None:
+            bar.total = total
+            bar.update(done - bar.n)
+
+        manifest = generate(args.out, spec, executor, chunk_size=args.chunk_size, progress=progress)
+        runs = bar.total
+    print(f"{runs} runs ({', '.join(spec.classes)} x {spec.per_class}) in {args.out}; manifest {manifest.name}; "
+          f"{time.perf_counter() - start:.1f} s")
+
+
+def _verify(args: argparse.Namespace) -> None:
+    from collections import Counter
+
+    from .dataset import Dataset
+
+    dataset = Dataset(args.folder)
+    dataset.verify()
+    counts = ", ".join(f"{label} {n}" for label, n in Counter(dataset.labels).items())
+    print(f"{args.folder}: {len(dataset)} runs ({counts}), every checksum valid")
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -92,7 +154,9 @@ def main(argv: list[str] | None = None) -> int:
         print(f"qbot-lab {args.command}: error: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
-        print(f"qbot-lab {args.command}: interrupted; nothing was written", file=sys.stderr)
+        kept = "finished runs are kept: run the same command to resume" if args.command == "dataset" else \
+            "nothing was written"
+        print(f"qbot-lab {args.command}: interrupted; {kept}", file=sys.stderr)
         return 130
     return 0
 

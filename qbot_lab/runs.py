@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import io
 import json
 import os
 import tempfile
@@ -14,7 +15,7 @@ import numpy as np
 
 from .errors import RunFileError
 
-__all__ = ["SCHEMA_VERSION", "Run", "save_run", "load_run", "atomic_write", "check_writable"]
+__all__ = ["SCHEMA_VERSION", "Run", "run_bytes", "save_run", "load_run", "write_bytes", "atomic_write", "check_writable"]
 
 #: Version of the run-file layout; a file with another version is refused on load.
 SCHEMA_VERSION = 1
@@ -96,6 +97,12 @@ def check_writable(path: Path) -> Path:
     return path
 
 
+def _umask() -> int:
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask
+
+
 def atomic_write(path: Path, write) -> None:
     """Call ``write(file_object)`` on a temporary file beside ``path``, then rename it into place.
 
@@ -104,6 +111,7 @@ def atomic_write(path: Path, write) -> None:
     path = Path(path)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
     try:
+        os.fchmod(fd, 0o666 & ~_umask())  # mkstemp makes 0600; a result file gets the usual permissions
         with os.fdopen(fd, "wb") as handle:
             write(handle)
             handle.flush()
@@ -114,16 +122,28 @@ def atomic_write(path: Path, write) -> None:
         raise
 
 
-def save_run(run: Run, path: Path) -> None:
-    """Write ``run`` to ``path`` (``.npz``), atomically. The same run gives the same bytes."""
+def run_bytes(run: Run) -> bytes:
+    """The ``.npz`` file contents of ``run`` (compressed). The same run gives the same bytes."""
     meta = dict(run.meta, schema_version=SCHEMA_VERSION)
     arrays = {name: np.ascontiguousarray(getattr(run, name), dtype=np.float64) for name in _ARRAYS}
     arrays["label"] = np.array(run.label)
     arrays["meta"] = np.array(json.dumps(meta, sort_keys=True))
+    buffer = io.BytesIO()
+    np.savez_compressed(buffer, **arrays)
+    return buffer.getvalue()
+
+
+def write_bytes(path: Path, data: bytes) -> None:
+    """Write ``data`` to ``path`` atomically; a failure is a :class:`RunFileError` naming the file."""
     try:
-        atomic_write(path, lambda handle: np.savez(handle, **arrays))
+        atomic_write(path, lambda handle: handle.write(data))
     except OSError as exc:
-        raise RunFileError(f"cannot write run file {path}: {exc.strerror or exc}") from None
+        raise RunFileError(f"cannot write {path}: {exc.strerror or exc}") from None
+
+
+def save_run(run: Run, path: Path) -> None:
+    """Write ``run`` to ``path`` (``.npz``), atomically."""
+    write_bytes(path, run_bytes(run))
 
 
 def load_run(path: Path) -> Run:

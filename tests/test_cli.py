@@ -66,7 +66,7 @@ def test_write_failure_is_one_line_and_leaves_nothing(tmp_path, capsys, monkeypa
 
     monkeypatch.setattr(tempfile, "mkstemp", refuse)
     assert main(["simulate", "--duration", "1", "--out", str(tmp_path / "r.npz")]) == 2
-    assert "cannot write run file" in capsys.readouterr().err
+    assert "cannot write" in capsys.readouterr().err
     assert list(tmp_path.iterdir()) == []
 
 

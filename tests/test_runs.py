@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 import zipfile
 
 import numpy as np
@@ -74,8 +75,8 @@ def test_a_failed_write_leaves_the_old_file(short_run, tmp_path, monkeypatch):
     def explode(*args, **kwargs):
         raise OSError("disk full")
 
-    monkeypatch.setattr(np, "savez", explode)
-    with pytest.raises(RunFileError, match="cannot write run file .*disk full"):
+    monkeypatch.setattr(os, "replace", explode)
+    with pytest.raises(RunFileError, match="cannot write .*disk full"):
         save_run(short_run, path)
     assert path.read_bytes() == before
     assert [p.name for p in tmp_path.iterdir()] == ["r.npz"], "no temporary file left behind"
