@@ -42,12 +42,20 @@ def min_gaps(run: Run) -> np.ndarray:
     return np.linalg.norm(xy[:-1] - xy[1:], axis=-1).min(axis=1)
 
 
+def _short(value: object) -> str:
+    if isinstance(value, float):
+        return f"{value:.4g}"
+    if isinstance(value, list):
+        return "[" + ", ".join(_short(v) for v in value) + "]"
+    return str(value)
+
+
 def summary(run: Run) -> str:
     """A one-screen text summary of a run."""
     cfg = run.meta["config"]
     fault = run.meta["fault"]
-    params = ", ".join(f"{k}={v}" for k, v in fault.items() if k != "name") or "no parameters"
-    lag = tracking_lag(run)
+    params = ", ".join(f"{k}={_short(v)}" for k, v in fault.items() if k != "name") or "no parameters"
+    lag = tracking_lag(run, max_lag=4.0)
     raw, aligned = tracking_rms(run), tracking_rms(run, lag)
     gaps = min_gaps(run)
     lines = [
@@ -65,6 +73,10 @@ def summary(run: Run) -> str:
             f"{aligned[i]:>9.4f}{np.abs(run.yaw_rate[i]).max():>16.4f}{np.degrees(heading):>17.2f}"
             f"{x:>9.2f},{y:>6.2f}"
         )
+    if "channel" in run.meta:
+        lines.append("V2V: " + "; ".join(
+            f"qbot{i + 1}->qbot{i + 2} {c['sent']} sent, {c['lost']} lost, {c['duplicated']} duplicated, "
+            f"{c['discarded_late']} discarded late" for i, c in enumerate(run.meta["channel"])))
     lines.append("closest approach (centre distance, m): " + ", ".join(
         f"qbot{i + 1}-qbot{i + 2} {g:.3f}" for i, g in enumerate(gaps)) + f"  (contact below {robot_diameter})")
     return "\n".join(lines)

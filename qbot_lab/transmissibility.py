@@ -1,0 +1,157 @@
+"""Transmissibility operators identified as noncausal FIR models (paper Section 5.1, (5.21)-(5.25)).
+
+A transmissibility operator relates measured outputs to other measured outputs, with no knowledge of the
+inputs or the fault signal:
+
+    z(k) = sum_{j=-d}^{r} H_j y(k - j)                                                    (5.21)
+
+``z`` is one measured signal (the pseudo output), ``y`` stacks ``m`` others (the pseudo inputs); ``d`` taps look
+into the future (noncausal part), ``r`` into the past. Signals are named ``"v1"``, ``"w2"``, ...: forward speed
+(m/s) or yaw rate (rad/s) of robot 1, 2, ... as recorded in a :class:`~qbot_lab.runs.Run`.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+
+from .errors import QbotLabError
+from .runs import Run
+
+__all__ = ["signal", "check_runs", "estimate_lag", "FIRTransmissibility", "windowed_norm"]
+
+
+def signal(run: Run, name: str) -> np.ndarray:
+    """The signal ``name`` of a run: ``"v<i>"`` forward speed or ``"w<i>"`` yaw rate of robot ``i`` (1-based)."""
+    kind, index = name[0], int(name[1:]) - 1
+    source = {"v": run.v, "w": run.yaw_rate}.get(kind)
+    if source is None or not 0 <= index < run.robots:
+        raise QbotLabError(f"unknown signal {name!r} for a run of {run.robots} robots")
+    return source[index]
+
+
+def check_runs(runs: Sequence[Run], need: int = 1) -> int:
+    """Check runs are usable together; returns their common length. Raises a clear error otherwise."""
+    if len(runs) == 0:
+        raise QbotLabError("no runs given")
+    lengths = {run.samples for run in runs}
+    if len(lengths) != 1:
+        raise QbotLabError(f"runs have different lengths {sorted(lengths)}; use runs of one length")
+    for run in runs:
+        if not (np.all(np.isfinite(run.v)) and np.all(np.isfinite(run.yaw_rate))):
+            raise QbotLabError(f"run with seed {run.meta.get('seed')} holds NaN or infinite samples")
+    samples = lengths.pop()
+    if samples < need:
+        raise QbotLabError(f"runs have {samples} samples, fewer than the {need} the FIR order needs")
+    return samples
+
+
+def estimate_lag(source: np.ndarray, target: np.ndarray, max_lag: int) -> int:
+    """The delay in samples (0..max_lag) that best aligns ``target`` with ``source`` (least mean square)."""
+    n = len(source)
+    errors = [np.mean((target[lag:] - source[: n - lag]) ** 2) for lag in range(max_lag + 1)]
+    return int(np.argmin(errors))
+
+
+def _shift(x: np.ndarray, lag: int) -> np.ndarray:
+    """``x`` delayed by ``lag`` samples, the start padded with the first value."""
+    if lag == 0:
+        return x
+    return np.concatenate([np.full(lag, x[0]), x[:-lag]])
+
+
+class FIRTransmissibility:
+    """A noncausal FIR transmissibility operator, fitted by (ridge-regularised) least squares.
+
+    Parameters
+    ----------
+    output : str
+        The pseudo output, e.g. ``"v2"``.
+    inputs : sequence of str
+        The pseudo inputs, e.g. ``("v1", "v3")`` (paper: qbot2's speed from qbot1's and qbot3's).
+    d : int
+        Noncausal order: taps on ``y(k + 1) .. y(k + d)``.
+    r : int
+        Causal order: taps on ``y(k - 1) .. y(k - r)``.
+    ridge : float
+        Ridge penalty, relative to the mean diagonal of the normal matrix (0: plain least squares (5.22)).
+    lag_input : str, optional
+        Delay-aware operator: this input is first re-aligned by the lag estimated from the data of each run
+        (up to ``max_lag`` samples), so one operator serves delays that differ from run to run.
+    max_lag : int
+        Longest lag searched, in samples.
+
+    Attributes
+    ----------
+    taps_ : ndarray, shape (d + r + 1, m)
+        ``taps_[d + j]`` is ``H_j`` (j = -d .. r), which multiplies ``y(k - j)``: row 0 multiplies ``y(k + d)``.
+    n_samples_ : int
+        Equations the fit used.
+    """
+
+    def __init__(self, output: str, inputs: Sequence[str], d: int = 10, r: int = 10, ridge: float = 0.0,
+                 lag_input: str | None = None, max_lag: int = 40):
+        self.output, self.inputs, self.d, self.r = output, tuple(inputs), d, r
+        self.ridge, self.lag_input, self.max_lag = ridge, lag_input, max_lag
+
+    @property
+    def length(self) -> int:
+        """Number of taps per input, d + r + 1."""
+        return self.d + self.r + 1
+
+    def _inputs(self, run: Run) -> np.ndarray:
+        channels = [signal(run, name) for name in self.inputs]
+        if self.lag_input is not None:
+            lag = estimate_lag(signal(run, self.lag_input), signal(run, self.output), self.max_lag)
+            channels = [_shift(x, lag) if name == self.lag_input else x for x, name in zip(channels, self.inputs)]
+        return np.stack(channels)
+
+    def _design(self, run: Run) -> np.ndarray:
+        """Rows phi(k) for k = r .. N-1-d: the inputs from y(k + d) down to y(k - r), (N - d - r, L * m)."""
+        y = self._inputs(run)
+        windows = np.lib.stride_tricks.sliding_window_view(y, self.length, axis=1)  # (m, N - L + 1, L)
+        return windows[:, :, ::-1].transpose(1, 2, 0).reshape(windows.shape[1], -1)
+
+    def valid(self, samples: int) -> slice:
+        """The samples an estimate exists for: r .. N-1-d."""
+        return slice(self.r, samples - self.d)
+
+    def fit(self, runs: Sequence[Run]) -> FIRTransmissibility:
+        """Identify the taps from runs (least squares over all their samples, (5.22)-(5.25))."""
+        samples = check_runs(runs, need=self.length + 1)
+        rows = np.concatenate([self._design(run) for run in runs])
+        target = np.concatenate([signal(run, self.output)[self.valid(samples)] for run in runs])
+        normal = rows.T @ rows
+        if self.ridge > 0:
+            normal = normal + self.ridge * np.mean(np.diag(normal)) * np.eye(len(normal))
+        theta = np.linalg.lstsq(normal, rows.T @ target, rcond=None)[0]
+        self.taps_ = theta.reshape(self.length, len(self.inputs))
+        self.n_samples_ = len(target)
+        return self
+
+    def predict(self, run: Run) -> tuple[np.ndarray, slice]:
+        """The estimate of the output (NaN outside the valid range) and the valid sample range."""
+        if not hasattr(self, "taps_"):
+            raise QbotLabError("the operator is not fitted")
+        samples = check_runs([run], need=self.length + 1)
+        estimate = np.full(samples, np.nan)
+        valid = self.valid(samples)
+        estimate[valid] = self._design(run) @ self.taps_.reshape(-1)
+        return estimate, valid
+
+
+def windowed_norm(residual: np.ndarray, window: int) -> np.ndarray:
+    """E(k, w) = sqrt(sum_{i=k}^{k+w} e(i)^2) (5.20) over the finite part of ``residual``; NaN elsewhere.
+
+    The last ``window`` samples of the finite part have no full window and are NaN.
+    """
+    out = np.full(residual.shape, np.nan)
+    finite = np.flatnonzero(np.isfinite(residual))
+    if finite.size <= window:
+        return out
+    start, stop = finite[0], finite[-1] + 1
+    squares = np.concatenate([[0.0], np.cumsum(residual[start:stop] ** 2)])
+    sums = squares[window + 1 :] - squares[: -window - 1]
+    out[start : start + len(sums)] = np.sqrt(np.maximum(sums, 0.0))
+    return out
