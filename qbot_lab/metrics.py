@@ -18,10 +18,11 @@ def _targets(run: Run) -> np.ndarray:
 
 
 def tracking_lag(run: Run, max_lag: float = 1.0) -> np.ndarray:
-    """Per robot, the lag in s (a whole number of samples) that best aligns its speed with its target."""
+    """Per robot, the lag in s (a whole number of samples, at most half the run) that best aligns its speed
+    with its target."""
     dt = run.t[1] - run.t[0]
     target = _targets(run)
-    lags = np.arange(int(round(max_lag / dt)) + 1)
+    lags = np.arange(min(int(round(max_lag / dt)), run.samples // 2) + 1)
     errors = [[np.mean((run.v[i, lag:] - target[i, : run.samples - lag]) ** 2) for lag in lags] for i in
               range(run.robots)]
     return lags[np.argmin(errors, axis=1)] * dt
