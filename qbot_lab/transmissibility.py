@@ -77,8 +77,11 @@ class FIRTransmissibility:
     ridge : float
         Ridge penalty, relative to the mean diagonal of the normal matrix (0: plain least squares (5.22)).
     lag_input : str, optional
-        Delay-aware operator: this input is first re-aligned by the lag estimated from the data of each run
-        (up to ``max_lag`` samples), so one operator serves delays that differ from run to run.
+        Delay-aware operator: this input is first re-aligned by the lag, estimated from the data of each run
+        (up to ``max_lag`` samples), by which ``lag_reference`` trails it; so one operator serves delays that
+        differ from run to run.
+    lag_reference : str, optional
+        The signal whose lag behind ``lag_input`` is estimated (default: the output).
     max_lag : int
         Longest lag searched, in samples.
 
@@ -88,46 +91,67 @@ class FIRTransmissibility:
         ``taps_[d + j]`` is ``H_j`` (j = -d .. r), which multiplies ``y(k - j)``: row 0 multiplies ``y(k + d)``.
     n_samples_ : int
         Equations the fit used.
+    lag_range_ : tuple of int
+        Delay-aware operators only: the lags (samples) seen in training; later runs are searched in this range,
+        so the operator claims only delays like those it was identified on.
     """
 
     def __init__(self, output: str, inputs: Sequence[str], d: int = 10, r: int = 10, ridge: float = 0.0,
-                 lag_input: str | None = None, max_lag: int = 40):
+                 lag_input: str | None = None, lag_reference: str | None = None, max_lag: int = 40):
         self.output, self.inputs, self.d, self.r = output, tuple(inputs), d, r
         self.ridge, self.lag_input, self.max_lag = ridge, lag_input, max_lag
+        self.lag_reference = lag_reference or output
 
     @property
     def length(self) -> int:
         """Number of taps per input, d + r + 1."""
         return self.d + self.r + 1
 
-    def _inputs(self, run: Run) -> np.ndarray:
+    def _inputs(self, run: Run) -> tuple[np.ndarray, int]:
+        """The stacked inputs (m, N), and the realigning lag in samples (0 unless delay-aware)."""
         channels = [signal(run, name) for name in self.inputs]
+        lag = 0
         if self.lag_input is not None:
-            lag = estimate_lag(signal(run, self.lag_input), signal(run, self.output), self.max_lag)
+            low, high = getattr(self, "lag_range_", (0, self.max_lag))
+            lag = low + estimate_lag(signal(run, self.lag_input)[: run.samples - low],
+                                     signal(run, self.lag_reference)[low:], high - low)
             channels = [_shift(x, lag) if name == self.lag_input else x for x, name in zip(channels, self.inputs)]
-        return np.stack(channels)
+        return np.stack(channels), lag
 
-    def _design(self, run: Run) -> np.ndarray:
-        """Rows phi(k) for k = r .. N-1-d: the inputs from y(k + d) down to y(k - r), (N - d - r, L * m)."""
-        y = self._inputs(run)
+    def _design(self, run: Run) -> tuple[np.ndarray, slice]:
+        """Rows phi(k) = (y(k + d) .. y(k - r)) for the valid k, and that range of k.
+
+        k runs over r .. N-1-d, less the first ``lag`` samples of a realigned input (padding, not data).
+        """
+        y, lag = self._inputs(run)
         windows = np.lib.stride_tricks.sliding_window_view(y, self.length, axis=1)  # (m, N - L + 1, L)
-        return windows[:, :, ::-1].transpose(1, 2, 0).reshape(windows.shape[1], -1)
-
-    def valid(self, samples: int) -> slice:
-        """The samples an estimate exists for: r .. N-1-d."""
-        return slice(self.r, samples - self.d)
+        rows = windows[:, :, ::-1].transpose(1, 2, 0).reshape(windows.shape[1], -1)
+        skip = min(lag, len(rows))
+        return rows[skip:], slice(self.r + skip, run.samples - self.d)
 
     def fit(self, runs: Sequence[Run]) -> FIRTransmissibility:
-        """Identify the taps from runs (least squares over all their samples, (5.22)-(5.25))."""
-        samples = check_runs(runs, need=self.length + 1)
-        rows = np.concatenate([self._design(run) for run in runs])
-        target = np.concatenate([signal(run, self.output)[self.valid(samples)] for run in runs])
-        normal = rows.T @ rows
+        """Identify the taps from runs (least squares over all their samples, (5.22)-(5.25)).
+
+        The normal equations are accumulated run by run, so memory does not grow with the number of runs.
+        """
+        check_runs(runs, need=self.length + 1)
+        self.__dict__.pop("lag_range_", None)
+        size = self.length * len(self.inputs)
+        normal, moment, count = np.zeros((size, size)), np.zeros(size), 0
+        for run in runs:
+            rows, valid = self._design(run)
+            target = signal(run, self.output)[valid]
+            normal += rows.T @ rows
+            moment += rows.T @ target
+            count += len(target)
         if self.ridge > 0:
-            normal = normal + self.ridge * np.mean(np.diag(normal)) * np.eye(len(normal))
-        theta = np.linalg.lstsq(normal, rows.T @ target, rcond=None)[0]
+            normal = normal + self.ridge * np.mean(np.diag(normal)) * np.eye(size)
+        theta = np.linalg.lstsq(normal, moment, rcond=None)[0]
         self.taps_ = theta.reshape(self.length, len(self.inputs))
-        self.n_samples_ = len(target)
+        self.n_samples_ = count
+        if self.lag_input is not None:
+            lags = [self._inputs(run)[1] for run in runs]
+            self.lag_range_ = (min(lags), max(lags))
         return self
 
     def predict(self, run: Run) -> tuple[np.ndarray, slice]:
@@ -136,8 +160,8 @@ class FIRTransmissibility:
             raise QbotLabError("the operator is not fitted")
         samples = check_runs([run], need=self.length + 1)
         estimate = np.full(samples, np.nan)
-        valid = self.valid(samples)
-        estimate[valid] = self._design(run) @ self.taps_.reshape(-1)
+        rows, valid = self._design(run)
+        estimate[valid] = rows @ self.taps_.reshape(-1)
         return estimate, valid
 
 
