@@ -71,6 +71,14 @@ def _build_parser() -> argparse.ArgumentParser:
     data.add_argument("--chunk-size", type=int, default=32, help="runs simulated together per task (default 32)")
     data.set_defaults(handler=_dataset)
 
+    expert = commands.add_parser("expert", help="fit the transmissibility experts and score them on held-out runs")
+    expert.add_argument("--train", type=Path, required=True, help="training dataset folder")
+    expert.add_argument("--test", type=Path, required=True, help="held-out dataset folder (other seeds)")
+    expert.add_argument("--out", type=Path, help="write the results as JSON here")
+    expert.add_argument("--window", type=int, default=100, help="residual-norm window w in samples (default 100)")
+    expert.add_argument("--seed", type=_seed, default=0, help="seed of the validation split (default 0)")
+    expert.set_defaults(handler=_expert)
+
     verify = commands.add_parser("verify", help="check every run file of a dataset against its checksum")
     verify.add_argument("folder", type=Path, help="dataset folder")
     verify.set_defaults(handler=_verify)
@@ -131,6 +139,42 @@ def _dataset(args: argparse.Namespace) -> None:
         runs = bar.total
     print(f"{runs} runs ({', '.join(spec.classes)} x {spec.per_class}) in {args.out}; manifest {manifest.name}; "
           f"{time.perf_counter() - start:.1f} s")
+
+
+def _expert(args: argparse.Namespace) -> None:
+    import json
+
+    import numpy as np
+
+    from .dataset import Dataset
+    from .evaluation import format_scores
+    from .offline import evaluate_experts
+    from .runs import check_writable, write_bytes
+
+    if args.window < 1:
+        raise QbotLabError(f"--window must be at least 1, got {args.window}")
+    out = check_writable(args.out) if args.out else None
+    start = time.perf_counter()
+    train, test = list(Dataset(args.train)), list(Dataset(args.test))
+    load_s = time.perf_counter() - start
+    results = evaluate_experts(train, test, window=args.window, rng=np.random.default_rng(args.seed))
+    results.update(train=str(args.train), test=str(args.test), timings={**results["timings"], "load_s": load_s})
+    print(f"training runs {len(train)} ({args.train}), held-out runs {len(test)} ({args.test}), window {args.window}")
+    print("\neach addition of the extended expert, on validation runs held out of the training set:")
+    for row in results["ablation_on_validation"]:
+        print(f"  {row['candidate']:<36} accuracy {100 * row['accuracy']:5.1f} %   mean log-margin "
+              f"{row['mean_margin']:+.2f}")
+    orders = ", ".join(f"{k}: d={v['d']} r={v['r']}" for k, v in results["orders"].items())
+    print(f"FIR orders chosen by validation: {orders}\n")
+    print(format_scores({key: results[key] for key in ("transmissibility", "transmissibility_extended")}))
+    t = results["timings"]
+    print(f"\nfit on {len(train)} runs: {t['transmissibility_fit_s']:.2f} s (paper), "
+          f"{t['transmissibility_extended_fit_s']:.2f} s (extended); classify {len(test)} runs: "
+          f"{t['transmissibility_classify_s']:.2f} s, {t['transmissibility_extended_classify_s']:.2f} s; "
+          f"order selection {t['selection_and_fit_s']:.1f} s")
+    if out is not None:
+        write_bytes(out, json.dumps(results, indent=1, sort_keys=True).encode())
+        print(f"wrote {out}")
 
 
 def _verify(args: argparse.Namespace) -> None:

@@ -181,29 +181,34 @@ def paper_expert(classes: Sequence[str], d: int = 10, r: int = 10, ridge: float 
         window=window)
 
 
-def _robot_operators(target: int, d: int, r: int, ridge: float, lag: bool, max_lag: int):
-    """The two operators at a follower robot: speed from predecessor speed and own yaw rate; yaw from speeds."""
+def _robot_operators(target: int, d: int, r: int, ridge: float, lag: bool, yaw: bool, max_lag: int):
+    """The operators at a follower robot: its speed from its predecessor's (and its own yaw rate), and, with
+    ``yaw``, its yaw rate from both speeds."""
     sender = f"v{target - 1}"
     lag_input = sender if lag else None
-    return [
-        FIRTransmissibility(f"v{target}", (sender, f"w{target}"), d=d, r=r, ridge=ridge, lag_input=lag_input,
-                            max_lag=max_lag),
-        FIRTransmissibility(f"w{target}", (sender, f"v{target}"), d=d, r=r, ridge=ridge, lag_input=lag_input,
-                            lag_reference=f"v{target}", max_lag=max_lag),
-    ]
+    speed_inputs = (sender, f"w{target}") if yaw else (sender,)
+    operators = [FIRTransmissibility(f"v{target}", speed_inputs, d=d, r=r, ridge=ridge, lag_input=lag_input,
+                                     max_lag=max_lag)]
+    if yaw:
+        operators.append(FIRTransmissibility(f"w{target}", (sender, f"v{target}"), d=d, r=r, ridge=ridge,
+                                             lag_input=lag_input, lag_reference=f"v{target}", max_lag=max_lag))
+    return operators
 
 
 def extended_expert(classes: Sequence[str], robots: int = 3, d: int = 10, r: int = 10, ridge: float = 1e-6,
-                    window: int = 100, max_lag: int = 40, track: float = 0.235) -> TransmissibilityExpert:
+                    window: int = 100, max_lag: int = 40, track: float = 0.235, *, locate: bool = True,
+                    yaw: bool = True, lag: bool = True) -> TransmissibilityExpert:
     """The extended expert (module docstring): locate the faulty robot, then a per-class bank at that robot.
 
-    Yaw-rate norms are weighted by ``track / 2`` (m), which turns rad/s into the m/s of the wheel-speed
-    difference that causes them, so speed and yaw channels add up on one scale.
+    ``locate``, ``yaw`` and ``lag`` switch its three additions off one by one (for the ablation). Yaw-rate norms
+    are weighted by ``track / 2`` (m), which turns rad/s into the m/s of the wheel-speed difference that
+    causes them, so speed and yaw channels add up on one scale.
     """
-    weights = [1.0, track / 2]
+    weights = [1.0, track / 2] if yaw else [1.0]
     targets = range(2, robots + 1)
-    hypotheses = [Hypothesis(label, target, _robot_operators(target, d, r, ridge, label == "delay", max_lag),
-                             weights) for label in classes for target in targets]
-    detectors = [Hypothesis("healthy", target, _robot_operators(target, d, r, ridge, False, max_lag), weights)
-                 for target in targets]
+    hypotheses = [Hypothesis(label, target, _robot_operators(target, d, r, ridge, lag and label == "delay", yaw,
+                                                             max_lag), weights)
+                  for label in classes for target in targets]
+    detectors = [Hypothesis("healthy", target, _robot_operators(target, d, r, ridge, False, yaw, max_lag), weights)
+                 for target in targets] if locate else None
     return TransmissibilityExpert(hypotheses, window=window, detectors=detectors)

@@ -1,0 +1,87 @@
+"""Offline evaluation of the transmissibility experts: orders chosen by validation, ablation, held-out scores."""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+
+from .errors import QbotLabError
+from .evaluation import score
+from .expert import TransmissibilityExpert, extended_expert, paper_expert
+from .runs import Run
+from .selection import select, validation_split
+from .transmissibility import check_runs
+
+__all__ = ["ORDER_GRID", "fit_experts", "evaluate_experts"]
+
+#: (d, r) pairs tried for every expert: noncausal and causal FIR orders, in samples.
+ORDER_GRID = [(d, r) for d in (0, 2, 5, 10, 20) for r in (5, 10, 20)]
+
+
+def _check_sets(train: Sequence[Run], test: Sequence[Run]) -> list[str]:
+    check_runs(list(train) + list(test))
+    classes = list(dict.fromkeys(run.label for run in train))
+    unknown = sorted({run.label for run in test} - set(classes))
+    if unknown:
+        raise QbotLabError(f"the test set has class(es) {', '.join(unknown)} that the training set lacks")
+    shared = {run.meta.get("seed") for run in train} & {run.meta.get("seed") for run in test}
+    if shared:
+        raise QbotLabError(f"the test set shares {len(shared)} run seed(s) with the training set; "
+                           "generate it with another --seed")
+    return classes
+
+
+def fit_experts(train: Sequence[Run], classes: Sequence[str], window: int = 100,
+                rng: np.random.Generator | None = None, validation: float = 0.25) -> dict[str, Any]:
+    """Choose orders (and, for the extended expert, show each addition's gain) on a validation split of the
+    training runs, then refit the chosen experts on all training runs."""
+    rng = rng if rng is not None else np.random.default_rng(0)
+    fit, held = validation_split(train, validation, rng)
+    ablation = {
+        "paper operator": lambda: paper_expert(classes, window=window),
+        "bank (class x robot), speed only": lambda: extended_expert(classes, window=window, locate=False,
+                                                                     yaw=False, lag=False),
+        "+ fault localisation": lambda: extended_expert(classes, window=window, yaw=False, lag=False),
+        "+ yaw-rate operators": lambda: extended_expert(classes, window=window, lag=False),
+        "+ lag-aware delay operator": lambda: extended_expert(classes, window=window),
+    }
+    _, ablation_rows = select(ablation, fit, held, classes)
+    chosen, experts, order_rows = {}, {}, {}
+    for key, make in (("transmissibility", paper_expert), ("transmissibility_extended", extended_expert)):
+        grid = {f"d={d} r={r}": (lambda d=d, r=r, make=make: make(classes, d=d, r=r, window=window))
+                for d, r in ORDER_GRID}
+        best, order_rows[key] = select(grid, fit, held, classes)
+        d, r = (int(part.split("=")[1]) for part in best.split())
+        chosen[key] = {"d": d, "r": r}
+        experts[key] = make(classes, d=d, r=r, window=window).fit(train)
+    return {"experts": experts, "orders": chosen, "order_search": order_rows, "ablation": ablation_rows,
+            "validation_runs": len(held)}
+
+
+def evaluate_experts(train: Sequence[Run], test: Sequence[Run], window: int = 100,
+                     rng: np.random.Generator | None = None) -> dict[str, Any]:
+    """Fit both experts on ``train`` and score them on ``test``: per-class k/n, accuracy, confusion, timings."""
+    classes = _check_sets(train, test)
+    start = time.perf_counter()
+    fitted = fit_experts(train, classes, window, rng)
+    selection_s = time.perf_counter() - start
+    results: dict[str, Any] = {"classes": classes, "window": window, "orders": fitted["orders"],
+                               "ablation_on_validation": fitted["ablation"], "order_search": fitted["order_search"],
+                               "timings": {"selection_and_fit_s": selection_s}}
+    truth = [run.label for run in test]
+    for key, expert in fitted["experts"].items():
+        results["timings"][f"{key}_fit_s"] = _time_fit(expert, train)
+        start = time.perf_counter()
+        predicted = expert.predict(test)
+        results["timings"][f"{key}_classify_s"] = time.perf_counter() - start
+        results[key] = score(truth, predicted, classes)
+    return results
+
+
+def _time_fit(expert: TransmissibilityExpert, runs: Sequence[Run]) -> float:
+    start = time.perf_counter()
+    expert.fit(runs)
+    return time.perf_counter() - start

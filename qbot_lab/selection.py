@@ -1,0 +1,53 @@
+"""Choosing settings by validation on held-out training runs, never by hand and never on the test set."""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from typing import Any
+
+import numpy as np
+
+from .evaluation import score
+from .runs import Run
+
+__all__ = ["validation_split", "margin", "select"]
+
+
+def validation_split(runs: Sequence[Run], fraction: float, rng: np.random.Generator) -> tuple[list[Run], list[Run]]:
+    """Split runs into (fit, validation), stratified by label: ``fraction`` of each class held out."""
+    fit, held = [], []
+    for label in dict.fromkeys(run.label for run in runs):
+        group = [run for run in runs if run.label == label]
+        order = rng.permutation(len(group))
+        cut = max(1, int(round(fraction * len(group)))) if len(group) > 1 else 0
+        held += [group[i] for i in order[:cut]]
+        fit += [group[i] for i in order[cut:]]
+    return fit, held
+
+
+def margin(scores: np.ndarray, true: int) -> float:
+    """How clearly the true class wins: log of (lowest other score / true score); > 0 when it wins."""
+    others = np.delete(scores, true)
+    return float(np.log(np.min(others) / scores[true]))
+
+
+def select(
+    candidates: dict[str, Callable[[], Any]],
+    fit_runs: Sequence[Run],
+    validation_runs: Sequence[Run],
+    classes: Sequence[str],
+) -> tuple[str, list[dict[str, Any]]]:
+    """Fit every candidate expert on ``fit_runs``, score it on ``validation_runs``; the best has the highest
+    accuracy, then the highest mean margin. Returns its name and a row per candidate."""
+    rows = []
+    truth = [run.label for run in validation_runs]
+    for name, make in candidates.items():
+        expert = make().fit(fit_runs)
+        scores = [expert.run_scores(run) for run in validation_runs]
+        predicted = [expert.classes_[int(np.argmin(s))] for s in scores]
+        result = score(truth, predicted, classes)
+        margins = [margin(s, expert.classes_.index(t)) for s, t in zip(scores, truth)]
+        rows.append({"candidate": name, "accuracy": result["accuracy"], "mean_margin": float(np.mean(margins)),
+                     "per_class": result["per_class"]})
+    best = max(rows, key=lambda row: (row["accuracy"], row["mean_margin"]))
+    return best["candidate"], rows

@@ -1,0 +1,97 @@
+"""The transmissibility experts on simulated runs: the extended one classifies, the paper's is reported as is."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from qbot_lab.cli import main
+from qbot_lab.dataset import Dataset, DatasetSpec, generate
+from qbot_lab.errors import QbotLabError
+from qbot_lab.evaluation import score
+from qbot_lab.executors import InlineExecutor
+from qbot_lab.expert import extended_expert, fault_target, paper_expert
+from qbot_lab.offline import evaluate_experts
+
+CLASSES = ["motor", "fdi", "delay"]
+
+
+@pytest.fixture(scope="module")
+def data(config, tmp_path_factory):
+    root = tmp_path_factory.mktemp("expert")
+    for name, per_class, seed in (("train", 12, 10), ("test", 6, 11)):
+        generate(root / name, DatasetSpec(config, per_class=per_class, seed=seed), InlineExecutor())
+    return root, list(Dataset(root / "train")), list(Dataset(root / "test"))
+
+
+def test_extended_expert_classifies_held_out_runs(data):
+    _, train, test = data
+    expert = extended_expert(CLASSES).fit(train)
+    result = score([r.label for r in test], expert.predict(test), CLASSES)
+    assert result["correct"] >= 17, result
+    assert all(v["correct"] >= 5 for v in result["per_class"].values()), result
+    assert [expert.locate(r) for r in test] == [fault_target(r) for r in test], "the fault is located"
+
+
+def test_papers_expert_is_weaker_as_theory_says(data):
+    """With one operator per class over mixed locations, qbot2's speed from qbot1's and qbot3's is the same
+    transmissibility for a motor fault in qbot2 and FDI on link 1 (DESIGN.md): near chance."""
+    _, train, test = data
+    paper = score([r.label for r in test], paper_expert(CLASSES).fit(train).predict(test), CLASSES)
+    extended = score([r.label for r in test], extended_expert(CLASSES).fit(train).predict(test), CLASSES)
+    assert paper["accuracy"] < extended["accuracy"] - 0.2
+
+
+def test_per_sample_decisions_and_norms(data):
+    _, train, test = data
+    expert = extended_expert(CLASSES).fit(train)
+    run = test[0]
+    norms = expert.class_norms(run, expert.locate(run))
+    assert norms.shape == (3, run.samples)
+    decisions = expert.decisions(run)
+    defined = decisions >= 0
+    assert defined.sum() > 300 and np.all(decisions[~defined] == -1)
+    assert np.mean(decisions[defined] == CLASSES.index(run.label)) > 0.8
+
+
+def test_evaluation_reports_both_experts_and_the_ablation(data, tmp_path, capsys):
+    root, _, _ = data
+    out = tmp_path / "r.json"
+    assert main(["expert", "--train", str(root / "train"), "--test", str(root / "test"), "--out", str(out)]) == 0
+    results = json.loads(out.read_text())
+    for key in ("transmissibility", "transmissibility_extended"):
+        assert set(results[key]["per_class"]) == set(CLASSES)
+        assert 0 <= results[key]["accuracy"] <= 1
+    assert [row["candidate"] for row in results["ablation_on_validation"]][0] == "paper operator"
+    assert "successes" in capsys.readouterr().out
+
+
+def _truncated(run, samples):
+    import dataclasses
+
+    return dataclasses.replace(run, t=run.t[:samples], v=run.v[:, :samples], yaw_rate=run.yaw_rate[:, :samples],
+                               v_ref=run.v_ref[:samples], v_des=run.v_des[:, :samples],
+                               pose=run.pose[:, :samples], msg_seq=run.msg_seq[:, :samples])
+
+
+def test_bad_input_is_refused(data):
+    import dataclasses
+
+    _, train, test = data
+    expert = extended_expert(CLASSES).fit(train)
+    other = _truncated(train[0], 200)
+    with pytest.raises(QbotLabError, match="different lengths"):
+        extended_expert(CLASSES).fit([*train, other])
+    with pytest.raises(QbotLabError, match="fitted on runs of 501"):
+        expert.predict([other])
+    nan = dataclasses.replace(train[1], v=np.where(np.arange(501) == 7, np.nan, train[1].v))
+    with pytest.raises(QbotLabError, match="NaN"):
+        expert.predict([nan])
+    with pytest.raises(QbotLabError, match="not fitted on"):
+        extended_expert(["motor", "fdi"]).fit([r for r in train if r.label != "delay"]).predict(test)
+    with pytest.raises(QbotLabError, match="fewer than"):
+        extended_expert(CLASSES).fit([_truncated(r, 100) for r in train])
+    with pytest.raises(QbotLabError, match="shares"):
+        evaluate_experts(train, train[:3])
