@@ -32,7 +32,8 @@ import numpy as np
 
 from .errors import QbotLabError
 from .runs import Run
-from .transmissibility import FIRTransmissibility, check_runs, signal, windowed_norm
+from .transmissibility import (FIRTransmissibility, check_runs, operator_from_json, operator_to_json, signal,
+                               windowed_norm)
 
 __all__ = ["Hypothesis", "TransmissibilityExpert", "paper_expert", "extended_expert", "fault_target"]
 
@@ -128,9 +129,34 @@ class TransmissibilityExpert:
     def _check(self, run: Run) -> None:
         if not hasattr(self, "samples_"):
             raise QbotLabError("the expert is not fitted")
-        if run.samples != self.samples_:
-            raise QbotLabError(f"run has {run.samples} samples; the expert was fitted on runs of {self.samples_}")
-        check_runs([run])
+        longest = max(op.length for h in [*self.hypotheses, *self.detectors] for op in h.operators)
+        check_runs([run], need=longest + self.window + 1)
+
+    def to_json(self) -> dict:
+        """The fitted expert as JSON values: every operator's taps, the detectors' levels."""
+        def hyp(h: Hypothesis) -> dict:
+            return {"label": h.label, "target": h.target, "weights": h.weights,
+                    "operators": [operator_to_json(op) for op in h.operators]}
+
+        return {"kind": "qbot_lab.expert", "window": self.window, "hypotheses": [hyp(h) for h in self.hypotheses],
+                "detectors": [hyp(h) for h in self.detectors],
+                "detector_levels": getattr(self, "detector_levels_", []), "samples": getattr(self, "samples_", None)}
+
+    @classmethod
+    def from_json(cls, data: dict) -> TransmissibilityExpert:
+        """The inverse of :meth:`to_json`."""
+        def hyp(h: dict) -> Hypothesis:
+            return Hypothesis(h["label"], h["target"], [operator_from_json(o) for o in h["operators"]], h["weights"])
+
+        try:
+            expert = cls([hyp(h) for h in data["hypotheses"]], window=int(data["window"]),
+                         detectors=[hyp(h) for h in data["detectors"]])
+            expert.detector_levels_ = [float(x) for x in data["detector_levels"]]
+            if data["samples"] is not None:
+                expert.samples_ = int(data["samples"])
+        except (KeyError, TypeError, ValueError) as exc:
+            raise QbotLabError(f"not a saved transmissibility expert: {exc}") from None
+        return expert
 
     def anomaly(self, run: Run) -> np.ndarray:
         """Per detector robot, its healthy norm relative to its healthy level, shape (detectors, N)."""

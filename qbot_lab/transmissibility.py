@@ -19,7 +19,8 @@ import numpy as np
 from .errors import QbotLabError
 from .runs import Run
 
-__all__ = ["signal", "check_runs", "estimate_lag", "FIRTransmissibility", "windowed_norm"]
+__all__ = ["signal", "check_runs", "estimate_lag", "FIRTransmissibility", "windowed_norm", "operator_to_json",
+           "operator_from_json"]
 
 
 def signal(run: Run, name: str) -> np.ndarray:
@@ -163,6 +164,30 @@ class FIRTransmissibility:
         rows, valid = self._design(run)
         estimate[valid] = rows @ self.taps_.reshape(-1)
         return estimate, valid
+
+
+def operator_to_json(op: FIRTransmissibility) -> dict:
+    """A fitted operator as JSON values (settings and taps)."""
+    out = {"output": op.output, "inputs": list(op.inputs), "d": op.d, "r": op.r, "ridge": op.ridge,
+           "lag_input": op.lag_input, "lag_reference": op.lag_reference, "max_lag": op.max_lag}
+    if hasattr(op, "taps_"):
+        out.update(taps=op.taps_.tolist(), n_samples=op.n_samples_)
+    if hasattr(op, "lag_range_"):
+        out["lag_range"] = list(op.lag_range_)
+    return out
+
+
+def operator_from_json(data: dict) -> FIRTransmissibility:
+    """The inverse of :func:`operator_to_json`."""
+    op = FIRTransmissibility(data["output"], data["inputs"], d=int(data["d"]), r=int(data["r"]),
+                             ridge=float(data["ridge"]), lag_input=data["lag_input"],
+                             lag_reference=data["lag_reference"], max_lag=int(data["max_lag"]))
+    if "taps" in data:
+        op.taps_ = np.asarray(data["taps"], dtype=float).reshape(op.length, len(op.inputs))
+        op.n_samples_ = int(data["n_samples"])
+    if "lag_range" in data:
+        op.lag_range_ = tuple(int(x) for x in data["lag_range"])
+    return op
 
 
 def windowed_norm(residual: np.ndarray, window: int) -> np.ndarray:

@@ -44,6 +44,18 @@ def test_papers_expert_is_weaker_as_theory_says(data):
     assert paper["accuracy"] < extended["accuracy"] - 0.2
 
 
+def test_a_saved_expert_decides_as_the_original(data):
+    import json
+
+    from qbot_lab.expert import TransmissibilityExpert
+
+    _, train, test = data
+    expert = extended_expert(CLASSES).fit(train)
+    copy = TransmissibilityExpert.from_json(json.loads(json.dumps(expert.to_json())))
+    for run in test[:4]:
+        assert np.array_equal(copy.run_scores(run), expert.run_scores(run))
+
+
 def test_per_sample_decisions_and_norms(data):
     _, train, test = data
     expert = extended_expert(CLASSES).fit(train)
@@ -84,8 +96,9 @@ def test_bad_input_is_refused(data):
     other = _truncated(train[0], 200)
     with pytest.raises(QbotLabError, match="different lengths"):
         extended_expert(CLASSES).fit([*train, other])
-    with pytest.raises(QbotLabError, match="fitted on runs of 501"):
-        expert.predict([other])
+    assert expert.predict([other])[0] in CLASSES, "a fitted expert classifies runs of any sufficient length"
+    with pytest.raises(QbotLabError, match="fewer than"):
+        expert.predict([_truncated(train[0], 60)])
     nan = dataclasses.replace(train[1], v=np.where(np.arange(501) == 7, np.nan, train[1].v))
     with pytest.raises(QbotLabError, match="NaN"):
         expert.predict([nan])

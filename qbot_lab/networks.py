@@ -1,0 +1,105 @@
+"""An ensemble of independent MLPs trained together with batched matrix products (torch).
+
+Each of ``G`` networks maps its own ``F`` inputs to one output through the same layer widths. Input and output
+scaling (mean and standard deviation per network and feature) are learned from the training data and kept as
+buffers, so they travel in the ``state_dict``. Randomness comes from an explicit seed, never torch's global RNG.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+
+import numpy as np
+import torch
+from torch import nn
+
+__all__ = ["EnsembleMLP"]
+
+
+class EnsembleMLP(nn.Module):
+    """``G`` MLPs of ``hidden`` widths (tanh), a scaling layer and a linear output each.
+
+    Parameters
+    ----------
+    networks : int
+        G, the number of networks.
+    features : int
+        Inputs per network.
+    hidden : sequence of int
+        Hidden layer widths (paper: six of 128).
+    seed : int
+        Seed of the initial weights.
+    """
+
+    def __init__(self, networks: int, features: int, hidden: Sequence[int], seed: int = 0):
+        super().__init__()
+        generator = torch.Generator().manual_seed(seed)
+        sizes = [features, *hidden, 1]
+        self.weights = nn.ParameterList()
+        self.biases = nn.ParameterList()
+        for fan_in, fan_out in zip(sizes[:-1], sizes[1:]):
+            bound = 1.0 / np.sqrt(fan_in)
+            self.weights.append(nn.Parameter((torch.rand(networks, fan_in, fan_out, generator=generator,
+                                                         dtype=torch.float32) * 2 - 1) * bound))
+            self.biases.append(nn.Parameter(torch.zeros(networks, 1, fan_out, dtype=torch.float32)))
+        for name, shape in (("x_mean", (networks, 1, features)), ("x_std", (networks, 1, features)),
+                            ("y_mean", (networks, 1, 1)), ("y_std", (networks, 1, 1))):
+            self.register_buffer(name, torch.zeros(shape, dtype=torch.float32) if "mean" in name
+                                 else torch.ones(shape, dtype=torch.float32))
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        """(G, B, F) inputs in physical units -> (G, B) outputs in physical units."""
+        h = (x - self.x_mean) / self.x_std
+        last = len(self.weights) - 1
+        for i, (w, b) in enumerate(zip(self.weights, self.biases)):
+            h = torch.baddbmm(b, h, w)
+            if i < last:
+                h = torch.tanh(h)
+        return (h * self.y_std + self.y_mean)[..., 0]
+
+    def set_scaling(self, x: np.ndarray, y: np.ndarray) -> None:
+        """Learn input and output scaling from training data x (G, S, F) and targets y (G, S) (NaN: absent)."""
+        valid = np.isfinite(y)
+        for g in range(x.shape[0]):
+            xs, ys = x[g][valid[g]], y[g][valid[g]]
+            self.x_mean[g, 0] = torch.from_numpy(xs.mean(axis=0).astype(np.float32))
+            self.x_std[g, 0] = torch.from_numpy(np.maximum(xs.std(axis=0), 1e-6).astype(np.float32))
+            self.y_mean[g, 0, 0] = float(ys.mean())
+            self.y_std[g, 0, 0] = float(max(ys.std(), 1e-6))
+
+    def fit(self, x: np.ndarray, y: np.ndarray, *, epochs: int, batch: int = 512, lr: float = 1e-3, seed: int = 0,
+            progress: Callable[[int, float], None] | None = None) -> list[float]:
+        """Minimise each network's mean squared error in scaled units over its valid targets (Adam).
+
+        Returns the mean training loss of each epoch; ``progress(epoch, loss)`` is called after each.
+        """
+        xt = torch.from_numpy(np.ascontiguousarray(x, dtype=np.float32))
+        yt = torch.from_numpy(np.nan_to_num(y).astype(np.float32))
+        mask = torch.from_numpy(np.isfinite(y).astype(np.float32))
+        optimiser = torch.optim.Adam(self.parameters(), lr=lr)
+        generator = torch.Generator().manual_seed(seed)
+        samples, losses = x.shape[1], []
+        scale = self.y_std[..., 0]
+        for epoch in range(epochs):
+            order = torch.randperm(samples, generator=generator)
+            total, count = 0.0, 0
+            for start in range(0, samples, batch):
+                idx = order[start : start + batch]
+                m = mask[:, idx]
+                error = (self(xt[:, idx]) - yt[:, idx]) / scale
+                loss = (error.square() * m).sum() / m.sum().clamp(min=1.0)
+                optimiser.zero_grad()
+                loss.backward()
+                optimiser.step()
+                total, count = total + float(loss.detach()) * len(idx), count + len(idx)
+            losses.append(total / max(count, 1))
+            if progress is not None:
+                progress(epoch, losses[-1])
+        return losses
+
+    @torch.no_grad()
+    def predict(self, x: np.ndarray, batch: int = 8192) -> np.ndarray:
+        """Outputs for inputs (G, S, F), as numpy (G, S)."""
+        xt = torch.from_numpy(np.ascontiguousarray(x, dtype=np.float32))
+        out = torch.cat([self(xt[:, i : i + batch]) for i in range(0, xt.shape[1], batch)], dim=1)
+        return out.numpy().astype(np.float64)
