@@ -79,6 +79,25 @@ def _build_parser() -> argparse.ArgumentParser:
     expert.add_argument("--seed", type=_seed, default=0, help="seed of the validation split (default 0)")
     expert.set_defaults(handler=_expert)
 
+    train = commands.add_parser("train", help="train the online novice from D0 with DAgger (resumable)")
+    train.add_argument("--data", type=Path, required=True, help="D0 dataset folder (qbot-lab dataset)")
+    train.add_argument("--out", type=Path, required=True, help="model folder (created; resumed if unfinished)")
+    train.add_argument("--config", type=Path, help="training TOML, e.g. training/quick.toml (default: quick)")
+    train.set_defaults(handler=_train)
+
+    evaluate = commands.add_parser("evaluate", help="score a trained model's experts and novices on a dataset")
+    evaluate.add_argument("--model", type=Path, required=True, help="model folder (qbot-lab train)")
+    evaluate.add_argument("--data", type=Path, required=True, help="dataset folder to score on")
+    evaluate.add_argument("--out", type=Path, help="write the results as JSON here")
+    evaluate.set_defaults(handler=_evaluate)
+
+    switch = commands.add_parser("switching", help="the switching-fault experiment with a trained model")
+    switch.add_argument("--model", type=Path, required=True, help="model folder (qbot-lab train)")
+    switch.add_argument("--seed", type=_seed, default=0, help="run seed (default 0)")
+    switch.add_argument("--segment", type=_duration, default=90.0, help="seconds per fault class (default 90)")
+    switch.add_argument("--out", type=Path, required=True, help="folder for switching.json and switching.png")
+    switch.set_defaults(handler=_switching)
+
     verify = commands.add_parser("verify", help="check every run file of a dataset against its checksum")
     verify.add_argument("folder", type=Path, help="dataset folder")
     verify.set_defaults(handler=_verify)
@@ -177,6 +196,64 @@ def _expert(args: argparse.Namespace) -> None:
         print(f"wrote {out}")
 
 
+def _train(args: argparse.Namespace) -> None:
+    from .dagger import load_training_config, train
+    from .dataset import Dataset
+
+    settings = load_training_config(args.config)
+    dataset = Dataset(args.data)
+    runs = list(dataset)
+    log = train(runs, dataset.config, args.out, settings, progress=lambda text: print(text, flush=True))
+    last = log["epochs"][-1]
+    print(f"model in {args.out}: D0 {len(runs)} runs, {len(log['epochs']) - 1} DAgger epochs, validation accuracy "
+          f"{100 * last['validation']['accuracy']:.1f} %, per-sample agreement with the expert "
+          f"{100 * last['validation']['sample_agreement']:.1f} %")
+
+
+def _evaluate(args: argparse.Namespace) -> None:
+    import json
+
+    from .dataset import Dataset
+    from .evaluation import format_scores
+    from .models import evaluate_model
+    from .runs import check_writable, write_bytes
+
+    out = check_writable(args.out) if args.out else None
+    runs = list(Dataset(args.data))
+    results = evaluate_model(args.model, runs)
+    print(f"{len(runs)} runs of {args.data}, model {args.model}")
+    print(format_scores(results["methods"]))
+    if out is not None:
+        write_bytes(out, json.dumps(results, indent=1, sort_keys=True).encode())
+        print(f"wrote {out}")
+
+
+def _switching(args: argparse.Namespace) -> None:
+    import json
+
+    from .config import from_mapping
+    from .novice import Novice
+    from .runs import save_run, write_bytes
+    from .switching import follow, plot_switching, switching_run
+
+    novice, _ = Novice.load(args.model)
+    try:
+        experiment = from_mapping(json.loads((args.model / "expert.json").read_text())["experiment"])
+    except (OSError, KeyError, ValueError) as exc:
+        raise QbotLabError(f"{args.model}/expert.json holds no experiment configuration: {exc}") from None
+    args.out.mkdir(parents=True, exist_ok=True)
+    run = switching_run(experiment, args.seed, segment=args.segment)
+    result = follow(novice, run)
+    save_run(run, args.out / "switching_run.npz")
+    write_bytes(args.out / "switching.json", json.dumps(result).encode())
+    plot_switching(result, args.out / "switching.png")
+    for seg in result["segments"]:
+        reached = "never" if seg["time_to_correct_s"] is None else f"{seg['time_to_correct_s']:.1f} s"
+        print(f"{seg['start']:6.0f} s  {seg['class']:<6} at {seg['location']:<13} correct {100 * seg['correct_fraction']:5.1f} %"
+              f" of samples; correct decision (held 5 s) after {reached}")
+    print(f"wrote {args.out}/switching.png, switching.json, switching_run.npz")
+
+
 def _verify(args: argparse.Namespace) -> None:
     from collections import Counter
 
@@ -197,6 +274,8 @@ def main(argv: list[str] | None = None) -> int:
     except QbotLabError as exc:
         print(f"qbot-lab {args.command}: error: {exc}", file=sys.stderr)
         return 2
+    except BrokenPipeError:  # output piped into a pager or head that closed early
+        return 0
     except KeyboardInterrupt:
         kept = "finished runs are kept: run the same command to resume" if args.command == "dataset" else \
             "nothing was written"

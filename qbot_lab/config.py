@@ -24,6 +24,7 @@ __all__ = [
     "MotorFaultConfig",
     "FdiFaultConfig",
     "DelayFaultConfig",
+    "SwitchingFaultConfig",
     "FaultConfig",
     "ChannelConfig",
     "ToleranceConfig",
@@ -250,6 +251,24 @@ class DelayFaultConfig:
 
 
 @dataclass(frozen=True)
+class SwitchingFaultConfig:
+    """A run whose fault changes class every ``segment`` s, in ``sequence`` order (paper Figs. 5 and 10).
+
+    Each segment's fault is drawn as a run of that class would draw it.
+    """
+
+    sequence: tuple[str, ...] = ("motor", "fdi", "delay")
+    segment: float = 90.0
+
+    def __post_init__(self) -> None:
+        from .faults import fault_names
+
+        if not self.sequence or any(name not in fault_names() or name == "switching" for name in self.sequence):
+            raise ConfigError(f"fault.switching.sequence must name fault classes, got {list(self.sequence)!r}")
+        _check_positive("fault.switching.segment", self.segment)
+
+
+@dataclass(frozen=True)
 class FaultConfig:
     """Which fault a run carries, and how each fault class is drawn.
 
@@ -267,6 +286,7 @@ class FaultConfig:
     motor: MotorFaultConfig = field(default_factory=MotorFaultConfig)
     fdi: FdiFaultConfig = field(default_factory=FdiFaultConfig)
     delay: DelayFaultConfig = field(default_factory=DelayFaultConfig)
+    switching: SwitchingFaultConfig = field(default_factory=SwitchingFaultConfig)
 
     def __post_init__(self) -> None:
         from .faults import fault_names  # local: the fault registry imports this module
@@ -354,6 +374,10 @@ class ExperimentConfig:
                  "delay": ("fault.delay.links", fault.delay.links, robots - 1)}.get(fault.name)
         if where is not None and max(where[1]) > where[2]:
             raise ConfigError(f"{where[0]} names {max(where[1])}, but a platoon of {robots} has only {where[2]}")
+        if fault.name == "switching" and "delay" in fault.switching.sequence and \
+                fault.delay.delay[1] >= fault.switching.segment:
+            raise ConfigError(f"fault.delay.delay reaches {fault.delay.delay[1]} s, not shorter than a "
+                              f"{fault.switching.segment} s switching segment")
         if fault.name == "delay" and fault.delay.delay[1] >= self.sim.duration:
             raise ConfigError(
                 f"fault.delay.delay reaches {self.fault.delay.delay[1]} s, not shorter than the "

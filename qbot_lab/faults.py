@@ -212,3 +212,31 @@ class DelayFault(Fault):
             effects.link_delay[link - 1] = low + (high - low) * 0.5 * (1.0 + wander)
             params.update(delay_range=[low, high], frequency=frequency)
         return FaultRealization(params=params, effects=effects)
+
+
+@register
+class SwitchingFault(Fault):
+    """The fault class changes every segment (paper Sections 7 and 8.4: 90 s each of motor, FDI, delay)."""
+
+    name = "switching"
+
+    def realize(self, rng, config, grid):
+        settings = config.fault.switching
+        effects = FaultEffects.none(grid)
+        segments = []
+        for index, label in enumerate(_cycle(settings.sequence, config.sim.duration, settings.segment)):
+            start, end = index * settings.segment, min((index + 1) * settings.segment, config.sim.duration)
+            part = get_fault(label).realize(rng.spawn(1)[0], config, grid)
+            ticks = (grid.ticks >= start) & (grid.ticks < end)
+            sent = (grid.samples >= start) & (grid.samples < end)
+            effects.wheel_offset[ticks] = part.effects.wheel_offset[ticks]
+            effects.payload_offset[:, sent] = part.effects.payload_offset[:, sent]
+            effects.link_delay[:, sent] = part.effects.link_delay[:, sent]
+            effects.link_drop[:, sent] = part.effects.link_drop[:, sent]
+            segments.append({"start": start, "end": end, "name": label, **part.params})
+        return FaultRealization(params={"segments": segments}, effects=effects)
+
+
+def _cycle(sequence, duration: float, segment: float) -> list[str]:
+    count = int(np.ceil(duration / segment - 1e-9))
+    return [sequence[i % len(sequence)] for i in range(count)]
