@@ -14,12 +14,17 @@ __all__ = ["validation_split", "margin", "select"]
 
 
 def validation_split(runs: Sequence[Run], fraction: float, rng: np.random.Generator) -> tuple[list[Run], list[Run]]:
-    """Split runs into (fit, validation), stratified by label: ``fraction`` of each class held out."""
+    """Split runs into (fit, validation), stratified by class and fault location: ``fraction`` of each group
+    held out, at least one run of every group kept for fitting."""
     fit, held = [], []
-    for label in dict.fromkeys(run.label for run in runs):
-        group = [run for run in runs if run.label == label]
+
+    def group_of(run: Run) -> tuple:
+        return run.label, run.meta.get("fault", {}).get("location")
+
+    for key in dict.fromkeys(group_of(run) for run in runs):
+        group = [run for run in runs if group_of(run) == key]
         order = rng.permutation(len(group))
-        cut = max(1, int(round(fraction * len(group)))) if len(group) > 1 else 0
+        cut = min(max(1, int(round(fraction * len(group)))), len(group) - 1)
         held += [group[i] for i in order[:cut]]
         fit += [group[i] for i in order[cut:]]
     return fit, held

@@ -1,0 +1,131 @@
+"""The novice, DAgger and the online classifier: causal, consistent, resumable, safe to load."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+
+import numpy as np
+import pytest
+import torch
+
+from qbot_lab.dagger import TrainingConfig, load_training_config, train
+from qbot_lab.dataset import Dataset, DatasetSpec, generate
+from qbot_lab.executors import InlineExecutor
+from qbot_lab.models import evaluate_model
+from qbot_lab.novice import CheckpointError, Novice
+from qbot_lab.online import OnlineClassifier
+from qbot_lab.switching import follow, switching_run
+
+TINY = TrainingConfig(history=40, hidden=(32, 32), d0_epochs=2, dagger_epochs=1, rollouts=3, retrain_epochs=1,
+                      validation_per_class=1, stride=4)
+
+
+@pytest.fixture(scope="module")
+def trained(config, tmp_path_factory):
+    root = tmp_path_factory.mktemp("novice")
+    generate(root / "d0", DatasetSpec(config, per_class=8, seed=20), InlineExecutor())
+    d0 = list(Dataset(root / "d0"))
+    log = train(d0, config, root / "model", TINY)
+    return root, d0, log
+
+
+def test_training_writes_checkpoints_log_and_plot(trained):
+    root, _, log = trained
+    model = root / "model"
+    for name in ("expert.json", "novice_d0.pt", "novice_d0.json", "round-001.pt", "novice.pt", "novice.json",
+                 "log.json", "dagger.png", "aggregate-001.json"):
+        assert (model / name).is_file(), name
+    assert [e["epoch"] for e in log["epochs"]] == [0, 1]
+    epoch = log["epochs"][1]
+    assert 0.0 <= epoch["disagreement_rate"] <= 1.0 and epoch["samples_aggregated"] >= 0
+    assert {"accuracy", "sample_agreement"} <= set(epoch["validation"])
+
+
+def test_the_novice_uses_no_future_sample(trained):
+    root, d0, _ = trained
+    novice, _ = Novice.load(root / "model")
+    run = d0[0]
+    k = 250
+    changed = dataclasses.replace(run, v=run.v.copy(), yaw_rate=run.yaw_rate.copy())
+    changed.v[:, k + 1 :] += 0.3 * np.random.default_rng(0).standard_normal(changed.v[:, k + 1 :].shape)
+    changed.yaw_rate[:, k + 1 :] = 0.5
+    before, after = novice.decisions(run), novice.decisions(changed)
+    assert np.array_equal(before[: k + 1], after[: k + 1])
+    assert not np.array_equal(novice.estimates(run)[:, k + 1 :], novice.estimates(changed)[:, k + 1 :])
+
+
+def test_online_classifier_streams_the_same_decisions(trained):
+    root, d0, _ = trained
+    novice, _ = Novice.load(root / "model")
+    run = d0[7]
+    online = OnlineClassifier(novice, run.robots)
+    streamed = [online.step(run.v[:, k], run.yaw_rate[:, k]) for k in range(run.samples)]
+    assert np.array_equal([s.index for s in streamed], novice.decisions(run))
+    assert streamed[-1].norms.shape == (3,) and streamed[-1].label in novice.classes_
+
+
+def test_resume_continues_from_the_last_epoch(trained, config):
+    root, d0, _ = trained
+    model = root / "model"
+    d0_weights = (model / "novice_d0.pt").read_bytes()
+    messages = []
+    log = train(d0, config, model, dataclasses.replace(TINY, dagger_epochs=2), progress=messages.append)
+    assert "resuming after epoch 1" in messages
+    assert [e["epoch"] for e in log["epochs"]] == [0, 1, 2]
+    assert (model / "novice_d0.pt").read_bytes() == d0_weights, "D0 training was not redone"
+
+
+def test_evaluate_scores_all_four_methods(trained):
+    root, d0, _ = trained
+    results = evaluate_model(root / "model", d0[:6])
+    assert set(results["methods"]) == {"transmissibility", "transmissibility_extended", "novice_d0",
+                                       "transmissibility_dagger"}
+
+
+def test_corrupt_or_foreign_checkpoints_are_refused(trained, tmp_path):
+    import shutil
+
+    root, _, _ = trained
+    model = tmp_path / "m"
+    shutil.copytree(root / "model", model)
+    (model / "novice.pt").write_bytes(b"not a checkpoint")
+    with pytest.raises(CheckpointError, match="corrupt"):
+        Novice.load(model)
+
+    class Evil:
+        def __reduce__(self):
+            return (print, ("this must never run",))
+
+    torch.save({"payload": Evil()}, model / "novice.pt")
+    with pytest.raises(CheckpointError):
+        Novice.load(model)
+    meta = json.loads((model / "novice_d0.json").read_text())
+    (model / "novice_d0.json").write_text(json.dumps({**meta, "kind": "something else"}))
+    with pytest.raises(CheckpointError, match="not a qbot_lab novice"):
+        Novice.load(model, "novice_d0")
+    with pytest.raises(CheckpointError, match="missing"):
+        Novice.load(tmp_path / "nowhere")
+
+
+def test_switching_experiment_reports_each_segment(trained, config):
+    root, _, _ = trained
+    novice, _ = Novice.load(root / "model")
+    run = switching_run(config, seed=3, segment=20.0)
+    result = follow(novice, run)
+    assert [s["class"] for s in result["segments"]] == ["motor", "fdi", "delay"]
+    assert len(result["decisions"]) == run.samples == 601
+
+
+def test_training_configs_load_and_refuse_unknown_keys(tmp_path):
+    from qbot_lab.errors import QbotLabError
+    from qbot_lab.paths import ASSETS
+
+    training = ASSETS.parent.parent / "training"
+    assert load_training_config(training / "quick.toml").dagger_epochs == 4
+    paper = load_training_config(training / "paper.toml")
+    assert (paper.dagger_epochs, paper.rollouts) == (40, 100)
+    bad = tmp_path / "t.toml"
+    bad.write_text("[training]\nepochz = 3\n")
+    with pytest.raises(QbotLabError, match="unknown configuration key"):
+        load_training_config(bad)
