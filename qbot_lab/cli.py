@@ -80,16 +80,25 @@ def _build_parser() -> argparse.ArgumentParser:
     expert.set_defaults(handler=_expert)
 
     train = commands.add_parser("train", help="train the online novice from D0 with DAgger (resumable)")
-    train.add_argument("--data", type=Path, required=True, help="D0 dataset folder (qbot-lab dataset)")
+    train.add_argument("--data", type=Path, nargs="+", required=True, help="D0 dataset folder(s) (qbot-lab dataset)")
     train.add_argument("--out", type=Path, required=True, help="model folder (created; resumed if unfinished)")
     train.add_argument("--config", type=Path, help="training TOML, e.g. training/quick.toml (default: quick)")
     train.set_defaults(handler=_train)
 
     evaluate = commands.add_parser("evaluate", help="score a trained model's experts and novices on a dataset")
     evaluate.add_argument("--model", type=Path, required=True, help="model folder (qbot-lab train)")
-    evaluate.add_argument("--data", type=Path, required=True, help="dataset folder to score on")
+    evaluate.add_argument("--data", type=Path, nargs="+", required=True, help="dataset folder(s) to score on")
     evaluate.add_argument("--out", type=Path, help="write the results as JSON here")
     evaluate.set_defaults(handler=_evaluate)
+
+    add = commands.add_parser("add-class", help="add a fault class to a trained model by continuing DAgger")
+    add.add_argument("--model", type=Path, required=True, help="trained model folder")
+    add.add_argument("--data", type=Path, required=True, help="dataset of the new class")
+    add.add_argument("--old", type=Path, nargs="+", required=True, help="dataset(s) of the trained classes")
+    add.add_argument("--old-runs", type=int, default=60, help="runs of the trained classes to use (default 60)")
+    add.add_argument("--out", type=Path, required=True, help="folder for the extended model")
+    add.add_argument("--config", type=Path, help="training TOML (epochs, rollouts) for the continued DAgger")
+    add.set_defaults(handler=_add_class)
 
     switch = commands.add_parser("switching", help="the switching-fault experiment with a trained model")
     switch.add_argument("--model", type=Path, required=True, help="model folder (qbot-lab train)")
@@ -196,32 +205,55 @@ def _expert(args: argparse.Namespace) -> None:
         print(f"wrote {out}")
 
 
-def _train(args: argparse.Namespace) -> None:
-    from .dagger import load_training_config, train
+def _load_datasets(folders):
+    """Runs of one or more dataset folders, and the first one's experiment configuration."""
     from .dataset import Dataset
 
+    datasets = [Dataset(folder) for folder in folders]
+    return [run for dataset in datasets for run in dataset], datasets[0].config
+
+
+def _train(args: argparse.Namespace) -> None:
+    from .dagger import load_training_config, train
+
     settings = load_training_config(args.config)
-    dataset = Dataset(args.data)
-    runs = list(dataset)
-    log = train(runs, dataset.config, args.out, settings, progress=lambda text: print(text, flush=True))
+    runs, config = _load_datasets(args.data)
+    log = train(runs, config, args.out, settings, progress=lambda text: print(text, flush=True))
     last = log["epochs"][-1]
     print(f"model in {args.out}: D0 {len(runs)} runs, {len(log['epochs']) - 1} DAgger epochs, validation accuracy "
           f"{100 * last['validation']['accuracy']:.1f} %, per-sample agreement with the expert "
-          f"{100 * last['validation']['sample_agreement']:.1f} %")
+          f"{100 * last['validation']['sample_agreement']:.1f} %; {log['wall_s']:.0f} s, "
+          f"{log['network_sample_updates']:.3g} network-sample updates")
+
+
+def _add_class(args: argparse.Namespace) -> None:
+    import numpy as np
+
+    from .dagger import add_class, load_training_config
+
+    settings = load_training_config(args.config)
+    new, config = _load_datasets([args.data])
+    old, _ = _load_datasets(args.old)
+    pick = np.random.default_rng(settings.seed).permutation(len(old))[: args.old_runs]
+    log = add_class(args.model, new, [old[i] for i in sorted(pick)], config, args.out, settings,
+                    progress=lambda text: print(text, flush=True))
+    last = log["epochs"][-1]
+    print(f"model with {', '.join(log['classes'])} in {args.out}: validation accuracy "
+          f"{100 * last['validation']['accuracy']:.1f} %; {log['wall_s']:.0f} s, "
+          f"{log['network_sample_updates']:.3g} network-sample updates")
 
 
 def _evaluate(args: argparse.Namespace) -> None:
     import json
 
-    from .dataset import Dataset
     from .evaluation import format_scores
     from .models import evaluate_model
     from .runs import check_writable, write_bytes
 
     out = check_writable(args.out) if args.out else None
-    runs = list(Dataset(args.data))
+    runs, _ = _load_datasets(args.data)
     results = evaluate_model(args.model, runs)
-    print(f"{len(runs)} runs of {args.data}, model {args.model}")
+    print(f"{len(runs)} runs of {', '.join(map(str, args.data))}, model {args.model}")
     print(format_scores(results["methods"]))
     if out is not None:
         write_bytes(out, json.dumps(results, indent=1, sort_keys=True).encode())

@@ -24,6 +24,7 @@ __all__ = [
     "MotorFaultConfig",
     "FdiFaultConfig",
     "DelayFaultConfig",
+    "DosFaultConfig",
     "SwitchingFaultConfig",
     "FaultConfig",
     "ChannelConfig",
@@ -251,6 +252,30 @@ class DelayFaultConfig:
 
 
 @dataclass(frozen=True)
+class DosFaultConfig:
+    """Denial of service: one V2V link drops its messages in bursts (a two-state Markov chain per message).
+
+    Parameters
+    ----------
+    burst : tuple of float
+        Range in s of the run's mean burst length (all messages lost), drawn uniformly.
+    gap : tuple of float
+        Range in s of the run's mean time between bursts (messages pass), drawn uniformly.
+    links : tuple of int
+        Links that may carry it, one drawn per run.
+    """
+
+    burst: tuple[float, float] = (0.5, 3.0)
+    gap: tuple[float, float] = (1.0, 5.0)
+    links: tuple[int, ...] = (1, 2)
+
+    def __post_init__(self) -> None:
+        _check_range("fault.dos.burst", self.burst, strict=True)
+        _check_range("fault.dos.gap", self.gap, strict=True)
+        _check_choices("fault.dos.links", self.links)
+
+
+@dataclass(frozen=True)
 class SwitchingFaultConfig:
     """A run whose fault changes class every ``segment`` s, in ``sequence`` order (paper Figs. 5 and 10).
 
@@ -286,6 +311,7 @@ class FaultConfig:
     motor: MotorFaultConfig = field(default_factory=MotorFaultConfig)
     fdi: FdiFaultConfig = field(default_factory=FdiFaultConfig)
     delay: DelayFaultConfig = field(default_factory=DelayFaultConfig)
+    dos: DosFaultConfig = field(default_factory=DosFaultConfig)
     switching: SwitchingFaultConfig = field(default_factory=SwitchingFaultConfig)
 
     def __post_init__(self) -> None:
@@ -371,7 +397,8 @@ class ExperimentConfig:
         robots, fault = self.platoon.robots, self.fault
         where = {"motor": ("fault.motor.robots", fault.motor.robots, robots),
                  "fdi": ("fault.fdi.links", fault.fdi.links, robots - 1),
-                 "delay": ("fault.delay.links", fault.delay.links, robots - 1)}.get(fault.name)
+                 "delay": ("fault.delay.links", fault.delay.links, robots - 1),
+                 "dos": ("fault.dos.links", fault.dos.links, robots - 1)}.get(fault.name)
         if where is not None and max(where[1]) > where[2]:
             raise ConfigError(f"{where[0]} names {max(where[1])}, but a platoon of {robots} has only {where[2]}")
         if fault.name == "switching" and "delay" in fault.switching.sequence and \

@@ -33,7 +33,7 @@ from .novice import Novice, NoviceParams, causal_windows, expert_targets, operat
 from .offline import fit_experts
 from .runs import Run, write_bytes
 
-__all__ = ["TrainingConfig", "load_training_config", "BetaSchedule", "train"]
+__all__ = ["TrainingConfig", "load_training_config", "BetaSchedule", "train", "add_class"]
 
 
 @dataclass(frozen=True)
@@ -214,18 +214,34 @@ def train(d0: Sequence[Run], config: ExperimentConfig, out: Path, settings: Trai
             xp, yp = _aggregate(out, previous, config, expert, novice)
             xa, ya = np.concatenate([xa, xp], axis=1), np.concatenate([ya, yp], axis=1)
         say(f"resuming after epoch {last}")
-    else:
+    updates = 0
+    if 0 not in done or not (out / "novice_d0.pt").exists():
         x, y = x0, y0
         novice.net.set_scaling(x, y)
         t0 = time.perf_counter()
         losses = novice.net.fit(x, y, epochs=settings.d0_epochs, batch=settings.batch, lr=settings.lr,
                                 seed=settings.seed, progress=lambda e, l: say(f"D0 pass {e + 1}: loss {l:.4f}"))
+        updates += len(novice.specs) * x.shape[1] * settings.d0_epochs
         novice.calibrate(d0)
         novice.save(out, "novice_d0")
         log.add({"epoch": 0, "loss": losses[-1], "samples_aggregated": 0, "aggregate_size": int(x.shape[1]),
                  "disagreement_rate": None, "train_s": time.perf_counter() - t0,
                  "validation": _validate(expert, novice, validation)}, header)
         last = 0
+    updates += _dagger_epochs(out, d0, config, classes, expert, novice, x0, y0, xa, ya, last, settings, validation,
+                              log, header, say)
+    novice.save(out, "novice", extra={"epochs": settings.dagger_epochs})
+    _plot(log.entries, out / "dagger.png")
+    wall = time.perf_counter() - started
+    say(f"trained in {wall:.0f} s")
+    return {**header, "epochs": log.entries, "wall_s": wall, "network_sample_updates": updates}
+
+
+def _dagger_epochs(out, d0, config, classes, expert, novice, x0, y0, xa, ya, last, settings, validation, log, header,
+                   say) -> int:
+    """DAgger epochs ``last + 1 .. settings.dagger_epochs`` (Algorithm 1's outer loop); returns the
+    network-sample updates spent (networks x samples x passes)."""
+    updates = 0
     beta = BetaSchedule(settings.beta, settings.beta_decay)
     rng = np.random.default_rng([settings.seed, 7])
     for epoch in range(last + 1, settings.dagger_epochs + 1):
@@ -245,6 +261,7 @@ def train(d0: Sequence[Run], config: ExperimentConfig, out: Path, settings: Trai
         x, y = np.concatenate([x0, xa], axis=1), np.concatenate([y0, ya], axis=1)
         losses = novice.net.fit(x, y, epochs=settings.retrain_epochs, batch=settings.batch, lr=settings.lr,
                                 seed=settings.seed + epoch)
+        updates += len(novice.specs) * x.shape[1] * settings.retrain_epochs
         novice.calibrate(d0)
         novice.save(out, f"round-{epoch:03d}")
         entry = {"epoch": epoch, "loss": losses[-1] if losses else None, "samples_aggregated": int(xn.shape[1]),
@@ -254,10 +271,89 @@ def train(d0: Sequence[Run], config: ExperimentConfig, out: Path, settings: Trai
         log.add(entry, header)
         say(f"DAgger epoch {epoch}/{settings.dagger_epochs}: disagreement {100 * entry['disagreement_rate']:.1f} %, "
             f"+{entry['samples_aggregated']} samples, validation {100 * entry['validation']['accuracy']:.1f} %")
-    novice.save(out, "novice", extra={"epochs": settings.dagger_epochs})
+    return updates
+
+
+def add_class(model: Path, new: Sequence[Run], old: Sequence[Run], config: ExperimentConfig, out: Path,
+              settings: TrainingConfig = TrainingConfig(), progress: Callable[[str], None] | None = None
+              ) -> dict[str, Any]:
+    """Add a fault class to a trained model without retraining it from scratch (paper Section 6).
+
+    1. Identify the new class's transmissibility operators on its runs ``new`` (seconds: least squares).
+    2. Give the novice networks for the new operators, trained on ``new`` plus a sample ``old`` of the trained
+       classes' runs (so they also learn what the new class's estimate looks like under other faults); the
+       trained networks keep their weights.
+    3. Continue DAgger for ``settings.dagger_epochs`` epochs with rollouts of every class, aggregating the expert's
+       labels where the novice disagrees, and retrain every network on that aggregate and the new class's data.
+
+    Returns a log with the compute spent (wall time, network-sample updates) for comparison with :func:`train`.
+    """
+    from .expert import Hypothesis, _robot_operators
+    from .networks import EnsembleMLP
+
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    say = progress or (lambda text: None)
+    started = time.perf_counter()
+    model = Path(model)
+    saved = json.loads((model / "expert.json").read_text())
+    expert = TransmissibilityExpert.from_json(saved["extended"])
+    paper = TransmissibilityExpert.from_json(saved["paper"])
+    trained, _ = Novice.load(model, "novice")
+    label = new[0].label
+    if any(run.label != label for run in new) or label in trained.classes_:
+        raise QbotLabError(f"give runs of one new class; the model already knows {', '.join(trained.classes_)}")
+    template = expert.hypotheses[0].operators[0]
+    added = [Hypothesis(label, target, _robot_operators(target, template.d, template.r, template.ridge, False, True,
+                                                        template.max_lag), expert.hypotheses[0].weights)
+             for target in sorted({h.target for h in expert.hypotheses})]
+    for hypothesis in added:
+        hypothesis.fit([run for run in new if hypothesis.matches(run)])
+    expert.hypotheses += added
+    paper_new = Hypothesis(label, None, [operator_from_paper(paper)])
+    paper_new.fit(new)
+    paper.hypotheses.append(paper_new)
+    classes = [*trained.classes_, label]
+    novice = Novice(operator_specs(expert), classes, trained.params)
+    index = {(s.group, s.output): i for i, s in enumerate(novice.specs)}
+    old_pairs = [(index[(s.group, s.output)], i) for i, s in enumerate(trained.specs)]
+    new_ids = [i for i, s in enumerate(novice.specs) if s.label == label]
+    novice.net.copy_networks(trained.net, old_pairs)
+    expert_json = {"extended": expert.to_json(), "paper": paper.to_json(), "experiment": saved["experiment"]}
+    write_bytes(out / "expert.json", json.dumps(expert_json).encode())
+    say(f"fitted the {label} operators in {time.perf_counter() - started:.1f} s")
+
+    # New networks alone: a small ensemble trained on new-class and old-class runs, then merged.
+    x_all, y_all = _samples([*new, *old], expert, novice, stride=settings.stride)
+    small = EnsembleMLP(len(new_ids), x_all.shape[2], trained.params.hidden, seed=settings.seed + 11)
+    small.set_scaling(x_all[new_ids], y_all[new_ids])
+    small.fit(x_all[new_ids], y_all[new_ids], epochs=settings.d0_epochs, batch=settings.batch, lr=settings.lr,
+              seed=settings.seed + 11)
+    updates = len(new_ids) * x_all.shape[1] * settings.d0_epochs
+    novice.net.copy_networks(small, list(zip(new_ids, range(len(new_ids)))))
+    runs = [*new, *old]
+    novice.calibrate(runs)
+    novice.save(out, "novice_d0")
+    log = _Log(out / "log.json")
+    header = {"settings": asdict(settings), "classes": classes, "added_class": label, "from_model": str(model),
+              "d0_runs": len(runs)}
+    validation = _rollouts(config, classes, settings.validation_per_class * len(classes), settings.seed, 999)
+    log.add({"epoch": 0, "samples_aggregated": 0, "aggregate_size": int(x_all.shape[1]), "disagreement_rate": None,
+             "validation": _validate(expert, novice, validation)}, header)
+    updates += _dagger_epochs(out, runs, config, classes, expert, novice, x_all, y_all, x_all[:, :0], y_all[:, :0], 0,
+                              settings, validation, log, header, say)
+    novice.save(out, "novice", extra={"epochs": settings.dagger_epochs, "added_class": label})
     _plot(log.entries, out / "dagger.png")
-    say(f"trained in {time.perf_counter() - started:.0f} s")
-    return {**header, "epochs": log.entries}
+    wall = time.perf_counter() - started
+    return {**header, "epochs": log.entries, "wall_s": wall, "network_sample_updates": updates}
+
+
+def operator_from_paper(paper: TransmissibilityExpert):
+    """A fresh, unfitted copy of the paper expert's operator (same orders)."""
+    from .transmissibility import FIRTransmissibility
+
+    op = paper.hypotheses[0].operators[0]
+    return FIRTransmissibility(op.output, op.inputs, d=op.d, r=op.r, ridge=op.ridge)
 
 
 def _config_json(config: ExperimentConfig) -> dict:

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import zlib
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -43,9 +44,11 @@ class DatasetError(QbotLabError):
     """A dataset folder that cannot be used as asked."""
 
 
-def run_seed(dataset_seed: int, class_index: int, index: int) -> int:
-    """The seed of run ``index`` of class ``class_index``: independent of workers, chunks and order."""
-    state = np.random.SeedSequence([dataset_seed, class_index, index]).generate_state(2, dtype=np.uint32)
+def run_seed(dataset_seed: int, label: str | int, index: int) -> int:
+    """The seed of run ``index`` of class ``label``: independent of workers, chunks, order and of which other
+    classes the dataset holds (so datasets of different classes never share a run)."""
+    key = zlib.crc32(label.encode()) if isinstance(label, str) else int(label)
+    state = np.random.SeedSequence([dataset_seed, key, index]).generate_state(2, dtype=np.uint32)
     return int(state[0]) << 31 | int(state[1]) >> 1
 
 
@@ -84,8 +87,8 @@ class DatasetSpec:
     def plan(self) -> list[PlannedRun]:
         """Every run, in manifest order (class by class)."""
         return [
-            PlannedRun(file=f"{RUNS}/{label}-{i:05d}.npz", label=label, seed=run_seed(self.seed, c, i))
-            for c, label in enumerate(self.classes)
+            PlannedRun(file=f"{RUNS}/{label}-{i:05d}.npz", label=label, seed=run_seed(self.seed, label, i))
+            for label in self.classes
             for i in range(self.per_class)
         ]
 

@@ -215,6 +215,34 @@ class DelayFault(Fault):
 
 
 @register
+class DosFault(Fault):
+    """Denial of service: messages on one V2V link lost in bursts (a Gilbert two-state chain per message).
+
+    The fourth class, added after the paper's three to show a class joining a trained model (paper Section 6).
+    """
+
+    name = "dos"
+
+    def realize(self, rng, config, grid):
+        settings = config.fault.dos
+        link = int(rng.choice(settings.links))
+        burst, gap = float(rng.uniform(*settings.burst)), float(rng.uniform(*settings.gap))
+        period = config.sim.sample_time
+        leave_burst, enter_burst = min(1.0, period / burst), min(1.0, period / gap)
+        draws = rng.random(len(grid.samples))
+        dropped = np.zeros(len(grid.samples), dtype=bool)
+        state = False
+        for k, u in enumerate(draws):
+            state = (u >= leave_burst) if state else (u < enter_burst)
+            dropped[k] = state
+        effects = FaultEffects.none(grid)
+        effects.link_drop[link - 1] = dropped
+        params = {"location": link_name(link), "link": link, "mean_burst": burst, "mean_gap": gap,
+                  "dropped_fraction": float(dropped.mean())}
+        return FaultRealization(params=params, effects=effects)
+
+
+@register
 class SwitchingFault(Fault):
     """The fault class changes every segment (paper Sections 7 and 8.4: 90 s each of motor, FDI, delay)."""
 

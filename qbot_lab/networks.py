@@ -98,6 +98,17 @@ class EnsembleMLP(nn.Module):
         return losses
 
     @torch.no_grad()
+    def copy_networks(self, source: EnsembleMLP, pairs: Sequence[tuple[int, int]]) -> None:
+        """Copy networks from ``source`` (same layer widths): ``pairs`` of (index here, index there)."""
+        mine, theirs = [p for p in (*self.weights, *self.biases)], [p for p in (*source.weights, *source.biases)]
+        buffers = ("x_mean", "x_std", "y_mean", "y_std")
+        for here, there in pairs:
+            for a, b in zip(mine, theirs):
+                a[here] = b[there]
+            for name in buffers:
+                getattr(self, name)[here] = getattr(source, name)[there]
+
+    @torch.no_grad()
     def predict(self, x: np.ndarray, batch: int = 8192) -> np.ndarray:
         """Outputs for inputs (G, S, F), as numpy (G, S)."""
         xt = torch.from_numpy(np.ascontiguousarray(x, dtype=np.float32))

@@ -129,3 +129,22 @@ def test_training_configs_load_and_refuse_unknown_keys(tmp_path):
     bad.write_text("[training]\nepochz = 3\n")
     with pytest.raises(QbotLabError, match="unknown configuration key"):
         load_training_config(bad)
+
+
+def test_a_fourth_class_joins_a_trained_model(trained, config, tmp_path):
+    from qbot_lab.dagger import add_class
+
+    root, d0, _ = trained
+    generate(tmp_path / "dos", DatasetSpec(config, classes=("dos",), per_class=8, seed=21), InlineExecutor())
+    new = list(Dataset(tmp_path / "dos"))
+    log = add_class(root / "model", new, d0[::4], config, tmp_path / "model4", TINY)
+    assert log["classes"] == ["motor", "fdi", "delay", "dos"] and log["network_sample_updates"] > 0
+    old, _ = Novice.load(root / "model")
+    grown, _ = Novice.load(tmp_path / "model4", "novice_d0")
+    assert len(grown.specs) == len(old.specs) + 4
+    spec_index = {(s.group, s.output): i for i, s in enumerate(grown.specs)}
+    for i, spec in enumerate(old.specs):
+        j = spec_index[(spec.group, spec.output)]
+        assert torch.equal(grown.net.weights[0][j], old.net.weights[0][i]), "trained networks kept as they were"
+    results = evaluate_model(tmp_path / "model4", new[:4] + d0[:4])
+    assert set(results["classes"]) == {"motor", "fdi", "delay", "dos"}
