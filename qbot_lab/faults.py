@@ -144,6 +144,13 @@ def _noise(rng: np.random.Generator, config: ExperimentConfig, frequency: float,
     return band_limited_noise(rng, duration=config.sim.duration, amplitude=amplitude, period=1.0 / frequency)
 
 
+def _noise_at(rng: np.random.Generator, config: ExperimentConfig, choices, amplitude: float):
+    """Draw where a noise fault sits, its frequency and its signal (in that order, from ``rng``)."""
+    where = int(rng.choice(choices))
+    frequency = _draw_frequency(rng, config)
+    return where, frequency, _noise(rng, config, frequency, amplitude)
+
+
 @register
 class NoFault(Fault):
     """The healthy platoon."""
@@ -162,9 +169,7 @@ class MotorFault(Fault):
 
     def realize(self, rng, config, grid):
         settings = config.fault.motor
-        robot = int(rng.choice(settings.robots))
-        frequency = _draw_frequency(rng, config)
-        signal = _noise(rng, config, frequency, settings.amplitude)
+        robot, frequency, signal = _noise_at(rng, config, settings.robots, settings.amplitude)
         effects = FaultEffects.none(grid)
         effects.wheel_offset[:, robot - 1, 1] = signal(grid.ticks)
         params = {"location": f"qbot{robot}", "robot": robot, "wheel": "right", "frequency": frequency,
@@ -180,9 +185,7 @@ class FdiFault(Fault):
 
     def realize(self, rng, config, grid):
         settings = config.fault.fdi
-        link = int(rng.choice(settings.links))
-        frequency = _draw_frequency(rng, config)
-        signal = _noise(rng, config, frequency, settings.amplitude)
+        link, frequency, signal = _noise_at(rng, config, settings.links, settings.amplitude)
         effects = FaultEffects.none(grid)
         effects.payload_offset[link - 1] = signal(grid.samples)
         params = {"location": link_name(link), "link": link, "frequency": frequency,
