@@ -83,6 +83,7 @@ def _build_parser() -> argparse.ArgumentParser:
     train.add_argument("--data", type=Path, nargs="+", required=True, help="D0 dataset folder(s) (qbot-lab dataset)")
     train.add_argument("--out", type=Path, required=True, help="model folder (created; resumed if unfinished)")
     train.add_argument("--config", type=Path, help="training TOML, e.g. training/quick.toml (default: quick)")
+    train.add_argument("--max-per-class", type=int, help="use at most this many runs of each class (in manifest order)")
     train.set_defaults(handler=_train)
 
     evaluate = commands.add_parser("evaluate", help="score a trained model's experts and novices on a dataset")
@@ -205,19 +206,29 @@ def _expert(args: argparse.Namespace) -> None:
         print(f"wrote {out}")
 
 
-def _load_datasets(folders):
-    """Runs of one or more dataset folders, and the first one's experiment configuration."""
+def _load_datasets(folders, max_per_class: int | None = None):
+    """Runs of one or more dataset folders (at most ``max_per_class`` of each class), and the first one's
+    experiment configuration."""
+    from collections import Counter
+
     from .dataset import Dataset
 
     datasets = [Dataset(folder) for folder in folders]
-    return [run for dataset in datasets for run in dataset], datasets[0].config
+    taken: Counter = Counter()
+    runs = []
+    for dataset in datasets:
+        for i, label in enumerate(dataset.labels):
+            if max_per_class is None or taken[label] < max_per_class:
+                runs.append(dataset.run(i))
+                taken[label] += 1
+    return runs, datasets[0].config
 
 
 def _train(args: argparse.Namespace) -> None:
     from .dagger import load_training_config, train
 
     settings = load_training_config(args.config)
-    runs, config = _load_datasets(args.data)
+    runs, config = _load_datasets(args.data, args.max_per_class)
     log = train(runs, config, args.out, settings, progress=lambda text: print(text, flush=True))
     last = log["epochs"][-1]
     print(f"model in {args.out}: D0 {len(runs)} runs, {len(log['epochs']) - 1} DAgger epochs, validation accuracy "

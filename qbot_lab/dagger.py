@@ -136,7 +136,7 @@ def _samples(runs: Sequence[Run], expert: TransmissibilityExpert, novice: Novice
         x = causal_windows(run, novice.specs, novice.params.history)
         y = expert_targets(expert, run)
         pick = masks[i] if masks is not None else np.arange(run.samples) % stride == 0
-        xs.append(x[:, pick])
+        xs.append(x[:, pick].astype(np.float32))  # float32: the networks' precision, half the memory
         ys.append(y[:, pick])
     return np.concatenate(xs, axis=1), np.concatenate(ys, axis=1)
 
@@ -171,7 +171,7 @@ def _rollouts(config: ExperimentConfig, classes: Sequence[str], count: int, seed
     for c, label in enumerate(classes):
         seeds = [run_seed(seed, 1000 + epoch, i) for i in range(c, count, len(classes))]
         if seeds:
-            runs += simulate(config.replace(fault={"name": label}), seeds)
+            runs += simulate(config.replace(fault={"name": label}), seeds, threads=2)
     return runs
 
 
