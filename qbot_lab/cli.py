@@ -292,8 +292,8 @@ def _switching(args: argparse.Namespace) -> None:
     plot_switching(result, args.out / "switching.png")
     for seg in result["segments"]:
         reached = "never" if seg["time_to_correct_s"] is None else f"{seg['time_to_correct_s']:.1f} s"
-        print(f"{seg['start']:6.0f} s  {seg['class']:<6} at {seg['location']:<13} correct {100 * seg['correct_fraction']:5.1f} %"
-              f" of samples; correct decision (held 5 s) after {reached}")
+        print(f"{seg['start']:6.0f} s  {seg['class']:<6} at {seg['location']:<13} correct "
+              f"{100 * seg['correct_fraction']:5.1f} % of samples; correct decision (held 5 s) after {reached}")
     print(f"wrote {args.out}/switching.png, switching.json, switching_run.npz")
 
 

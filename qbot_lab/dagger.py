@@ -220,7 +220,7 @@ def train(d0: Sequence[Run], config: ExperimentConfig, out: Path, settings: Trai
         novice.net.set_scaling(x, y)
         t0 = time.perf_counter()
         losses = novice.net.fit(x, y, epochs=settings.d0_epochs, batch=settings.batch, lr=settings.lr,
-                                seed=settings.seed, progress=lambda e, l: say(f"D0 pass {e + 1}: loss {l:.4f}"))
+                                seed=settings.seed, progress=lambda e, loss: say(f"D0 pass {e + 1}: loss {loss:.4f}"))
         updates += len(novice.specs) * x.shape[1] * settings.d0_epochs
         novice.calibrate(d0)
         novice.save(out, "novice_d0")

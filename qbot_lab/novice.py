@@ -142,8 +142,11 @@ class Novice:
             norms[spec.group] = norms.get(spec.group, 0.0) + norm
         return norms
 
-    def calibrate(self, runs: Sequence[Run]) -> None:
-        """Learn each detector's healthy level: its median mean norm on runs where its robot is healthy."""
+    def calibrate(self, runs: Sequence[Run], most: int = 300) -> None:
+        """Learn each detector's healthy level: its median mean norm on runs where its robot is healthy
+        (at most ``most`` of them, evenly spread: a median needs no more)."""
+        runs = list(runs)
+        runs = runs[:: max(1, len(runs) // most)]
         levels = []
         for detector in self.detectors:
             target = int(detector.rsplit("qbot", 1)[1])

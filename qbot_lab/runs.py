@@ -15,7 +15,8 @@ import numpy as np
 
 from .errors import RunFileError
 
-__all__ = ["SCHEMA_VERSION", "Run", "run_bytes", "save_run", "load_run", "write_bytes", "atomic_write", "check_writable"]
+__all__ = ["SCHEMA_VERSION", "Run", "run_bytes", "save_run", "load_run", "write_bytes", "atomic_write",
+           "check_writable"]
 
 #: Version of the run-file layout; a file with another version is refused on load.
 SCHEMA_VERSION = 1

@@ -20,7 +20,8 @@ __all__ = ["switching_run", "follow", "plot_switching"]
 HOLD = 5.0
 
 
-def switching_run(config: ExperimentConfig, seed: int, sequence=("motor", "fdi", "delay"), segment: float = 90.0) -> Run:
+def switching_run(config: ExperimentConfig, seed: int, sequence=("motor", "fdi", "delay"),
+                  segment: float = 90.0) -> Run:
     """Simulate ``len(sequence)`` segments of ``segment`` s, one fault class each."""
     cfg = config.replace(sim={"duration": segment * len(sequence)},
                          fault={"name": "switching", "switching": {"sequence": list(sequence), "segment": segment}})

@@ -174,9 +174,8 @@ class Testbed:
         warned = np.flatnonzero(self.batch.warning[..., 1].sum(axis=1))
         bad = np.flatnonzero(~np.isfinite(self._qpos).all(axis=1))
         if warned.size or bad.size or np.any(self.batch.status):
-            names = [
-                mujoco.mjtWarning(k).name for k in range(mujoco.mjtWarning.mjNWARNING) if self.batch.warning[:, k, 1].any()
-            ]
+            names = [mujoco.mjtWarning(k).name for k in range(mujoco.mjtWarning.mjNWARNING)
+                     if self.batch.warning[:, k, 1].any()]
             runs = sorted(set(warned.tolist()) | set(bad.tolist()))
             raise SimulationError(
                 f"physics failed at t = {self.time:.2f} s in run(s) {runs}: "
