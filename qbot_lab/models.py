@@ -28,7 +28,7 @@ def load_model(folder: Path) -> dict[str, Any]:
         experts = json.loads(path.read_text(encoding="utf-8"))
         paper, extended = experts["paper"], experts["extended"]
     except (json.JSONDecodeError, UnicodeDecodeError, KeyError, TypeError) as exc:
-        raise CheckpointError(f"{path} is corrupt: {exc}") from None
+        raise CheckpointError(f"{path} is not the expert file of a trained model (corrupt, or lacks {exc})") from None
     return {
         "transmissibility": TransmissibilityExpert.from_json(paper),
         "transmissibility_extended": TransmissibilityExpert.from_json(extended),
