@@ -274,16 +274,13 @@ def _evaluate(args: argparse.Namespace) -> None:
 def _switching(args: argparse.Namespace) -> None:
     import json
 
-    from .config import from_mapping
+    from .models import experiment_config
     from .novice import Novice
     from .runs import save_run, write_bytes
     from .switching import follow, plot_switching, switching_run
 
     novice, _ = Novice.load(args.model)
-    try:
-        experiment = from_mapping(json.loads((args.model / "expert.json").read_text())["experiment"])
-    except (OSError, KeyError, ValueError) as exc:
-        raise QbotLabError(f"{args.model}/expert.json holds no experiment configuration: {exc}") from None
+    experiment = experiment_config(args.model)
     args.out.mkdir(parents=True, exist_ok=True)
     run = switching_run(experiment, args.seed, segment=args.segment)
     result = follow(novice, run)

@@ -33,6 +33,7 @@ __all__ = [
     "from_mapping",
     "to_mapping",
     "load_config",
+    "read_toml",
 ]
 
 
@@ -482,16 +483,20 @@ def from_mapping(values: Mapping[str, Any], cls: type = ExperimentConfig, prefix
     return cls(**kwargs)
 
 
-def load_config(path) -> ExperimentConfig:
-    """Read an :class:`ExperimentConfig` from a TOML file (tables ``[sim]``, ``[reference]``, ...)."""
+def read_toml(path) -> dict:
+    """The tables of a TOML file; a missing or malformed file is a :class:`ConfigError` naming it."""
     import tomllib
     from pathlib import Path
 
     path = Path(path)
     try:
-        values = tomllib.loads(path.read_text(encoding="utf-8"))
+        return tomllib.loads(path.read_text(encoding="utf-8"))
     except FileNotFoundError:
         raise ConfigError(f"configuration file not found: {path}") from None
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
         raise ConfigError(f"configuration file {path} is not valid TOML: {exc}") from None
-    return from_mapping(values)
+
+
+def load_config(path) -> ExperimentConfig:
+    """Read an :class:`ExperimentConfig` from a TOML file (tables ``[sim]``, ``[reference]``, ...)."""
+    return from_mapping(read_toml(path))

@@ -24,7 +24,7 @@ from typing import Any
 
 import numpy as np
 
-from .config import ExperimentConfig, from_mapping
+from .config import ExperimentConfig, from_mapping, read_toml, to_mapping
 from .dataset import run_seed
 from .errors import QbotLabError
 from .evaluation import score
@@ -104,14 +104,7 @@ def load_training_config(path: Path | None) -> TrainingConfig:
     """The training configuration from a TOML file (table ``[training]``), or the defaults."""
     if path is None:
         return TrainingConfig()
-    import tomllib
-
-    try:
-        values = tomllib.loads(Path(path).read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise QbotLabError(f"training configuration not found: {path}") from None
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
-        raise QbotLabError(f"training configuration {path} is not valid TOML: {exc}") from None
+    values = read_toml(path)
     unknown = set(values) - {"training"}
     if unknown:
         raise QbotLabError(f"unknown table(s) {sorted(unknown)} in {path}; expected [training]")
@@ -199,7 +192,7 @@ def train(d0: Sequence[Run], config: ExperimentConfig, out: Path, settings: Trai
     expert, paper = fitted["experts"]["transmissibility_extended"], fitted["experts"]["transmissibility"]
     header = {"settings": asdict(settings), "classes": classes, "d0_runs": len(d0), "expert_orders": fitted["orders"]}
     write_bytes(out / "expert.json", json.dumps({"extended": expert.to_json(), "paper": paper.to_json(),
-                                                 "experiment": _config_json(config)}).encode())
+                                                 "experiment": to_mapping(config)}).encode())
     log = _Log(out / "log.json")
     params = NoviceParams(settings.history, tuple(settings.hidden), settings.window)
     validation = _rollouts(config, classes, settings.validation_per_class * len(classes), settings.seed, 999)
@@ -207,15 +200,16 @@ def train(d0: Sequence[Run], config: ExperimentConfig, out: Path, settings: Trai
     novice = Novice(operator_specs(expert), classes, params)
     x0, y0 = _samples(d0, expert, novice, stride=settings.stride)
     xa, ya = x0[:, :0], y0[:, :0]
-    if 0 in done and (out / "novice_d0.pt").exists():
+    resuming = 0 in done and (out / "novice_d0.pt").exists()
+    updates = 0
+    if resuming:
         last = max(done)
         novice, _ = Novice.load(out, f"round-{last:03d}" if last > 0 else "novice_d0")
         for previous in range(1, last + 1):  # the aggregate so far, from its recorded rollout samples
             xp, yp = _aggregate(out, previous, config, expert, novice)
             xa, ya = np.concatenate([xa, xp], axis=1), np.concatenate([ya, yp], axis=1)
         say(f"resuming after epoch {last}")
-    updates = 0
-    if 0 not in done or not (out / "novice_d0.pt").exists():
+    else:
         x, y = x0, y0
         novice.net.set_scaling(x, y)
         t0 = time.perf_counter()
@@ -295,8 +289,10 @@ def add_class(model: Path, new: Sequence[Run], old: Sequence[Run], config: Exper
     out.mkdir(parents=True, exist_ok=True)
     say = progress or (lambda text: None)
     started = time.perf_counter()
+    from .models import read_expert_file
+
     model = Path(model)
-    saved = json.loads((model / "expert.json").read_text())
+    saved = read_expert_file(model)
     expert = TransmissibilityExpert.from_json(saved["extended"])
     paper = TransmissibilityExpert.from_json(saved["paper"])
     trained, _ = Novice.load(model, "novice")
@@ -356,12 +352,6 @@ def operator_from_paper(paper: TransmissibilityExpert):
     return FIRTransmissibility(op.output, op.inputs, d=op.d, r=op.r, ridge=op.ridge)
 
 
-def _config_json(config: ExperimentConfig) -> dict:
-    from .config import to_mapping
-
-    return to_mapping(config)
-
-
 def _aggregate(out: Path, epoch: int, config: ExperimentConfig, expert, novice) -> tuple[np.ndarray, np.ndarray]:
     """Re-create the samples epoch ``epoch`` aggregated (its rollouts are re-simulated from their seeds)."""
     from .experiment import simulate
@@ -379,11 +369,9 @@ def _aggregate(out: Path, epoch: int, config: ExperimentConfig, expert, novice) 
 
 
 def _plot(entries: list[dict], path: Path) -> None:
-    import matplotlib
+    from .figures import pyplot, save_png
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
+    plt = pyplot()
     epochs = [e["epoch"] for e in entries]
     fig, (a, b) = plt.subplots(1, 2, figsize=(9, 3.2))
     a.plot(epochs[1:], [100 * e["disagreement_rate"] for e in entries[1:]], "o-", label="rollout disagreement")
@@ -394,9 +382,4 @@ def _plot(entries: list[dict], path: Path) -> None:
     b.plot(epochs, [100 * e["validation"]["accuracy"] for e in entries], "o-")
     b.set(xlabel="DAgger epoch", ylabel="% runs correct", title="validation accuracy (per run)")
     fig.tight_layout()
-    import io
-
-    buffer = io.BytesIO()
-    fig.savefig(buffer, format="png", dpi=110)
-    plt.close(fig)
-    write_bytes(path, buffer.getvalue())
+    save_png(fig, path)

@@ -7,31 +7,44 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+from .config import ExperimentConfig, from_mapping
 from .evaluation import score
 from .expert import TransmissibilityExpert
 from .novice import CheckpointError, Novice
 from .runs import Run
 
-__all__ = ["load_model", "evaluate_model"]
+__all__ = ["load_model", "evaluate_model", "experiment_config", "read_expert_file"]
 
 #: Table 2 method keys and where each comes from in a model folder.
 METHODS = ("transmissibility", "transmissibility_extended", "novice_d0", "transmissibility_dagger")
 
 
-def load_model(folder: Path) -> dict[str, Any]:
-    """The four classifiers of a model folder, keyed as in Table 2."""
-    folder = Path(folder)
-    path = folder / "expert.json"
+def read_expert_file(folder: Path) -> dict[str, Any]:
+    """``expert.json`` of a model folder: both experts' taps and the experiment configuration of its D0."""
+    path = Path(folder) / "expert.json"
     if not path.is_file():
         raise CheckpointError(f"{folder} is not a trained model folder (no expert.json)")
     try:
-        experts = json.loads(path.read_text(encoding="utf-8"))
-        paper, extended = experts["paper"], experts["extended"]
+        saved = json.loads(path.read_text(encoding="utf-8"))
+        for key in ("paper", "extended", "experiment"):
+            saved[key]
     except (json.JSONDecodeError, UnicodeDecodeError, KeyError, TypeError) as exc:
         raise CheckpointError(f"{path} is not the expert file of a trained model (corrupt, or lacks {exc})") from None
+    return saved
+
+
+def experiment_config(folder: Path) -> ExperimentConfig:
+    """The experiment configuration a model was trained under (its D0's)."""
+    return from_mapping(read_expert_file(folder)["experiment"])
+
+
+def load_model(folder: Path) -> dict[str, Any]:
+    """The four classifiers of a model folder, keyed as in Table 2."""
+    folder = Path(folder)
+    saved = read_expert_file(folder)
     return {
-        "transmissibility": TransmissibilityExpert.from_json(paper),
-        "transmissibility_extended": TransmissibilityExpert.from_json(extended),
+        "transmissibility": TransmissibilityExpert.from_json(saved["paper"]),
+        "transmissibility_extended": TransmissibilityExpert.from_json(saved["extended"]),
         "novice_d0": Novice.load(folder, "novice_d0")[0],
         "transmissibility_dagger": Novice.load(folder, "novice")[0],
     }

@@ -126,7 +126,14 @@ class Novice:
 
     @property
     def detectors(self) -> list[str]:
+        """Group names of the healthy (localisation) operators, in order."""
         return list(dict.fromkeys(s.group for s in self.specs if s.label == "healthy"))
+
+    @property
+    def detector_targets(self) -> list[int]:
+        """The robot each detector watches, in :attr:`detectors` order."""
+        targets = {s.group: s.target for s in self.specs}
+        return [targets[d] for d in self.detectors]
 
     def estimates(self, run: Run) -> np.ndarray:
         """Every network's causal estimate over the run, shape (networks, N)."""
@@ -148,8 +155,7 @@ class Novice:
         runs = list(runs)
         runs = runs[:: max(1, len(runs) // most)]
         levels = []
-        for detector in self.detectors:
-            target = int(detector.rsplit("qbot", 1)[1])
+        for detector, target in zip(self.detectors, self.detector_targets):
             healthy = [run for run in runs if fault_target(run) != target]
             levels.append(float(np.median([np.mean(self.group_norms(run)[detector]) for run in healthy])))
         self.detector_levels_ = levels
@@ -157,7 +163,7 @@ class Novice:
     def _located_class_norms(self, norms: dict[str, np.ndarray], per_sample: bool) -> np.ndarray:
         """Class norms at the located robot, (classes, N); located per sample or once per run."""
         anomaly = np.stack([norms[d] / level for d, level in zip(self.detectors, self.detector_levels_)])
-        targets = [int(d.rsplit("qbot", 1)[1]) for d in self.detectors]
+        targets = self.detector_targets
         at = np.argmax(anomaly, axis=0) if per_sample else np.full(anomaly.shape[1], np.argmax(anomaly.mean(axis=1)))
         rows = []
         for label in self.classes_:

@@ -53,7 +53,7 @@ class OnlineClassifier:
         for g, spec in enumerate(novice.specs):
             self._group_of[groups.index(spec.group), g] = spec.weight
         detectors = novice.detectors
-        self._targets = [int(d.rsplit("qbot", 1)[1]) for d in detectors]
+        self._targets = novice.detector_targets
         self._detector_rows = [groups.index(d) for d in detectors]
         self._levels = np.asarray(novice.detector_levels_)
         self._class_rows = np.array([[groups.index(f"{c}@qbot{t}") for t in self._targets] for c in self.classes])

@@ -12,7 +12,7 @@ from .config import ExperimentConfig
 from .experiment import simulate
 from .novice import Novice
 from .online import OnlineClassifier
-from .runs import Run, write_bytes
+from .runs import Run
 
 __all__ = ["switching_run", "follow", "plot_switching"]
 
@@ -54,13 +54,9 @@ def follow(novice: Novice, run: Run) -> dict[str, Any]:
 
 def plot_switching(result: dict[str, Any], path: Path) -> None:
     """The residual norms of every class over the run, with the switches (Fig. 10 analogue), as PNG."""
-    import io
+    from .figures import pyplot, save_png
 
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
+    plt = pyplot()
     t, norms = np.array(result["t"]), np.array(result["norms"])
     fig, ax = plt.subplots(figsize=(9, 3.6))
     for name, row in zip(result["classes"], norms):
@@ -72,7 +68,4 @@ def plot_switching(result: dict[str, Any], path: Path) -> None:
            title="online classification of a switching fault")
     ax.legend(loc="lower right", fontsize=8)
     fig.tight_layout()
-    buffer = io.BytesIO()
-    fig.savefig(buffer, format="png", dpi=110)
-    plt.close(fig)
-    write_bytes(Path(path), buffer.getvalue())
+    save_png(fig, path)
