@@ -10,7 +10,7 @@ import numpy as np
 
 from .errors import QbotLabError
 from .evaluation import score
-from .expert import TransmissibilityExpert, extended_expert, paper_expert
+from .expert import extended_expert, paper_expert
 from .runs import Run
 from .selection import select, validation_split
 from .transmissibility import check_runs
@@ -49,16 +49,18 @@ def fit_experts(train: Sequence[Run], classes: Sequence[str], window: int = 100,
         "+ lag-aware delay operator": lambda: extended_expert(classes, window=window),
     }
     _, ablation_rows = select(ablation, fit, held, classes)
-    chosen, experts, order_rows = {}, {}, {}
+    chosen, experts, order_rows, fit_s = {}, {}, {}, {}
     for key, make in (("transmissibility", paper_expert), ("transmissibility_extended", extended_expert)):
         grid = {f"d={d} r={r}": (lambda d=d, r=r, make=make: make(classes, d=d, r=r, window=window))
                 for d, r in ORDER_GRID}
         best, order_rows[key] = select(grid, fit, held, classes)
         d, r = (int(part.split("=")[1]) for part in best.split())
         chosen[key] = {"d": d, "r": r}
+        start = time.perf_counter()
         experts[key] = make(classes, d=d, r=r, window=window).fit(train)
+        fit_s[key] = time.perf_counter() - start
     return {"experts": experts, "orders": chosen, "order_search": order_rows, "ablation": ablation_rows,
-            "validation_runs": len(held)}
+            "validation_runs": len(held), "fit_s": fit_s}
 
 
 def evaluate_experts(train: Sequence[Run], test: Sequence[Run], window: int = 100,
@@ -73,15 +75,9 @@ def evaluate_experts(train: Sequence[Run], test: Sequence[Run], window: int = 10
                                "timings": {"selection_and_fit_s": selection_s}}
     truth = [run.label for run in test]
     for key, expert in fitted["experts"].items():
-        results["timings"][f"{key}_fit_s"] = _time_fit(expert, train)
+        results["timings"][f"{key}_fit_s"] = fitted["fit_s"][key]
         start = time.perf_counter()
         predicted = expert.predict(test)
         results["timings"][f"{key}_classify_s"] = time.perf_counter() - start
         results[key] = score(truth, predicted, classes)
     return results
-
-
-def _time_fit(expert: TransmissibilityExpert, runs: Sequence[Run]) -> float:
-    start = time.perf_counter()
-    expert.fit(runs)
-    return time.perf_counter() - start
