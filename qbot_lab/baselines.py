@@ -17,12 +17,14 @@ pipeline), with scikit-learn's implementations and fixed random states.
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 
+from .errors import QbotLabError
 from .runs import Run
 
-__all__ = ["BASELINES", "run_features", "make_baseline", "fit_baselines"]
+__all__ = ["BASELINES", "run_features", "make_baseline", "fit_baselines", "evaluate_baselines"]
 
 #: Table 2 keys and the paper's names.
 BASELINES = {"q_svm": "Q-SVM", "c_svm": "C-SVM", "qd": "QD", "g_nb": "G-NB", "ce_knn": "CE-KNN", "c_knn": "C-KNN",
@@ -88,6 +90,10 @@ def fit_baselines(train: Sequence[Run], seed: int = 0) -> dict[str, object]:
     """All eight baselines fitted on the training runs' features. CE-KNN's k is capped at the training size."""
     x = np.stack([run_features(run) for run in train])
     y = np.array([run.label for run in train])
+    labels, counts = np.unique(y, return_counts=True)
+    if counts.min() <= x.shape[1]:
+        raise QbotLabError(f"the baselines need more than {x.shape[1]} training runs per class (one per feature, "
+                           f"for QD's covariances); class {labels[np.argmin(counts)]!r} has {counts.min()}")
     fitted = {}
     for key in BASELINES:
         model = make_baseline(key, seed)
@@ -95,3 +101,24 @@ def fit_baselines(train: Sequence[Run], seed: int = 0) -> dict[str, object]:
             model.set_params(kneighborsclassifier__n_neighbors=min(100, len(train)))
         fitted[key] = model.fit(x, y)
     return fitted
+
+
+def evaluate_baselines(train: Sequence[Run], test: Sequence[Run], classes: Sequence[str],
+                       seed: int = 0) -> dict[str, Any]:
+    """Fit the eight on ``train`` and score them on ``test``: ``methods`` (per-class k/n, accuracy, confusion),
+    each run's decision (``predicted``) and the fit and classify times (s)."""
+    import time
+
+    from .evaluation import score
+
+    start = time.perf_counter()
+    fitted = fit_baselines(train, seed)
+    fit_s = time.perf_counter() - start
+    x = np.stack([run_features(run) for run in test])
+    truth = [run.label for run in test]
+    methods, predicted = {}, {}
+    for key, model in fitted.items():
+        predicted[key] = [str(label) for label in model.predict(x)]
+        methods[key] = score(truth, predicted[key], classes)
+    return {"methods": methods, "predicted": predicted, "fit_s": fit_s,
+            "classify_s": time.perf_counter() - start - fit_s}

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
 import sys
 import time
 from pathlib import Path
@@ -43,6 +44,7 @@ def _seed(text: str) -> int:
 def _build_parser() -> argparse.ArgumentParser:
     from .dataset import DEFAULT_CLASSES
     from .faults import fault_names
+    from .reproduce import SCALES
 
     parser = _Parser(prog="qbot-lab", description="The QBot 2e platoon fault-classification testbed.")
     commands = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
@@ -107,6 +109,16 @@ def _build_parser() -> argparse.ArgumentParser:
     switch.add_argument("--segment", type=_duration, default=90.0, help="seconds per fault class (default 90)")
     switch.add_argument("--out", type=Path, required=True, help="folder for switching.json and switching.png")
     switch.set_defaults(handler=_switching)
+
+    repro = commands.add_parser("reproduce", help="reproduce Table 2 and Figs. 8-12 end to end (resumable)")
+    repro.add_argument("--scale", choices=SCALES, default="quick",
+                       help="quick (minutes) or paper (the paper's sizes, about an hour here); default quick")
+    repro.add_argument("--out", type=Path, default=Path("reproduction"),
+                       help="output folder (default ./reproduction; resumed if unfinished)")
+    repro.add_argument("--seed", type=_seed, default=0, help="seed of every stage (default 0)")
+    repro.add_argument("--workers", type=int, default=os.cpu_count() or 1,
+                       help="parallel simulation workers (default: all cores); results do not depend on it")
+    repro.set_defaults(handler=_reproduce)
 
     verify = commands.add_parser("verify", help="check every run file of a dataset against its checksum")
     verify.add_argument("folder", type=Path, help="dataset folder")
@@ -272,26 +284,48 @@ def _evaluate(args: argparse.Namespace) -> None:
 
 
 def _switching(args: argparse.Namespace) -> None:
-    import json
+    from .switching import describe_segments, switching_experiment
 
-    from .models import experiment_config
-    from .novice import Novice
-    from .runs import save_run, write_bytes
-    from .switching import follow, plot_switching, switching_run
-
-    novice, _ = Novice.load(args.model)
-    experiment = experiment_config(args.model)
-    args.out.mkdir(parents=True, exist_ok=True)
-    run = switching_run(experiment, args.seed, segment=args.segment)
-    result = follow(novice, run)
-    save_run(run, args.out / "switching_run.npz")
-    write_bytes(args.out / "switching.json", json.dumps(result).encode())
-    plot_switching(result, args.out / "switching.png")
-    for seg in result["segments"]:
-        reached = "never" if seg["time_to_correct_s"] is None else f"{seg['time_to_correct_s']:.1f} s"
-        print(f"{seg['start']:6.0f} s  {seg['class']:<6} at {seg['location']:<13} correct "
-              f"{100 * seg['correct_fraction']:5.1f} % of samples; correct decision (held 5 s) after {reached}")
+    result = switching_experiment(args.model, args.seed, args.out, segment=args.segment)
+    print("\n".join(describe_segments(result)))
     print(f"wrote {args.out}/switching.png, switching.json, switching_run.npz")
+
+
+def _reproduce(args: argparse.Namespace) -> None:
+    import signal
+
+    from tqdm import tqdm
+
+    from .errors import ConfigError
+    from .reproduce import reproduce, scale
+    from .switching import describe_segments
+
+    if args.workers < 1:
+        raise ConfigError(f"--workers must be at least 1, got {args.workers}")
+    signal.signal(signal.SIGTERM, signal.default_int_handler)  # SIGTERM stops cleanly, like Ctrl-C
+    bars: dict[str, tqdm] = {}
+
+    def progress(stage: str, done: int, total: int) -> None:
+        bar = bars.setdefault(stage, tqdm(total=total, unit="run", desc=stage, disable=None, leave=False))
+        bar.update(done - bar.n)
+
+    start = time.perf_counter()
+    try:
+        results = reproduce(args.out, scale(args.scale), args.seed, args.workers,
+                            say=lambda text: print(text, flush=True), progress=progress)
+    finally:
+        for bar in bars.values():
+            bar.close()
+    print(f"\nTable 2 reproduced ({args.scale} scale, seed {args.seed}; {results['methods']['q_svm']['total']} "
+          "held-out runs; the paper's figures on the right):\n")
+    print(results["table2"])
+    print("\nswitching-fault run (DAgger novice, online):")
+    print("\n".join(describe_segments({"segments": results["switching"]})))
+    stages = results["timings"]["stages_s"]
+    print(f"\nstage times: {', '.join(f'{k} {v:.0f} s' for k, v in stages.items())}; "
+          f"this call {time.perf_counter() - start:.0f} s")
+    figures = ", ".join(sorted(p.name for p in (args.out / "figures").glob("*.png")))
+    print(f"wrote {args.out}/results.json, table2.md, figures/ ({figures})")
 
 
 def _verify(args: argparse.Namespace) -> None:
@@ -317,8 +351,9 @@ def main(argv: list[str] | None = None) -> int:
     except BrokenPipeError:  # output piped into a pager or head that closed early
         return 0
     except KeyboardInterrupt:
-        kept = "finished runs are kept: run the same command to resume" if args.command == "dataset" else \
-            "nothing was written"
+        kept = {"dataset": "finished runs are kept: run the same command to resume",
+                "reproduce": "finished stages are kept: run the same command to resume"}.get(args.command,
+                                                                                         "nothing was written")
         print(f"qbot-lab {args.command}: interrupted; {kept}", file=sys.stderr)
         return 130
     return 0

@@ -7,6 +7,8 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from .config import ExperimentConfig, from_mapping
 from .evaluation import score
 from .expert import TransmissibilityExpert
@@ -51,11 +53,22 @@ def load_model(folder: Path) -> dict[str, Any]:
 
 
 def evaluate_model(folder: Path, runs: Sequence[Run]) -> dict[str, Any]:
-    """Per-class k/n and accuracy of every classifier of a model folder on ``runs``."""
+    """Every classifier of a model folder on ``runs``: per-class k/n, accuracy and confusion (``methods``), each
+    run's per-class mean residual norm, the basis of its decision (``run_scores``), and classify times (s)."""
+    import time
+
     model = load_model(folder)
     classes = model["transmissibility_dagger"].classes_
     truth = [run.label for run in runs]
     unknown = sorted(set(truth) - set(classes))
     if unknown:
         raise CheckpointError(f"the runs hold class(es) {', '.join(unknown)} the model was not trained on")
-    return {"classes": classes, "methods": {key: score(truth, model[key].predict(runs), classes) for key in METHODS}}
+    methods, run_scores, timings = {}, {}, {}
+    for key in METHODS:
+        start = time.perf_counter()
+        scores = [model[key].run_scores(run) for run in runs]
+        timings[key] = time.perf_counter() - start
+        predicted = [classes[int(np.argmin(s))] for s in scores]
+        methods[key] = score(truth, predicted, classes)
+        run_scores[key] = [[float(x) for x in s] for s in scores]
+    return {"classes": classes, "methods": methods, "run_scores": run_scores, "classify_s": timings}

@@ -12,9 +12,9 @@ from .config import ExperimentConfig
 from .experiment import simulate
 from .novice import Novice
 from .online import OnlineClassifier
-from .runs import Run
+from .runs import Run, save_run, write_bytes
 
-__all__ = ["switching_run", "follow", "plot_switching"]
+__all__ = ["switching_run", "follow", "plot_switching", "switching_experiment", "describe_segments"]
 
 #: A decision counts as reached once it has held for this long (s).
 HOLD = 5.0
@@ -69,3 +69,32 @@ def plot_switching(result: dict[str, Any], path: Path) -> None:
     ax.legend(loc="lower right", fontsize=8)
     fig.tight_layout()
     save_png(fig, path)
+
+
+def switching_experiment(model: Path, seed: int, out: Path, segment: float = 90.0) -> dict[str, Any]:
+    """The whole experiment with a trained model folder's DAgger novice: simulate, follow, and write
+    ``switching_run.npz``, ``switching.json`` and ``switching.png`` into ``out``; returns the result."""
+    import json
+
+    from .models import experiment_config
+
+    novice, _ = Novice.load(model)
+    run = switching_run(experiment_config(model), seed, segment=segment)
+    result = follow(novice, run)
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    save_run(run, out / "switching_run.npz")
+    write_bytes(out / "switching.json", json.dumps(result).encode())
+    plot_switching(result, out / "switching.png")
+    return result
+
+
+def describe_segments(result: dict[str, Any]) -> list[str]:
+    """One line per segment: class, location, share of correct samples, time to a correct held decision."""
+    lines = []
+    for seg in result["segments"]:
+        reached = "never" if seg["time_to_correct_s"] is None else f"{seg['time_to_correct_s']:.1f} s"
+        lines.append(f"{seg['start']:6.0f} s  {seg['class']:<6} at {seg['location']:<13} correct "
+                     f"{100 * seg['correct_fraction']:5.1f} % of samples; correct decision (held {HOLD:.0f} s) "
+                     f"after {reached}")
+    return lines

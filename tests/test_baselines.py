@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from qbot_lab.baselines import BASELINES, fit_baselines, make_baseline, run_features
+from qbot_lab.errors import QbotLabError
 from qbot_lab.experiment import simulate
 
 
@@ -37,3 +38,5 @@ def test_all_eight_fit_predict_and_repeat(runs):
         assert np.array_equal(predicted, again[key].predict(x)), key
     with pytest.raises(KeyError, match="unknown baseline"):
         make_baseline("deep_forest")
+    with pytest.raises(QbotLabError, match="more than 28 training runs per class"):
+        fit_baselines(runs[:20] + runs[30:50] + runs[60:80])

@@ -1,0 +1,77 @@
+"""Table 2 of the paper: its published figures, and our results laid out the same way beside them."""
+
+from __future__ import annotations
+
+from typing import Any
+
+__all__ = ["ROWS", "NAMES", "PAPER", "format_table2", "markdown_table2"]
+
+#: Table 2 method keys, in the order we print them, and their names in the paper (or ours, for rows it lacks).
+NAMES = {
+    "transmissibility": "Transmissibility (paper operator, offline)",
+    "transmissibility_extended": "Transmissibility, extended (offline expert)",
+    "novice_d0": "Novice, D0 only (online)",
+    "transmissibility_dagger": "Transmissibility-DAgger (online)",
+    "q_svm": "Q-SVM", "c_svm": "C-SVM", "qd": "QD", "g_nb": "G-NB", "ce_knn": "CE-KNN", "c_knn": "C-KNN",
+    "rf": "RF", "be": "BE",
+}
+ROWS = tuple(NAMES)
+
+#: The paper's Table 2 (correct runs of 40 per class: actuator disturbance, FDI, delay; accuracy as printed).
+PAPER = {
+    "transmissibility_dagger": ((37, 40, 38), 95.8),
+    "q_svm": ((28, 31, 35), 78.3), "c_svm": ((33, 25, 34), 76.6), "qd": ((38, 37, 28), 85.8),
+    "g_nb": ((36, 29, 31), 80.0), "ce_knn": ((29, 34, 33), 80.0), "c_knn": ((25, 32, 31), 73.3),
+    "rf": ((33, 29, 31), 77.5), "be": ((26, 27, 19), 60.0),
+}
+PAPER_CLASSES = ("motor", "fdi", "delay")
+
+
+def _cells(methods: dict[str, dict[str, Any]], classes: list[str]) -> list[list[str]]:
+    rows = []
+    for key in ROWS:
+        if key not in methods:
+            continue
+        s = methods[key]
+        ours = [f"{s['per_class'][c]['correct']}/{s['per_class'][c]['total']}" for c in classes]
+        ours += [f"{s['correct']}/{s['total']}", f"{100 * s['accuracy']:.1f} %"]
+        if key in PAPER and list(classes) == list(PAPER_CLASSES):
+            counts, accuracy = PAPER[key]
+            paper = [f"{k}/40" for k in counts] + [f"{sum(counts)}/120", f"{accuracy:.1f} %"]
+        else:
+            paper = ["-"] * (len(classes) + 2)
+        rows.append([NAMES[key], *ours, *paper])
+    return rows
+
+
+def _header(classes: list[str]) -> tuple[list[str], list[str]]:
+    ours = [*classes, "successes", "accuracy"]
+    return ["method", *ours, *(f"paper {c}" for c in ours)], ours
+
+
+def format_table2(methods: dict[str, dict[str, Any]]) -> str:
+    """Plain text: method, per-class k/n, successes, accuracy, then the paper's same columns."""
+    classes = next(iter(methods.values()))["classes"]
+    head, ours = _header(classes)
+    rows = _cells(methods, classes)
+    widths = [max(len(r[i]) for r in [head, *rows]) for i in range(len(head))]
+    split = 1 + len(ours)
+
+    def line(cells):
+        left = "  ".join(c.ljust(widths[0]) if i == 0 else c.rjust(widths[i]) for i, c in enumerate(cells[:split]))
+        right = "  ".join(c.rjust(widths[split + i]) for i, c in enumerate(cells[split:]))
+        return f"{left}  |  {right}"
+
+    text = [line(head), "-" * len(line(head))]
+    text += [line(r) for r in rows]
+    return "\n".join(text)
+
+
+def markdown_table2(methods: dict[str, dict[str, Any]]) -> str:
+    """The same table as Markdown."""
+    classes = next(iter(methods.values()))["classes"]
+    head, _ = _header(classes)
+    rows = _cells(methods, classes)
+    out = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    out += ["| " + " | ".join(r) + " |" for r in rows]
+    return "\n".join(out)

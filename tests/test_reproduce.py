@@ -1,0 +1,125 @@
+"""Replicas of Table 2 and of the switching-fault experiment, end to end through ``reproduce``.
+
+The default suite runs a reduced replica (100 training and 10 held-out runs per class, networks of 4 x 128, one
+DAgger epoch); resuming and worker counts are checked on a tiny one. The paper-scale replica is behind the
+``paper`` marker: ``python -m pytest -m paper`` (about an hour on 2 cores).
+"""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from qbot_lab import cli
+from qbot_lab.baselines import BASELINES
+from qbot_lab.dagger import TrainingConfig
+from qbot_lab.reproduce import ReproductionError, Scale, reproduce, scale
+
+REDUCED = Scale("reduced", train_per_class=100, test_per_class=10, switching_segment=40.0,
+                training=TrainingConfig(hidden=(128,) * 4, d0_epochs=4, dagger_epochs=1, rollouts=6,
+                                        retrain_epochs=1, validation_per_class=2, stride=3))
+TINY = Scale("tiny", train_per_class=30, test_per_class=2, switching_segment=15.0,
+             training=TrainingConfig(hidden=(16, 16), d0_epochs=1, dagger_epochs=1, rollouts=3, retrain_epochs=1,
+                                     validation_per_class=1, stride=5))
+METHODS = ("transmissibility", "transmissibility_extended", "novice_d0", "transmissibility_dagger", *BASELINES)
+
+
+@pytest.fixture(scope="module")
+def replica(tmp_path_factory):
+    out = tmp_path_factory.mktemp("replica") / "reduced"
+    return out, reproduce(out, REDUCED, seed=0, workers=1)
+
+
+def _assert_table2(results, per_class, floor):
+    assert set(results["methods"]) == set(METHODS)
+    for key, method in results["methods"].items():
+        assert {c: v["total"] for c, v in method["per_class"].items()} == dict.fromkeys(("motor", "fdi", "delay"),
+                                                                                        per_class), key
+    ours = results["methods"]["transmissibility_dagger"]["accuracy"]
+    assert ours >= floor
+    assert results["methods"]["transmissibility_extended"]["accuracy"] >= floor
+    # the paper's ordering: the online classifier is not behind any baseline (ties at 100 % happen here)
+    for key in BASELINES:
+        assert ours >= results["methods"][key]["accuracy"], key
+
+
+def test_reduced_table2_replica(replica):
+    out, results = replica
+    _assert_table2(results, per_class=10, floor=0.9)
+    # the paper's single operator is near chance on this testbed (DESIGN.md; issue 4's finding)
+    assert results["methods"]["transmissibility"]["accuracy"] < 0.8
+    for name in ("results.json", "table2.md", "evaluation.json", "switching/switching_run.npz"):
+        assert (out / name).is_file(), name
+    for name in ("fig8_estimates_d0", "fig9_estimates_dagger", "fig10_switching", "fig11_mean_norms",
+                 "fig12_per_class", "confusions", "dagger"):
+        assert (out / "figures" / f"{name}.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n", name
+    assert results["seeds"]["train"] != results["seeds"]["test"]
+    assert set(results["versions"]) >= {"qbot_lab", "mujoco", "torch", "scikit-learn"}
+    assert "115/120" in results["table2"]  # the paper's column is printed beside ours
+
+
+def test_reduced_switching_replica(replica):
+    _, results = replica
+    segments = results["switching"]
+    assert [s["class"] for s in segments] == ["motor", "fdi", "delay"]
+    for segment in segments:
+        assert segment["time_to_correct_s"] is not None, segment
+        assert segment["correct_fraction"] >= 0.6, segment
+
+
+def test_interrupted_reproduction_resumes_with_the_same_table_on_two_workers(tmp_path, monkeypatch):
+    whole = reproduce(tmp_path / "whole", TINY, seed=0, workers=1)
+    out = tmp_path / "again"
+
+    def interrupted(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr("qbot_lab.switching.switching_experiment", interrupted)
+    with pytest.raises(KeyboardInterrupt):
+        reproduce(out, TINY, seed=0, workers=2)
+    done = json.loads((out / "stages.json").read_text())["done"]
+    assert list(done) == ["train_data", "test_data", "model", "evaluation"]
+    kept = {p: p.stat().st_mtime_ns for p in (out / "data/train/manifest.json", out / "model/novice.pt",
+                                              out / "evaluation.json")}
+    monkeypatch.undo()
+    again = reproduce(out, TINY, seed=0, workers=2)
+    assert {p: p.stat().st_mtime_ns for p in kept} == kept  # finished stages were not redone
+    assert (out / "table2.md").read_text() == (tmp_path / "whole" / "table2.md").read_text()
+    assert again["methods"] == whole["methods"] and again["switching"] == whole["switching"]
+
+
+def test_a_folder_of_another_reproduction_is_refused(replica, tmp_path):
+    out, _ = replica
+    with pytest.raises(ReproductionError, match="other settings"):
+        reproduce(out, REDUCED, seed=1)
+    (tmp_path / "stray.txt").write_text("mine")
+    with pytest.raises(ReproductionError, match="not empty"):
+        reproduce(tmp_path, REDUCED)
+    with pytest.raises(ReproductionError, match="unknown scale"):
+        scale("huge")
+
+
+def test_cli_rejects_bad_input_in_one_line(tmp_path, capsys):
+    assert cli.main(["reproduce", "--workers", "0", "--out", str(tmp_path / "r")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--workers" in err[0]
+    assert not (tmp_path / "r").exists()
+    with pytest.raises(SystemExit) as exit_:
+        cli.main(["reproduce", "--scale", "huge"])
+    assert exit_.value.code == 2
+
+
+def test_presets_are_the_training_files():
+    assert scale("quick").training.dagger_epochs == 4
+    paper = scale("paper")
+    assert (paper.train_per_class, paper.test_per_class) == (2000, 40)
+    assert (paper.training.dagger_epochs, paper.training.rollouts) == (40, 100)
+
+
+@pytest.mark.paper
+def test_paper_scale_table2_replica(tmp_path_factory):
+    results = reproduce(tmp_path_factory.mktemp("paper"), scale("paper"), seed=0, workers=2)
+    _assert_table2(results, per_class=40, floor=0.958)
+    for segment in results["switching"]:
+        assert segment["time_to_correct_s"] is not None, segment
