@@ -141,6 +141,27 @@ def _build_parser() -> argparse.ArgumentParser:
     view.add_argument("--port", type=int, default=7000, help="port on 127.0.0.1 (default 7000; 0: any free one)")
     view.set_defaults(handler=_view)
 
+    cav = commands.add_parser("cav", help="the paper's five-vehicle linear CAV platoon (Sections 3-7)")
+    cav_commands = cav.add_subparsers(dest="cav_command", required=True, parser_class=_Parser)
+    cav_data = cav_commands.add_parser("dataset", help="generate CAV runs in the dataset format (resumable)")
+    cav_data.add_argument("--per-class", type=int, required=True, help="runs per fault class (paper: 2000)")
+    cav_data.add_argument("--seed", type=_seed, default=0, help="dataset seed (default 0)")
+    cav_data.add_argument("--out", type=Path, required=True, help="dataset folder")
+    cav_data.add_argument("--classes", default="motor,fdi,delay", help="comma-separated classes")
+    cav_data.add_argument("--workers", type=int, default=1, help="parallel workers (default 1)")
+    cav_data.add_argument("--config", type=Path, help="TOML file with CAV configuration overrides")
+    cav_data.set_defaults(handler=_cav_dataset)
+    cav_ops = cav_commands.add_parser("operators", help="model-based transmissibility vs identified FIR operator")
+    cav_ops.add_argument("--runs", type=int, default=200, help="noise-free FDI runs to identify from (default 200)")
+    cav_ops.add_argument("--out", type=Path, required=True, help="folder for operators.json and operators.png")
+    cav_ops.set_defaults(handler=_cav_operators)
+    cav_ex = cav_commands.add_parser("example", help="Section 7's switching example, classified window by window")
+    cav_ex.add_argument("--train", type=Path, required=True, help="CAV training dataset (for the expert)")
+    cav_ex.add_argument("--model", type=Path, help="a model trained on CAV runs (qbot-lab train): adds its novice")
+    cav_ex.add_argument("--seed", type=_seed, default=0, help="run seed (default 0)")
+    cav_ex.add_argument("--out", type=Path, required=True, help="folder for example.json, example.png, run file")
+    cav_ex.set_defaults(handler=_cav_example)
+
     verify = commands.add_parser("verify", help="check every run file of a dataset against its checksum")
     verify.add_argument("folder", type=Path, help="dataset folder")
     verify.set_defaults(handler=_verify)
@@ -176,11 +197,9 @@ def _simulate(args: argparse.Namespace) -> None:
 
 
 def _dataset(args: argparse.Namespace) -> None:
-    import signal
 
-    from tqdm import tqdm
 
-    from .dataset import DatasetSpec, generate
+    from .dataset import DatasetSpec
     from .errors import ConfigError
     from .executors import make_executor
 
@@ -189,18 +208,29 @@ def _dataset(args: argparse.Namespace) -> None:
     spec = DatasetSpec(config=_config(args), classes=tuple(c.strip() for c in args.classes.split(",") if c.strip()),
                        per_class=args.per_class, seed=args.seed)
     executor = make_executor(args.executor, args.workers, args.scheduler)
-    signal.signal(signal.SIGTERM, signal.default_int_handler)  # SIGTERM stops cleanly, like Ctrl-C
+    wall = _generate(args.out, spec, executor, args.chunk_size, "dataset")
+    print(f"{spec.per_class * len(spec.classes)} runs ({', '.join(spec.classes)} x {spec.per_class}) in {args.out}; "
+          f"manifest {args.out / 'manifest.json'}; {wall:.1f} s")
+
+
+def _generate(out: Path, spec, executor, chunk_size: int, desc: str) -> float:
+    """Generate (or finish) a dataset with a progress bar; SIGTERM stops it like Ctrl-C. Returns the wall time."""
+    import signal
+
+    from tqdm import tqdm
+
+    from .dataset import generate
+
+    signal.signal(signal.SIGTERM, signal.default_int_handler)
     start = time.perf_counter()
-    with tqdm(unit="run", desc="dataset", disable=None, smoothing=0.1) as bar:
+    with tqdm(unit="run", desc=desc, disable=None, smoothing=0.1) as bar:
 
         def progress(done: int, total: int) -> None:
             bar.total = total
             bar.update(done - bar.n)
 
-        manifest = generate(args.out, spec, executor, chunk_size=args.chunk_size, progress=progress)
-        runs = bar.total
-    print(f"{runs} runs ({', '.join(spec.classes)} x {spec.per_class}) in {args.out}; manifest {manifest.name}; "
-          f"{time.perf_counter() - start:.1f} s")
+        generate(out, spec, executor, chunk_size=chunk_size, progress=progress)
+    return time.perf_counter() - start
 
 
 def _expert(args: argparse.Namespace) -> None:
@@ -399,6 +429,56 @@ def _view(args: argparse.Namespace) -> None:
         threading.Event().wait()
     finally:
         server.shutdown()
+
+
+def _cav_config(path: Path | None):
+    from .cav.config import CAVConfig
+    from .config import from_mapping, read_toml
+
+    return from_mapping(read_toml(path), CAVConfig) if path else CAVConfig()
+
+
+def _cav_dataset(args: argparse.Namespace) -> None:
+    from .dataset import DatasetSpec
+    from .executors import make_executor
+
+    spec = DatasetSpec(config=_cav_config(args.config), per_class=args.per_class, seed=args.seed,
+                       classes=tuple(c.strip() for c in args.classes.split(",") if c.strip()))
+    wall = _generate(args.out, spec, make_executor("process", args.workers), 500, "cav dataset")
+    runs = args.per_class * len(spec.classes)
+    print(f"{runs} CAV runs ({', '.join(spec.classes)} x {args.per_class}) in {args.out}: {wall:.1f} s "
+          f"({runs / wall:.0f} runs/s)")
+
+
+def _cav_operators(args: argparse.Namespace) -> None:
+    import json
+
+    from .cav.config import CAVConfig
+    from .cav.example import operator_check, plot_operator_check
+    from .runs import write_bytes
+
+    if args.runs < 1:
+        raise QbotLabError(f"--runs must be at least 1, got {args.runs}")
+    args.out.mkdir(parents=True, exist_ok=True)
+    check = operator_check(CAVConfig(), list(range(args.runs)))
+    write_bytes(args.out / "operators.json", json.dumps(check).encode())
+    plot_operator_check(check, args.out / "operators.png")
+    print(f"v2 from (v1, v3), FDI on link 1->2, {check['runs']} runs, FIR d={check['d']} r={check['r']}: largest "
+          f"relative error against the model's T (0, 1/G3) on {check['omega'][0]:.1f}-{check['omega'][-1]:.1f} "
+          f"rad/s: {100 * check['max_relative_error_v3']:.1f} % (v3 channel); |v1 channel| at most "
+          f"{check['max_abs_v1']:.3f} (model: {check['max_abs_model_v1']:.1e}); wrote {args.out}/operators.png")
+
+
+def _cav_example(args: argparse.Namespace) -> None:
+    from .cav.example import run_example
+
+    results = run_example(args.train, args.model, args.seed, args.out)
+    for name, result in results.items():
+        parts = ", ".join(f"{s['class']} at {s['location']} {100 * s['accuracy']:.1f} %" for s in result["segments"])
+        print(f"{name}: lowest residual = emulated fault in {100 * result['window_accuracy']:.1f} % of "
+              f"{result['windows']} windows ({parts})")
+    figures = ", ".join(sorted(p.name for p in args.out.glob("*.png")))
+    print(f"wrote {args.out}/example.json, example_run.npz, {figures}")
 
 
 def _verify(args: argparse.Namespace) -> None:

@@ -31,6 +31,7 @@ from .evaluation import score
 from .expert import TransmissibilityExpert
 from .novice import Novice, NoviceParams, causal_windows, expert_targets, operator_specs
 from .offline import fit_experts
+from .platforms import platform_of, simulator
 from .runs import Run, write_bytes
 
 __all__ = ["TrainingConfig", "load_training_config", "BetaSchedule", "train", "add_class"]
@@ -158,13 +159,12 @@ class _Log:
 
 def _rollouts(config: ExperimentConfig, classes: Sequence[str], count: int, seed: int, epoch: int) -> list[Run]:
     """``count`` fresh runs for DAgger epoch ``epoch`` (classes in turn; seeds never shared with a dataset's)."""
-    from .experiment import simulate
-
+    simulate = simulator(platform_of(config), threads=2)
     runs = []
     for c, label in enumerate(classes):
         seeds = [run_seed(seed, 1000 + epoch, i) for i in range(c, count, len(classes))]
         if seeds:
-            runs += simulate(config.replace(fault={"name": label}), seeds, threads=2)
+            runs += simulate(config.replace(fault={"name": label}), seeds)
     return runs
 
 
@@ -192,7 +192,8 @@ def train(d0: Sequence[Run], config: ExperimentConfig, out: Path, settings: Trai
     expert, paper = fitted["experts"]["transmissibility_extended"], fitted["experts"]["transmissibility"]
     header = {"settings": asdict(settings), "classes": classes, "d0_runs": len(d0), "expert_orders": fitted["orders"]}
     write_bytes(out / "expert.json", json.dumps({"extended": expert.to_json(), "paper": paper.to_json(),
-                                                 "experiment": to_mapping(config)}).encode())
+                                                 "experiment": to_mapping(config),
+                                                 "platform": platform_of(config)}).encode())
     log = _Log(out / "log.json")
     params = NoviceParams(settings.history, tuple(settings.hidden), settings.window)
     validation = _rollouts(config, classes, settings.validation_per_class * len(classes), settings.seed, 999)
@@ -315,7 +316,8 @@ def add_class(model: Path, new: Sequence[Run], old: Sequence[Run], config: Exper
     old_pairs = [(index[(s.group, s.output)], i) for i, s in enumerate(trained.specs)]
     new_ids = [i for i, s in enumerate(novice.specs) if s.label == label]
     novice.net.copy_networks(trained.net, old_pairs)
-    expert_json = {"extended": expert.to_json(), "paper": paper.to_json(), "experiment": saved["experiment"]}
+    expert_json = {"extended": expert.to_json(), "paper": paper.to_json(), "experiment": saved["experiment"],
+                   "platform": saved.get("platform", "qbot")}
     write_bytes(out / "expert.json", json.dumps(expert_json).encode())
     say(f"fitted the {label} operators in {time.perf_counter() - started:.1f} s")
 
@@ -354,8 +356,7 @@ def operator_from_paper(paper: TransmissibilityExpert):
 
 def _aggregate(out: Path, epoch: int, config: ExperimentConfig, expert, novice) -> tuple[np.ndarray, np.ndarray]:
     """Re-create the samples epoch ``epoch`` aggregated (its rollouts are re-simulated from their seeds)."""
-    from .experiment import simulate
-
+    simulate = simulator(platform_of(config), threads=2)
     records = json.loads((out / f"aggregate-{epoch:03d}.json").read_text())
     runs, masks = [], []
     for label in dict.fromkeys(r["label"] for r in records):

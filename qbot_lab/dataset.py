@@ -24,9 +24,9 @@ from typing import Any
 import numpy as np
 
 from . import __version__
-from .config import ExperimentConfig, from_mapping, to_mapping
+from .config import ExperimentConfig, to_mapping
 from .errors import ConfigError, QbotLabError, RunFileError
-from .faults import fault_names
+from .platforms import config_from_mapping, fault_classes, platform_of, simulator
 from .runs import Run, load_run, write_bytes
 
 __all__ = ["DEFAULT_CLASSES", "DatasetSpec", "Dataset", "generate", "run_seed", "DatasetError"]
@@ -63,7 +63,8 @@ class PlannedRun:
 
 @dataclass(frozen=True)
 class DatasetSpec:
-    """What a dataset is: a configuration, the classes, runs per class and the dataset seed."""
+    """What a dataset is: a configuration (the testbed's, or the CAV platoon's), the classes, runs per class and
+    the dataset seed."""
 
     config: ExperimentConfig
     classes: tuple[str, ...] = DEFAULT_CLASSES
@@ -75,10 +76,16 @@ class DatasetSpec:
             raise ConfigError(f"--per-class must be at least 1, got {self.per_class!r}")
         if not self.classes or len(set(self.classes)) != len(self.classes):
             raise ConfigError(f"classes must be distinct and at least one, got {list(self.classes)}")
+        known = fault_classes(self.platform)
         for label in self.classes:
-            if label not in fault_names():
-                raise ConfigError(f"unknown fault {label!r}; known: {', '.join(fault_names())}")
+            if label not in known:
+                raise ConfigError(f"unknown fault {label!r}; known: {', '.join(known)}")
             self.config_for(label)  # every class's configuration must be valid before any work starts
+
+    @property
+    def platform(self) -> str:
+        """``"qbot"`` or ``"cav"``: which simulator makes the runs."""
+        return platform_of(self.config)
 
     def config_for(self, label: str) -> ExperimentConfig:
         """The configuration of a run of class ``label``."""
@@ -94,21 +101,20 @@ class DatasetSpec:
 
     def to_json(self) -> dict[str, Any]:
         """The spec as JSON values (what a manifest records and a resume compares)."""
-        return {"config": to_mapping(self.config), "classes": list(self.classes), "per_class": self.per_class,
-                "seed": self.seed}
+        return {"platform": self.platform, "config": to_mapping(self.config), "classes": list(self.classes),
+                "per_class": self.per_class, "seed": self.seed}
 
 
-def _simulate_chunk(task: tuple[dict, str, list[int]]) -> list[tuple[int, dict, bytes]]:
+def _simulate_chunk(task: tuple[str, dict, str, list[int]]) -> list[tuple[int, dict, bytes]]:
     """Worker side: simulate one chunk of same-class runs; return (seed, fault parameters, file bytes) each."""
-    from .experiment import simulate
     from .runs import run_bytes
 
-    config, label, seeds = task
-    runs = simulate(from_mapping(config), seeds)
+    platform, config, label, seeds = task
+    runs = simulator(platform)(config_from_mapping(config, platform), seeds)
     return [(seed, run.meta["fault"], run_bytes(run)) for seed, run in zip(seeds, runs)]
 
 
-def _chunks(planned: Sequence[PlannedRun], spec: DatasetSpec, size: int) -> list[tuple[dict, str, list[int]]]:
+def _chunks(planned: Sequence[PlannedRun], spec: DatasetSpec, size: int) -> list[tuple[str, dict, str, list[int]]]:
     """Same-class chunks of at most ``size`` runs, classes interleaved so progress is even."""
     per_label = {label: [p for p in planned if p.label == label] for label in spec.classes}
     batches = {label: [runs[i : i + size] for i in range(0, len(runs), size)] for label, runs in per_label.items()}
@@ -117,7 +123,7 @@ def _chunks(planned: Sequence[PlannedRun], spec: DatasetSpec, size: int) -> list
         for label in spec.classes:
             if round_ < len(batches[label]):
                 config = to_mapping(spec.config_for(label))
-                tasks.append((config, label, [p.seed for p in batches[label][round_]]))
+                tasks.append((spec.platform, config, label, [p.seed for p in batches[label][round_]]))
     return tasks
 
 
@@ -153,7 +159,7 @@ def _prepare(out: Path, spec: DatasetSpec) -> bool:
     """Check ``out`` can hold this dataset; returns True when it is already complete."""
     wanted = spec.to_json()
     if (out / MANIFEST).exists():
-        manifest = _read_json(out / MANIFEST)
+        manifest = {"platform": "qbot", **_read_json(out / MANIFEST)}  # manifests before platforms were qbot's
         if {k: manifest.get(k) for k in wanted} != wanted:
             raise DatasetError(f"{out} holds a different dataset (another configuration, classes, size or seed); "
                                "choose another --out")
@@ -234,7 +240,8 @@ class Dataset:
             raise DatasetError(f"{path} is not a qbot_lab dataset manifest of schema version {DATASET_SCHEMA}")
         try:
             self.entries: list[dict] = list(self.manifest["runs"])
-            self.config = from_mapping(self.manifest["config"])
+            self.platform = self.manifest.get("platform", "qbot")
+            self.config = config_from_mapping(self.manifest["config"], self.platform)
             for entry in self.entries:
                 entry["file"], entry["label"], entry["sha256"]
         except (KeyError, TypeError) as exc:

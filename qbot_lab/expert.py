@@ -25,7 +25,9 @@ Two experts are built here:
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+import re
+
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -35,7 +37,8 @@ from .runs import Run
 from .transmissibility import (FIRTransmissibility, check_runs, operator_from_json, operator_to_json, signal,
                                windowed_norm)
 
-__all__ = ["Hypothesis", "TransmissibilityExpert", "paper_expert", "extended_expert", "fault_target"]
+__all__ = ["Hypothesis", "TransmissibilityExpert", "paper_expert", "extended_expert", "fault_target",
+           "fault_targets"]
 
 
 def fault_target(run: Run) -> int | None:
@@ -43,7 +46,7 @@ def fault_target(run: Run) -> int | None:
     location = run.meta.get("fault", {}).get("location")
     if not location:
         return None
-    return int(location.rsplit("qbot", 1)[1])
+    return int(re.search(r"(\d+)$", location).group(1))  # "qbot2", "qbot1->qbot2", "vehicle3->vehicle4"
 
 
 @dataclass
@@ -170,7 +173,9 @@ class TransmissibilityExpert:
         for label in self.classes_:
             candidates = [h for h in self.hypotheses if h.label == label and (target is None or h.target in
                                                                               (None, target))]
-            rows.append(np.min([h.norm(run, self.window) for h in candidates], axis=0))
+            # a class whose faults never enter the located robot cannot be the cause there
+            rows.append(np.min([h.norm(run, self.window) for h in candidates], axis=0) if candidates
+                        else np.full(run.samples, np.inf))
         return np.stack(rows)
 
     def locate(self, run: Run) -> int | None:
@@ -186,8 +191,8 @@ class TransmissibilityExpert:
     def decisions(self, run: Run) -> np.ndarray:
         """Per-sample decisions (indices into :attr:`classes_`, -1 where a norm is undefined), located per run."""
         norms = self.class_norms(run, self.locate(run))
-        defined = np.all(np.isfinite(norms), axis=0)
-        return np.where(defined, np.argmin(np.where(np.isfinite(norms), norms, np.inf), axis=0), -1)
+        defined = ~np.any(np.isnan(norms), axis=0)
+        return np.where(defined, np.argmin(np.where(np.isnan(norms), np.inf, norms), axis=0), -1)
 
     def predict(self, runs: Sequence[Run]) -> list[str]:
         """Per-run decisions: the class with the lowest mean residual norm."""
@@ -223,18 +228,32 @@ def _robot_operators(target: int, d: int, r: int, ridge: float, lag: bool, yaw: 
 
 def extended_expert(classes: Sequence[str], robots: int = 3, d: int = 10, r: int = 10, ridge: float = 1e-6,
                     window: int = 100, max_lag: int = 40, track: float = 0.235, *, locate: bool = True,
-                    yaw: bool = True, lag: bool = True) -> TransmissibilityExpert:
+                    yaw: bool = True, lag: bool = True,
+                    targets: Mapping[str, Sequence[int]] | None = None) -> TransmissibilityExpert:
     """The extended expert (module docstring): locate the faulty robot, then a per-class bank at that robot.
 
     ``locate``, ``yaw`` and ``lag`` switch its three additions off one by one (for the ablation). Yaw-rate norms
     are weighted by ``track / 2`` (m), which turns rad/s into the m/s of the wheel-speed difference that
-    causes them, so speed and yaw channels add up on one scale.
+    causes them, so speed and yaw channels add up on one scale. ``targets`` lists, per class, the robots its
+    fault can enter (default: every follower); :func:`fault_targets` reads them off training runs.
     """
     weights = [1.0, track / 2] if yaw else [1.0]
-    targets = range(2, robots + 1)
+    every = range(2, robots + 1)
+    where = {label: list(targets[label]) if targets else list(every) for label in classes}
     hypotheses = [Hypothesis(label, target, _robot_operators(target, d, r, ridge, lag and label == "delay", yaw,
                                                              max_lag), weights)
-                  for label in classes for target in targets]
+                  for label in classes for target in where[label]]
+    watched = sorted({t for ts in where.values() for t in ts})
     detectors = [Hypothesis("healthy", target, _robot_operators(target, d, r, ridge, False, yaw, max_lag), weights)
-                 for target in targets] if locate else None
+                 for target in watched] if locate else None
     return TransmissibilityExpert(hypotheses, window=window, detectors=detectors)
+
+
+def fault_targets(runs: Sequence[Run]) -> dict[str, list[int]]:
+    """Per class, the robots its faults enter in ``runs`` (sorted)."""
+    found: dict[str, set[int]] = {}
+    for run in runs:
+        target = fault_target(run)
+        if target is not None:
+            found.setdefault(run.label, set()).add(target)
+    return {label: sorted(ts) for label, ts in found.items()}

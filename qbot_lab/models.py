@@ -9,10 +9,11 @@ from typing import Any
 
 import numpy as np
 
-from .config import ExperimentConfig, from_mapping
+from .config import ExperimentConfig
 from .evaluation import score
 from .expert import TransmissibilityExpert
 from .novice import CheckpointError, Novice
+from .platforms import config_from_mapping
 from .runs import Run
 
 __all__ = ["load_model", "evaluate_model", "experiment_config", "read_expert_file"]
@@ -36,8 +37,9 @@ def read_expert_file(folder: Path) -> dict[str, Any]:
 
 
 def experiment_config(folder: Path) -> ExperimentConfig:
-    """The experiment configuration a model was trained under (its D0's)."""
-    return from_mapping(read_expert_file(folder)["experiment"])
+    """The experiment configuration a model was trained under (its D0's; a testbed's or a CAV platoon's)."""
+    saved = read_expert_file(folder)
+    return config_from_mapping(saved["experiment"], saved.get("platform", "qbot"))
 
 
 def load_model(folder: Path) -> dict[str, Any]:

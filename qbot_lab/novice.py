@@ -166,8 +166,9 @@ class Novice:
         targets = self.detector_targets
         at = np.argmax(anomaly, axis=0) if per_sample else np.full(anomaly.shape[1], np.argmax(anomaly.mean(axis=1)))
         rows = []
+        impossible = np.full(anomaly.shape[1], np.inf)  # a class whose faults never enter that robot
         for label in self.classes_:
-            per_target = np.stack([norms[f"{label}@qbot{t}"] for t in targets])
+            per_target = np.stack([norms.get(f"{label}@qbot{t}", impossible) for t in targets])
             rows.append(np.take_along_axis(per_target, at[None], axis=0)[0])
         return np.stack(rows)
 

@@ -10,15 +10,17 @@ import numpy as np
 
 from .errors import QbotLabError
 from .evaluation import score
-from .expert import extended_expert, paper_expert
+from .expert import extended_expert, fault_targets, paper_expert
 from .runs import Run
 from .selection import select, validation_split
 from .transmissibility import check_runs
 
-__all__ = ["ORDER_GRID", "fit_experts", "evaluate_experts"]
+__all__ = ["ORDER_GRID", "CAV_ORDER_GRID", "fit_experts", "evaluate_experts"]
 
 #: (d, r) pairs tried for every expert: noncausal and causal FIR orders, in samples.
 ORDER_GRID = [(d, r) for d in (0, 2, 5, 10, 20) for r in (5, 10, 20)]
+#: The CAV platoon's vehicles have modes of 4-17 s (models 2 and 3): longer causal parts are tried too.
+CAV_ORDER_GRID = [(d, r) for d in (0, 5, 10) for r in (20, 50, 100)]
 
 
 def _check_sets(train: Sequence[Run], test: Sequence[Run]) -> list[str]:
@@ -40,19 +42,25 @@ def fit_experts(train: Sequence[Run], classes: Sequence[str], window: int = 100,
     training runs, then refit the chosen experts on all training runs."""
     rng = rng if rng is not None else np.random.default_rng(0)
     fit, held = validation_split(train, validation, rng)
+    yaw = any(np.any(run.yaw_rate) for run in train)  # the CAV platoon drives straight: no yaw channel
+    where = {"robots": train[0].robots, "targets": fault_targets(train)}
     ablation = {
         "paper operator": lambda: paper_expert(classes, window=window),
         "bank (class x robot), speed only": lambda: extended_expert(classes, window=window, locate=False,
-                                                                     yaw=False, lag=False),
-        "+ fault localisation": lambda: extended_expert(classes, window=window, yaw=False, lag=False),
-        "+ yaw-rate operators": lambda: extended_expert(classes, window=window, lag=False),
-        "+ lag-aware delay operator": lambda: extended_expert(classes, window=window),
+                                                                     yaw=False, lag=False, **where),
+        "+ fault localisation": lambda: extended_expert(classes, window=window, yaw=False, lag=False, **where),
     }
+    if yaw:
+        ablation["+ yaw-rate operators"] = lambda: extended_expert(classes, window=window, lag=False, **where)
+    ablation["+ lag-aware delay operator"] = lambda: extended_expert(classes, window=window, yaw=yaw, **where)
     _, ablation_rows = select(ablation, fit, held, classes)
     chosen, experts, order_rows, fit_s = {}, {}, {}, {}
-    for key, make in (("transmissibility", paper_expert), ("transmissibility_extended", extended_expert)):
+    makers = (("transmissibility", paper_expert),
+              ("transmissibility_extended", lambda c, **kw: extended_expert(c, yaw=yaw, **where, **kw)))
+    for key, make in makers:
+        orders = CAV_ORDER_GRID if train[0].meta.get("platform") == "cav" else ORDER_GRID
         grid = {f"d={d} r={r}": (lambda d=d, r=r, make=make: make(classes, d=d, r=r, window=window))
-                for d, r in ORDER_GRID}
+                for d, r in orders}
         best, order_rows[key] = select(grid, fit, held, classes)
         d, r = (int(part.split("=")[1]) for part in best.split())
         chosen[key] = {"d": d, "r": r}

@@ -30,10 +30,18 @@ def validation_split(runs: Sequence[Run], fraction: float, rng: np.random.Genera
     return fit, held
 
 
+#: Margins are clipped to +-this: a score ratio of e^10 is decisive, and a class the located robot cannot have
+#: (an infinite score) must not make a mean infinite.
+MARGIN_LIMIT = 10.0
+
+
 def margin(scores: np.ndarray, true: int) -> float:
-    """How clearly the true class wins: log of (lowest other score / true score); > 0 when it wins."""
+    """How clearly the true class wins: log of (lowest other score / true score), clipped to
+    +-:data:`MARGIN_LIMIT`; > 0 when it wins."""
     others = np.delete(scores, true)
-    return float(np.log(np.min(others) / scores[true]))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        value = np.log(np.min(others) / scores[true])
+    return float(np.clip(np.nan_to_num(value, nan=-MARGIN_LIMIT), -MARGIN_LIMIT, MARGIN_LIMIT))
 
 
 def select(

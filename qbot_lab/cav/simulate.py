@@ -1,0 +1,206 @@
+"""Simulating the CAV platoon: many runs at once, vectorised over runs, written as testbed :class:`Run` records.
+
+The composed platoon (:class:`.platoon.Platoon`) is integrated with classical RK4 at ``sim.step`` (10 ms; the
+fastest pole, model 2's electrical one near -70 1/s, gives h lambda = -0.7, well inside RK4's stability region),
+all runs of a batch in one array. The faults act as the paper writes them, through the platoon's inputs:
+
+* ``fdi`` (4.2): ``d_k = delta_f(t)`` on the link into vehicle k (band-limited noise, :mod:`qbot_lab.signals`);
+* ``delay`` (4.3), a true delay: vehicle k receives ``v_{k-1}(t - tau)`` (tau constant per run), written as the
+  input ``d_k = v_{k-1}(t - tau) - v_{k-1}(t)``, the delayed speed taken from the run's own history (held over a
+  step; zero before t = tau: the platoon starts at rest);
+* ``motor`` (4.1): vehicle 2's motor constant becomes ``C~(t) = 0.8 C + delta_C(t)`` in both the torque and the
+  back-EMF (the bond graph's gyrator), i.e. A changes by ``(C~(t) - C) dA/dC`` in its block.
+
+Speeds are recorded every ``sim.sample_time``; positions are integrated from them for replays; yaw rates are zero
+(the platoon drives straight). Run seeds split into the same named streams as the testbed's.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+
+from ..runs import SCHEMA_VERSION, Run
+from ..seeding import streams
+from ..signals import band_limited_noise
+from .config import CAVConfig
+
+__all__ = ["simulate", "draw_fault"]
+
+
+def _platoon(config: CAVConfig):
+    from .platoon import Platoon
+
+    return Platoon(config.platoon.models)
+
+
+def draw_fault(config: CAVConfig, name: str, rng: np.random.Generator, duration: float, start: float = 0.0) -> dict:
+    """The drawn parameters of one fault (class ``name``) over ``duration`` s starting at ``start``."""
+    f = config.fault
+    if name == "none":
+        return {"name": "none"}
+    frequency = float(rng.uniform(*f.frequency))
+    if name == "motor":
+        k = f.motor_vehicle
+        return {"name": name, "location": f"vehicle{k}", "vehicle": k, "frequency": frequency,
+                "amplitude": f.motor_amplitude, "loss": f.motor_loss, "start": start, "end": start + duration,
+                "values": band_limited_noise(rng, duration=duration, amplitude=f.motor_amplitude,
+                                             period=1 / frequency).values.tolist()}
+    senders = f.fdi_senders if name == "fdi" else f.delay_senders
+    sender = int(rng.choice(senders))
+    link = {"name": name, "location": f"vehicle{sender}->vehicle{sender + 1}", "vehicle": sender + 1,
+            "start": start, "end": start + duration}
+    if name == "fdi":
+        return {**link, "frequency": frequency, "amplitude": f.fdi_amplitude,
+                "values": band_limited_noise(rng, duration=duration, amplitude=f.fdi_amplitude,
+                                             period=1 / frequency).values.tolist()}
+    return {**link, "delay": float(rng.uniform(*f.delay))}
+
+
+def _segments(config: CAVConfig, rng: np.random.Generator) -> list[dict]:
+    f = config.fault
+    if f.name != "switching":
+        return [draw_fault(config, f.name, rng, config.sim.duration)]
+    return [draw_fault(config, name, rng, f.switching_segment, i * f.switching_segment)
+            for i, name in enumerate(f.switching_sequence)]
+
+
+def _held(segment: dict, t: np.ndarray) -> np.ndarray:
+    """A segment's held noise at times ``t`` (zero outside the segment)."""
+    values = np.asarray(segment["values"])
+    period = 1.0 / segment["frequency"]
+    index = np.clip(np.floor((t - segment["start"]) / period + 1e-9).astype(int), 0, len(values) - 1)
+    return np.where(_inside(segment, t), values[index], 0.0)
+
+
+def _inside(segment: dict, t: np.ndarray) -> np.ndarray:
+    """Times of ``t`` within a segment; the run's last segment includes the run's last instant."""
+    return (t >= segment["start"]) & ((t < segment["end"]) | (segment["end"] >= t[-1]))
+
+
+def simulate(config: CAVConfig, seeds: Sequence[int]) -> list[Run]:
+    """Simulate one run per seed (vectorised over the runs); returns them in seed order."""
+    from .. import __version__
+    from ..config import to_mapping
+
+    platoon = _platoon(config)
+    sys, n, runs = platoon.system, platoon.size, len(seeds)
+    h, steps = config.sim.step, int(round(config.sim.duration / config.sim.step))
+    every = int(round(config.sim.sample_time / h))
+    t_steps = np.arange(steps + 1) * h
+    A, B = np.asarray(sys.A), np.asarray(sys.B)
+    b_vstar = B[:, sys.input_labels.index("vstar")]
+    speed_of = np.asarray(sys.C)  # (n, states)
+
+    references, faults = [], []
+    for seed in seeds:
+        rng = streams(int(seed))
+        period = float(rng["reference"].uniform(*config.reference.period))
+        noise = band_limited_noise(rng["reference"], duration=config.sim.duration,
+                                   amplitude=config.reference.amplitude, period=period)
+        references.append((period, noise(t_steps)))
+        faults.append(_segments(config, rng["fault"]))
+    vstar = np.stack([r[1] for r in references])  # (runs, steps + 1)
+
+    # per run and step: the additive link input (FDI), the delayed link, the motor-constant deviation
+    link_add = np.zeros((runs, steps + 1))
+    link_vehicle = np.zeros((runs, steps + 1), dtype=int)  # 1-based receiver of a faulty link, 0 for none
+    b_link = np.vstack([np.zeros(len(b_vstar))] + [B[:, sys.input_labels.index(f"d{k}")] if k > 1 else
+                                                   np.zeros(len(b_vstar)) for k in range(1, n + 1)])
+    delay_steps = np.zeros((runs, steps + 1), dtype=int)
+    delay_sender = np.zeros((runs, steps + 1), dtype=int)
+    motor = np.zeros((runs, steps + 1))
+    for r, segments in enumerate(faults):
+        for seg in segments:
+            if seg["name"] == "none":
+                continue
+            inside = _inside(seg, t_steps)
+            if seg["name"] == "motor":
+                car = platoon.vehicles[seg["vehicle"] - 1]
+                motor[r, inside] = (seg["loss"] - 1.0) * car.motor_constant + _held(seg, t_steps)[inside] * \
+                    car.motor_constant
+                continue
+            link_vehicle[r, inside] = seg["vehicle"]
+            if seg["name"] == "fdi":
+                link_add[r, inside] = _held(seg, t_steps)[inside]
+            else:
+                delay_steps[r, inside] = int(round(seg["delay"] / h))
+                delay_sender[r, inside] = seg["vehicle"] - 2  # 0-based index of the sending vehicle
+    motor_block = platoon.blocks[config.fault.motor_vehicle - 1]
+    dA = platoon.vehicles[config.fault.motor_vehicle - 1].dA_dC
+
+    # time-major copies, so each step reads contiguous memory
+    vstar_t, add_t, vehicle_t = np.ascontiguousarray(vstar.T), np.ascontiguousarray(link_add.T), \
+        np.ascontiguousarray(link_vehicle.T)
+    lag_t, sender_t, motor_t = np.ascontiguousarray(delay_steps.T), np.ascontiguousarray(delay_sender.T), \
+        np.ascontiguousarray(motor.T)
+    # States are rows (states, runs), and A is applied entry by entry: elementwise arithmetic gives every run the
+    # same bits whatever else is in the batch (a BLAS product does not), and A is sparse (block bidiagonal).
+    entries = [(i, j, float(A[i, j])) for i in range(A.shape[0]) for j in range(A.shape[1]) if A[i, j] != 0.0]
+    motor_entries = [(motor_block.start + i, motor_block.start + j, float(dA[i, j]))
+                     for i in range(3) for j in range(3) if dA[i, j] != 0.0]
+    speed_index = [int(np.flatnonzero(row)[0]) for row in speed_of]  # each vehicle's speed state
+    x = np.zeros((A.shape[0], runs))
+    history = np.zeros((steps + 1, n, runs))  # every vehicle's speed at every step, for delayed links
+    rows = np.arange(runs)
+    any_motor, any_delay = bool(motor.any()), bool(delay_steps.any())
+
+    def derivative(state, base, dm, delayed, sender_state, delaying):
+        """x' of every run at one RK4 stage (inputs held over the step), shape (states, runs)."""
+        dx = base.copy()
+        for i, j, a in entries:
+            dx[i] += a * state[j]
+        if any_motor:
+            for i, j, a in motor_entries:
+                dx[i] += dm * (a * state[j])
+        if any_delay:  # the link input that replaces the sender's speed by its delayed value
+            dx += (delayed - state[sender_state, rows]) * delaying
+        return dx
+
+    delayed = sender_state = delaying = None
+    for n_step in range(steps):
+        history[n_step] = x[speed_index]
+        lag, b = lag_t[n_step], b_link[vehicle_t[n_step]].T  # (states, runs)
+        base = vstar_t[n_step] * b_vstar[:, None] + add_t[n_step] * b
+        if any_delay:
+            past, sender = n_step - lag, sender_t[n_step]
+            delayed = np.where(past >= 0, history[np.maximum(past, 0), sender, rows], 0.0)
+            sender_state, delaying = np.asarray(speed_index)[sender], (lag > 0) * b
+        stage = (base, motor_t[n_step], delayed, sender_state, delaying)
+        k1 = derivative(x, *stage)
+        k2 = derivative(x + 0.5 * h * k1, *stage)
+        k3 = derivative(x + 0.5 * h * k2, *stage)
+        k4 = derivative(x + h * k3, *stage)
+        x = x + (h / 6.0) * (k1 + 2 * k2 + 2 * k3 + k4)
+    history[steps] = x[speed_index]
+    history = history.transpose(2, 1, 0)  # (runs, n, steps + 1)
+
+    sample = np.arange(0, steps + 1, every)
+    t = t_steps[sample]
+    out = []
+    for r, seed in enumerate(seeds):
+        v = history[r][:, sample]
+        received = np.vstack([vstar[r, sample], v[:-1]])  # what each cruise control was told
+        lag = delay_steps[r, sample]
+        for k in range(2, n + 1):
+            faulty = link_vehicle[r, sample] == k
+            delayed_v = np.where(sample - lag >= 0, history[r, k - 2, np.maximum(sample - lag, 0)], 0.0)
+            received[k - 1] = np.where(faulty & (lag > 0), delayed_v,
+                                       received[k - 1] + np.where(faulty, link_add[r, sample], 0.0))
+        msg = np.tile(np.arange(len(sample)), (n - 1, 1)).astype(float)  # the sample each follower holds
+        for k in range(2, n + 1):
+            lagged = (lag > 0) & (link_vehicle[r, sample] == k)
+            msg[k - 2] = np.where(lagged, np.maximum(np.floor((sample - lag) / every), -1), msg[k - 2])
+        start = (n - 1 - np.arange(n))[:, None] * config.platoon.spacing
+        x_pos = start + np.concatenate([np.zeros((n, 1)), np.cumsum(0.5 * (v[:, 1:] + v[:, :-1]), axis=1)
+                                        * config.sim.sample_time], axis=1)
+        pose = np.stack([x_pos, np.zeros_like(v), np.zeros_like(v)], axis=-1)
+        segments = [{k: val for k, val in seg.items() if k != "values"} for seg in faults[r]]
+        fault = segments[0] if config.fault.name != "switching" else {"name": "switching", "segments": segments}
+        meta = {"platform": "cav", "config": to_mapping(config), "seed": int(seed), "fault": fault,
+                "reference_period": references[r][0], "schema_version": SCHEMA_VERSION,
+                "versions": {"qbot_lab": __version__}}
+        out.append(Run(t=t, v=v, yaw_rate=np.zeros_like(v), v_ref=vstar[r, sample], v_des=received, pose=pose,
+                       msg_seq=msg, label=config.fault.name, meta=meta))
+    return out

@@ -1,0 +1,125 @@
+"""The linear CAV platoon: vehicle models against their transfer functions, the composed platoon's poles, the
+model-based transmissibility against the identified FIR operator, faults, data in the testbed's formats."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from qbot_lab.cav.config import CAVConfig
+from qbot_lab.cav.example import classify_windows, operator_check, switching_example
+from qbot_lab.cav.platoon import Platoon
+from qbot_lab.cav.simulate import simulate
+from qbot_lab.cav.vehicles import paper_coefficients, transfer_function, vehicle
+from qbot_lab.dataset import Dataset, DatasetSpec, generate
+from qbot_lab.errors import ConfigError
+from qbot_lab.executors import InlineExecutor
+from qbot_lab.expert import extended_expert, fault_targets
+from qbot_lab.runs import load_run, save_run
+
+
+@pytest.mark.parametrize("model", [1, 2, 3])
+def test_each_vehicle_step_response_matches_its_transfer_function(model):
+    import control
+
+    t = np.linspace(0.0, 300.0, 3001)
+    physical = control.step_response(vehicle(model).system("car"), t).outputs
+    written = control.step_response(transfer_function(model), t).outputs
+    assert np.max(np.abs(physical - written)) < 1e-9
+    assert abs(physical[-1] - 1.0) < 0.01  # the PI loop's integral action: no steady-state error
+    poles = np.sort_complex(np.linalg.eigvals(vehicle(model).A))
+    paper = np.sort_complex(np.roots([1.0, *paper_coefficients(model)[:3]]))
+    assert np.allclose(poles, paper)  # the paper's alpha, beta, gamma (as read) give the same poles
+
+
+def test_the_platoon_poles_are_its_blocks_and_a_is_lower_bidiagonal():
+    platoon = Platoon()
+    blocks = np.concatenate([np.linalg.eigvals(vehicle(m).A) for m in (1, 2, 1, 3, 2)])
+    composed = platoon.poles()
+    # each pole of a block is a pole of the platoon and back (identical vehicles repeat poles: matched to 1e-6)
+    assert len(composed) == len(blocks)
+    assert all(np.min(np.abs(composed - p)) < 1e-6 * max(1.0, abs(p)) for p in blocks)
+    assert all(np.min(np.abs(blocks - p)) < 1e-6 * max(1.0, abs(p)) for p in composed)
+    A = np.asarray(platoon.system.A)
+    for i, rows in enumerate(platoon.blocks):
+        for j, cols in enumerate(platoon.blocks):
+            if j not in (i, i - 1):
+                assert not A[rows, cols].any()
+        if i > 0:
+            car, before = platoon.vehicles[i], platoon.vehicles[i - 1]
+            assert np.allclose(A[rows, platoon.blocks[i - 1]], np.outer(car.B, before.C))  # B_i C_{i-1}
+
+
+def test_a_fault_changes_exactly_the_operator_at_its_vehicle():
+    platoon = Platoon()
+    omega = np.array([0.2, 0.7, 2.0])
+    for k in (2, 3, 4):
+        at = platoon.transmissibility(k, f"d{k}", omega)  # fault at k: v_k = (0, 1/G_{k+1}) y
+        assert np.allclose(at[0], 0, atol=1e-9)
+        assert np.allclose(at[1], 1 / platoon.follower_response(k + 1, omega))
+        upstream = platoon.transmissibility(k, f"d{k + 1}", omega)  # fault at k+1: v_k = (G_k, 0) y, healthy
+        assert np.allclose(upstream[0], platoon.follower_response(k, omega)) and np.allclose(upstream[1], 0)
+    motor = platoon.transmissibility(2, "m2", omega)  # a motor fault inside vehicle 2: the same operator
+    assert np.allclose(motor, platoon.transmissibility(2, "d2", omega))
+    with pytest.raises(ValueError, match="not unique"):
+        platoon.transmissibility(2, "d4", omega)
+
+
+def test_identified_fir_operator_matches_the_model_based_transmissibility():
+    check = operator_check(CAVConfig(), list(range(120)))
+    assert check["max_relative_error_v3"] < 0.05  # within 5 % over 0.2-3 rad/s
+    assert check["max_abs_v1"] < 0.02  # and the channel the model says is zero stays near zero
+
+
+@pytest.fixture(scope="module")
+def runs():
+    cfg = CAVConfig().replace(fault={"delay": [2.0, 2.0001]})  # a delay of whole samples, to compare samples
+    return {name: simulate(cfg.replace(fault={"name": name}), list(range(6))) for name in
+            ("none", "motor", "fdi", "delay")}
+
+
+def test_faults_act_where_they_should(runs):
+    healthy = runs["none"]
+    for name in ("fdi", "delay"):
+        for run, base in zip(runs[name], healthy):
+            k = int(run.meta["fault"]["location"].split("->vehicle")[1])
+            assert np.array_equal(run.v[: k - 1], base.v[: k - 1])  # upstream of the link: untouched
+            assert np.abs(run.v[k - 1] - base.v[k - 1]).max() > 0.1  # the receiver moves
+    for run in runs["delay"]:
+        k, tau = int(run.meta["fault"]["location"].split("->vehicle")[1]), run.meta["fault"]["delay"]
+        lag = int(round(tau / 0.1))
+        assert np.allclose(run.v_des[k - 1, lag + 1 :], run.v[k - 2, 1 : -lag], atol=1e-9)  # a true delay
+    for run, base in zip(runs["motor"], healthy):
+        assert np.array_equal(run.v[0], base.v[0]) and np.abs(run.v[1] - base.v[1]).max() > 0.1
+
+
+def test_runs_use_the_testbed_format_and_repeat(runs, tmp_path):
+    run = runs["fdi"][0]
+    save_run(run, tmp_path / "cav.npz")
+    again = load_run(tmp_path / "cav.npz")
+    assert again.v.shape == (5, 501) and again.label == "fdi" and again.meta["platform"] == "cav"
+    (same,) = simulate(CAVConfig().replace(fault={"name": "fdi"}), [0])
+    assert np.array_equal(same.v, run.v)
+
+
+def test_cav_dataset_and_expert_pipeline(tmp_path):
+    generate(tmp_path / "d", DatasetSpec(CAVConfig(), per_class=12, seed=0), InlineExecutor(), chunk_size=12)
+    dataset = Dataset(tmp_path / "d")
+    assert dataset.platform == "cav" and len(dataset) == 36
+    train = list(dataset)
+    targets = fault_targets(train)
+    assert targets["motor"] == [2] and set(targets["fdi"]) <= {3, 4, 5}
+    expert = extended_expert(["motor", "fdi", "delay"], robots=5, d=5, r=50, yaw=False, targets=targets).fit(train)
+    run = switching_example(CAVConfig().replace(fault={"switching_segment": 30.0}), seed=1)
+    result = classify_windows(expert, run, expert.window)
+    assert [s["class"] for s in result["segments"]] == ["motor", "fdi", "delay"]
+    assert result["windows"] > 0 and 0.0 <= result["window_accuracy"] <= 1.0
+
+
+@pytest.mark.parametrize("change, message", [({"fault": {"name": "gremlin"}}, "unknown fault"),
+                                             ({"fault": {"motor_vehicle": 3}}, "model-2"),
+                                             ({"fault": {"fdi_senders": [5]}}, "no follower"),
+                                             ({"reference": {"amplitude": float("nan")}}, "finite")])
+def test_bad_cav_configuration_is_refused(change, message):
+    with pytest.raises(ConfigError, match=message):
+        CAVConfig().replace(**change)
