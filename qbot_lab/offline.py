@@ -15,7 +15,7 @@ from .runs import Run
 from .selection import select, validation_split
 from .transmissibility import check_runs
 
-__all__ = ["ORDER_GRID", "CAV_ORDER_GRID", "fit_experts", "evaluate_experts"]
+__all__ = ["ORDER_GRID", "CAV_ORDER_GRID", "fit_experts", "evaluate_experts", "reversed_detectors"]
 
 #: (d, r) pairs tried for every expert: noncausal and causal FIR orders, in samples.
 ORDER_GRID = [(d, r) for d in (0, 2, 5, 10, 20) for r in (5, 10, 20)]
@@ -36,6 +36,34 @@ def _check_sets(train: Sequence[Run], test: Sequence[Run]) -> list[str]:
     return classes
 
 
+def reversed_detectors(fit: Sequence[Run], held: Sequence[Run], targets: Sequence[int], d: int = 10,
+                       r: int = 50) -> list[int]:
+    """Robots whose healthy relation is identified better backwards (the predecessor's speed from theirs): per
+    robot, both directions are fitted on the ``fit`` runs where it is healthy and compared by their median
+    relative residual on the ``held`` healthy runs. A FIR of the forward relation needs the robot's slow modes;
+    the backward one needs its zeros' (the CAV platoon's model-2 cars: a 17 s mode, zeros at 4 s; model 3: a
+    4.4 s pair)."""
+    from .expert import fault_target
+    from .transmissibility import FIRTransmissibility, signal
+
+    chosen = []
+    for target in targets:
+        fit_ok = [run for run in fit if fault_target(run) != target]
+        held_ok = [run for run in held if fault_target(run) != target]
+        errors = []
+        for output, source in ((f"v{target}", f"v{target - 1}"), (f"v{target - 1}", f"v{target}")):
+            op = FIRTransmissibility(output, (source,), d=d, r=r, ridge=1e-6).fit(fit_ok)
+            rel = []
+            for run in held_ok:
+                estimate, valid = op.predict(run)
+                y = signal(run, output)[valid]
+                rel.append(np.sqrt(np.mean((y - estimate[valid]) ** 2) / max(np.mean(y**2), 1e-12)))
+            errors.append(float(np.median(rel)))
+        if errors[1] < errors[0]:
+            chosen.append(target)
+    return chosen
+
+
 def fit_experts(train: Sequence[Run], classes: Sequence[str], window: int = 100,
                 rng: np.random.Generator | None = None, validation: float = 0.25) -> dict[str, Any]:
     """Choose orders (and, for the extended expert, show each addition's gain) on a validation split of the
@@ -44,6 +72,9 @@ def fit_experts(train: Sequence[Run], classes: Sequence[str], window: int = 100,
     fit, held = validation_split(train, validation, rng)
     yaw = any(np.any(run.yaw_rate) for run in train)  # the CAV platoon drives straight: no yaw channel
     where = {"robots": train[0].robots, "targets": fault_targets(train)}
+    if not yaw:
+        where["reverse_detectors"] = reversed_detectors(fit, held, sorted({t for ts in where["targets"].values()
+                                                                           for t in ts}))
     ablation = {
         "paper operator": lambda: paper_expert(classes, window=window),
         "bank (class x robot), speed only": lambda: extended_expert(classes, window=window, locate=False,

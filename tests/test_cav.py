@@ -15,6 +15,7 @@ from qbot_lab.dataset import Dataset, DatasetSpec, generate
 from qbot_lab.errors import ConfigError
 from qbot_lab.executors import InlineExecutor
 from qbot_lab.expert import extended_expert, fault_targets
+from qbot_lab.offline import reversed_detectors
 from qbot_lab.runs import load_run, save_run
 
 
@@ -102,18 +103,23 @@ def test_runs_use_the_testbed_format_and_repeat(runs, tmp_path):
     assert np.array_equal(same.v, run.v)
 
 
-def test_cav_dataset_and_expert_pipeline(tmp_path):
-    generate(tmp_path / "d", DatasetSpec(CAVConfig(), per_class=12, seed=0), InlineExecutor(), chunk_size=12)
+def test_cav_dataset_expert_and_the_section_7_example(tmp_path):
+    generate(tmp_path / "d", DatasetSpec(CAVConfig(), per_class=30, seed=0), InlineExecutor(), chunk_size=30)
     dataset = Dataset(tmp_path / "d")
-    assert dataset.platform == "cav" and len(dataset) == 36
+    assert dataset.platform == "cav" and len(dataset) == 90
     train = list(dataset)
     targets = fault_targets(train)
     assert targets["motor"] == [2] and set(targets["fdi"]) <= {3, 4, 5}
-    expert = extended_expert(["motor", "fdi", "delay"], robots=5, d=5, r=50, yaw=False, targets=targets).fit(train)
-    run = switching_example(CAVConfig().replace(fault={"switching_segment": 30.0}), seed=1)
+    # cars with slow modes (model 2: 17 s, vehicles 2 and 5; model 3: 4.4 s, vehicle 4) are identified better
+    # backwards; model 1 (vehicle 3, 1 s modes, a zero at 75 s) forwards
+    reverse = reversed_detectors(train[::2], train[1::2], [2, 3, 4, 5])
+    assert reverse == [2, 4, 5]
+    expert = extended_expert(["motor", "fdi", "delay"], robots=5, d=0, r=100, yaw=False, targets=targets,
+                             reverse_detectors=reverse).fit(train)
+    run = switching_example(CAVConfig(), seed=3)
     result = classify_windows(expert, run, expert.window)
     assert [s["class"] for s in result["segments"]] == ["motor", "fdi", "delay"]
-    assert result["windows"] > 0 and 0.0 <= result["window_accuracy"] <= 1.0
+    assert result["window_accuracy"] >= 0.9, result["segments"]  # the target, on a fresh seed
 
 
 @pytest.mark.parametrize("change, message", [({"fault": {"name": "gremlin"}}, "unknown fault"),
