@@ -82,6 +82,20 @@ def test_render_rejects_bad_sizes_and_cameras(run_file):
         RunRenderer(run, camera="drone")
 
 
+def _screenshot(page, folder):
+    """Headless Debian Chromium (software WebGL, no network, a fresh profile): the page at 800 x 600, BGR."""
+    import cv2
+
+    shot = folder / f"{page.stem}.png"
+    subprocess.run([CHROMIUM, "--headless", "--no-sandbox", "--disable-gpu", "--use-angle=swiftshader",
+                    "--enable-unsafe-swiftshader", "--disable-quic", "--no-first-run",
+                    "--disable-background-networking", "--disable-component-update", "--disable-sync",
+                    f"--user-data-dir={folder / 'profile'}", "--window-size=800,600",
+                    "--virtual-time-budget=4000", f"--screenshot={shot}", page.as_uri()],
+                   check=True, capture_output=True, timeout=120)
+    return cv2.imread(str(shot))
+
+
 def test_html_export_is_self_contained_and_renders_webgl_in_chromium(run_file, tmp_path):
     path, run = run_file
     page = tmp_path / "run.html"
@@ -92,16 +106,7 @@ def test_html_export_is_self_contained_and_renders_webgl_in_chromium(run_file, t
     assert urls <= {"http://www.w3.org/1999/xhtml"}, urls  # an XML namespace name, never fetched
     if CHROMIUM is None:
         pytest.skip("Debian chromium is not installed (.ci/run installs it)")
-    shot = tmp_path / "shot.png"
-    subprocess.run([CHROMIUM, "--headless", "--no-sandbox", "--disable-gpu", "--use-angle=swiftshader",
-                    "--enable-unsafe-swiftshader", "--disable-quic", "--no-first-run",
-                    "--disable-background-networking", "--disable-component-update", "--disable-sync",
-                    f"--user-data-dir={tmp_path / 'profile'}", "--window-size=800,600",
-                    "--virtual-time-budget=4000", f"--screenshot={shot}", page.as_uri()],
-                   check=True, capture_output=True, timeout=120)
-    import cv2
-
-    image = cv2.imread(str(shot))
+    image = _screenshot(page, tmp_path)
     assert image.shape[:2] == (600, 800)
     canvas = image[40:560]  # below meshcat's control bar, above the caption
     assert canvas.std() > 10  # the WebGL background gradient and grid were drawn
@@ -119,15 +124,7 @@ def test_an_empty_scene_shows_no_robots_in_chromium(run_file, tmp_path):
     end = text.index("\n];", start)
     page = tmp_path / "empty.html"
     page.write_text(text[:start] + text[end:])
-    shot = tmp_path / "empty.png"
-    subprocess.run([CHROMIUM, "--headless", "--no-sandbox", "--disable-gpu", "--use-angle=swiftshader",
-                    "--enable-unsafe-swiftshader", "--disable-background-networking", "--no-first-run",
-                    f"--user-data-dir={tmp_path / 'profile'}", "--window-size=800,600",
-                    "--virtual-time-budget=3000", f"--screenshot={shot}", page.as_uri()],
-                   check=True, capture_output=True, timeout=120)
-    import cv2
-
-    canvas = cv2.imread(str(shot))[40:560]
+    canvas = _screenshot(page, tmp_path)[40:560]
     assert np.all(canvas < 60, axis=-1).sum() <= 30
 
 
