@@ -86,7 +86,10 @@ class _Stages:
         else:
             self.done = {}
         self.wanted = wanted
-        out.mkdir(parents=True, exist_ok=True)
+        try:
+            out.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise ReproductionError(f"cannot create {out}: {exc.strerror or exc}") from None
         self._save()
 
     def _save(self) -> None:

@@ -108,6 +108,11 @@ def test_cli_rejects_bad_input_in_one_line(tmp_path, capsys):
     with pytest.raises(SystemExit) as exit_:
         cli.main(["reproduce", "--scale", "huge"])
     assert exit_.value.code == 2
+    capsys.readouterr()
+    (tmp_path / "file").write_text("not a folder")
+    assert cli.main(["reproduce", "--out", str(tmp_path / "file" / "r")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "cannot create" in err[0]
 
 
 def test_presets_are_the_training_files():
