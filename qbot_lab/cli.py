@@ -432,10 +432,10 @@ def _view(args: argparse.Namespace) -> None:
 
 
 def _cav_config(path: Path | None):
-    from .cav.config import CAVConfig
-    from .config import from_mapping, read_toml
+    from .config import read_toml
+    from .platforms import config_from_mapping
 
-    return from_mapping(read_toml(path), CAVConfig) if path else CAVConfig()
+    return config_from_mapping(read_toml(path) if path else {}, "cav")
 
 
 def _cav_dataset(args: argparse.Namespace) -> None:

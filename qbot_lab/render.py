@@ -48,16 +48,15 @@ class RunRenderer:
     def __init__(self, run: Run, width: int = 640, height: int = 480, fps: float = 30.0, camera: str = "track"):
         import mujoco
 
-        from .sim.scene import compose_platoon, robot_geometry, robot_prefix
+        from .replay import platoon_model
+        from .sim.scene import robot_geometry, robot_prefix
 
         if camera not in CAMERAS:
             raise RenderError(f"unknown camera {camera!r}; known: {', '.join(CAMERAS)}")
         for name, value in (("width", width), ("height", height)):
             if not 16 <= value <= 4096 or value % 2:
                 raise RenderError(f"{name} must be an even number of pixels between 16 and 4096, got {value}")
-        platoon = run.meta.get("config", {}).get("platoon", {})
-        spacing = float(platoon.get("spacing", 3.0))
-        self.model = compose_platoon(run.robots, spacing, 0.005)
+        self.model = platoon_model(run)
         self.model.vis.global_.offwidth = max(width, self.model.vis.global_.offwidth)
         self.model.vis.global_.offheight = max(height, self.model.vis.global_.offheight)
         self.model.vis.quality.offsamples = 0

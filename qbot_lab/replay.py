@@ -16,7 +16,7 @@ import numpy as np
 from .errors import QbotLabError
 from .runs import Run
 
-__all__ = ["Replay", "fault_at"]
+__all__ = ["Replay", "fault_at", "platoon_model"]
 
 
 @dataclass(frozen=True)
@@ -58,6 +58,14 @@ class Replay:
         angle = np.cumsum(surface * dt, axis=1)
         return np.stack([np.stack([np.interp(self.times, run.t, angle[i, :, w]) for w in (0, 1)], axis=-1)
                          for i in range(run.robots)])
+
+
+def platoon_model(run: Run):
+    """The composed platoon scene (``mujoco.MjModel``) with the run's robots at its recorded spacing."""
+    from .sim.scene import compose_platoon
+
+    spacing = float(run.meta.get("config", {}).get("platoon", {}).get("spacing", 3.0))
+    return compose_platoon(run.robots, spacing, 0.005)
 
 
 def fault_at(run: Run, t: float) -> tuple[str, str | None]:

@@ -30,6 +30,7 @@ from . import __version__
 from .config import ExperimentConfig, to_mapping
 from .dagger import TrainingConfig, load_training_config
 from .errors import QbotLabError
+from .runs import write_bytes
 
 __all__ = ["Scale", "scale", "SCALES", "STAGES", "reproduce", "ReproductionError"]
 
@@ -68,9 +69,7 @@ class _Stages:
     """``DIR/stages.json``: the reproduction asked for and the stages finished (atomically rewritten)."""
 
     def __init__(self, out: Path, wanted: dict[str, Any]):
-        from .runs import write_bytes
-
-        self.path, self._write = out / _STATE, write_bytes
+        self.path = out / _STATE
         if self.path.exists():
             try:
                 saved = json.loads(self.path.read_text(encoding="utf-8"))
@@ -93,7 +92,7 @@ class _Stages:
         self._save()
 
     def _save(self) -> None:
-        self._write(self.path, json.dumps({"asked": self.wanted, "done": self.done}, indent=1).encode())
+        write_bytes(self.path, json.dumps({"asked": self.wanted, "done": self.done}, indent=1).encode())
 
     def run(self, name: str, work: Callable[[], None], say: Callable[[str], None]) -> None:
         if name in self.done:
@@ -156,7 +155,6 @@ def reproduce(out: Path, scale: Scale, seed: int = 0, workers: int = 1,
     def evaluation() -> None:
         from .baselines import evaluate_baselines
         from .models import evaluate_model
-        from .runs import write_bytes
 
         train_runs, test_runs = runs("train"), runs("test")
         shared = {r.meta["seed"] for r in train_runs} & {r.meta["seed"] for r in test_runs}
@@ -192,7 +190,6 @@ def _report(out: Path, seeds: dict[str, int], asked: dict[str, Any],
     from .dataset import Dataset
     from .novice import Novice
     from .reproduction_figures import plot_confusions, plot_estimates, plot_mean_norms, plot_per_class
-    from .runs import write_bytes
     from .switching import plot_switching
     from .table2 import format_table2, markdown_table2
 

@@ -41,10 +41,10 @@ def _robot_geoms(run: Run) -> list[list[tuple[str, object, int, np.ndarray]]]:
     import mujoco
     from meshcat import geometry as g
 
-    from .sim.scene import compose_platoon, robot_prefix
+    from .replay import platoon_model
+    from .sim.scene import robot_prefix
 
-    spacing = float(run.meta.get("config", {}).get("platoon", {}).get("spacing", 3.0))
-    model = compose_platoon(run.robots, spacing, 0.005)
+    model = platoon_model(run)
     data = mujoco.MjData(model)
     mujoco.mj_kinematics(model, data)
     y_to_z = np.array([[1, 0, 0, 0], [0, 0, -1, 0], [0, 1, 0, 0], [0, 0, 0, 1.0]])  # meshcat cylinders lie on y

@@ -109,7 +109,6 @@ def simulate(config: CAVConfig, seeds: Sequence[int]) -> list[Run]:
     b_link = np.vstack([np.zeros(len(b_vstar))] + [B[:, sys.input_labels.index(f"d{k}")] if k > 1 else
                                                    np.zeros(len(b_vstar)) for k in range(1, n + 1)])
     delay_steps = np.zeros((runs, steps + 1), dtype=int)
-    delay_sender = np.zeros((runs, steps + 1), dtype=int)
     motor = np.zeros((runs, steps + 1))
     for r, segments in enumerate(faults):
         for seg in segments:
@@ -126,15 +125,13 @@ def simulate(config: CAVConfig, seeds: Sequence[int]) -> list[Run]:
                 link_add[r, inside] = _held(seg, t_steps)[inside]
             else:
                 delay_steps[r, inside] = int(round(seg["delay"] / h))
-                delay_sender[r, inside] = seg["vehicle"] - 2  # 0-based index of the sending vehicle
     motor_block = platoon.blocks[config.fault.motor_vehicle - 1]
     dA = platoon.vehicles[config.fault.motor_vehicle - 1].dA_dC
 
     # time-major copies, so each step reads contiguous memory
     vstar_t, add_t, vehicle_t = np.ascontiguousarray(vstar.T), np.ascontiguousarray(link_add.T), \
         np.ascontiguousarray(link_vehicle.T)
-    lag_t, sender_t, motor_t = np.ascontiguousarray(delay_steps.T), np.ascontiguousarray(delay_sender.T), \
-        np.ascontiguousarray(motor.T)
+    lag_t, motor_t = np.ascontiguousarray(delay_steps.T), np.ascontiguousarray(motor.T)
     # States are rows (states, runs), and A is applied entry by entry: elementwise arithmetic gives every run the
     # same bits whatever else is in the batch (a BLAS product does not), and A is sparse (block bidiagonal).
     entries = [(i, j, float(A[i, j])) for i in range(A.shape[0]) for j in range(A.shape[1]) if A[i, j] != 0.0]
@@ -164,7 +161,7 @@ def simulate(config: CAVConfig, seeds: Sequence[int]) -> list[Run]:
         lag, b = lag_t[n_step], b_link[vehicle_t[n_step]].T  # (states, runs)
         base = vstar_t[n_step] * b_vstar[:, None] + add_t[n_step] * b
         if any_delay:
-            past, sender = n_step - lag, sender_t[n_step]
+            past, sender = n_step - lag, np.maximum(vehicle_t[n_step] - 2, 0)  # 0-based sender of the link
             delayed = np.where(past >= 0, history[np.maximum(past, 0), sender, rows], 0.0)
             sender_state, delaying = np.asarray(speed_index)[sender], (lag > 0) * b
         stage = (base, motor_t[n_step], delayed, sender_state, delaying)
