@@ -14,14 +14,13 @@ import numpy as np
 
 from .expert import fault_target
 from .figures import pyplot, save_png
+from .models import METHODS
 from .novice import Novice
 from .runs import Run
 from .table2 import NAMES, PAPER, PAPER_CLASSES, ROWS
 from .transmissibility import signal
 
 __all__ = ["plot_estimates", "plot_mean_norms", "plot_per_class", "plot_confusions"]
-
-_RESIDUAL_METHODS = ("transmissibility", "transmissibility_extended", "novice_d0", "transmissibility_dagger")
 
 
 def plot_estimates(novice: Novice, runs: Sequence[Run], path: Path, title: str) -> None:
@@ -50,7 +49,7 @@ def plot_mean_norms(classes: Sequence[str], truth: Sequence[str], run_scores: di
     """Fig. 11 analogue: per residual-based method, the mean over the held-out runs of each class of every
     hypothesis' run-averaged residual norm (the lowest bar of a group is that method's typical decision)."""
     plt = pyplot()
-    methods = [m for m in _RESIDUAL_METHODS if m in run_scores]
+    methods = [m for m in METHODS if m in run_scores]
     fig, axes = plt.subplots(1, len(methods), figsize=(3.4 * len(methods), 3.4), squeeze=False)
     truth = np.array(truth)
     width = 0.8 / len(classes)
