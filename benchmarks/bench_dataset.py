@@ -3,7 +3,7 @@
     python benchmarks/bench_dataset.py [--per-class 22] [--workers 1 2] [--repeats 3]
 
 Each measurement generates a fresh dataset of ``3 x per-class`` runs of 50 s with the CLI's own code path
-(:func:`qbot_lab.dataset.generate`). Between measurements, bare ``mj_step`` of the same composed platoon runs in
+(:func:`qbot_lab.data.dataset.generate`). Between measurements, bare ``mj_step`` of the same composed platoon runs in
 as many concurrent processes as there are workers, so the per-worker ratio compares like with like on this
 (shared, noisy) machine. Prints medians, and the time the paper's 6000 + 4000 + 120 runs would take.
 """
@@ -18,9 +18,9 @@ from pathlib import Path
 
 from bench_testbed import bare_mj_step
 
-from qbot_lab.config import ExperimentConfig
-from qbot_lab.dataset import DatasetSpec, generate
-from qbot_lab.executors import make_executor
+from qbot_lab.data.dataset import DatasetSpec, generate
+from qbot_lab.data.executors import make_executor
+from qbot_lab.sim.config import ExperimentConfig
 from qbot_lab.sim.scene import compose_platoon
 
 PAPER_RUNS = 6000 + 4000 + 120

@@ -2,7 +2,7 @@
 
     python benchmarks/bench_online.py --model MODEL_DIR [--seconds 600] [--repeats 5]
 
-Feeds a simulated run (default 600 s, 6001 samples) to :class:`qbot_lab.online.OnlineClassifier` one sample at
+Feeds a simulated run (default 600 s, 6001 samples) to :class:`qbot_lab.diagnosis.online.OnlineClassifier` one sample at
 a time and prints the median and 99th-percentile step latency, medians over repeats. Target: under 1 ms.
 """
 
@@ -19,10 +19,10 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 import numpy as np  # noqa: E402
 
-from qbot_lab.config import ExperimentConfig  # noqa: E402
-from qbot_lab.experiment import simulate  # noqa: E402
-from qbot_lab.novice import Novice  # noqa: E402
-from qbot_lab.online import OnlineClassifier  # noqa: E402
+from qbot_lab.diagnosis.novice import Novice  # noqa: E402
+from qbot_lab.diagnosis.online import OnlineClassifier  # noqa: E402
+from qbot_lab.sim.config import ExperimentConfig  # noqa: E402
+from qbot_lab.sim.experiment import simulate  # noqa: E402
 
 
 def main() -> None:

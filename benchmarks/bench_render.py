@@ -14,9 +14,9 @@ import tempfile
 import time
 from pathlib import Path
 
-from qbot_lab.config import ExperimentConfig
-from qbot_lab.experiment import simulate
-from qbot_lab.render import RunRenderer, write_video
+from qbot_lab.sim.config import ExperimentConfig
+from qbot_lab.sim.experiment import simulate
+from qbot_lab.viz.render import RunRenderer, write_video
 
 
 def main() -> None:

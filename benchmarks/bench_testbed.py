@@ -16,8 +16,8 @@ import time
 import mujoco
 import numpy as np
 
-from qbot_lab.config import ExperimentConfig
-from qbot_lab.experiment import Experiment
+from qbot_lab.sim.config import ExperimentConfig
+from qbot_lab.sim.experiment import Experiment
 
 
 def bare_mj_step(model: mujoco.MjModel, sim_seconds: float) -> float:

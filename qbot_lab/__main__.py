@@ -1,5 +1,5 @@
 import sys
 
-from .cli import main
+from qbot_lab.cli import main
 
 sys.exit(main())

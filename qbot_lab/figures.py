@@ -5,7 +5,7 @@ from __future__ import annotations
 import io
 from pathlib import Path
 
-from .runs import write_bytes
+from qbot_lab.runs import write_bytes
 
 __all__ = ["pyplot", "save_png"]
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from .errors import AssetError
+from qbot_lab.errors import AssetError
 
 __all__ = ["ASSETS", "asset_path", "ROBOT_XML", "SCENE_XML", "ARENA_XML", "TRAINING", "training_preset"]
 

@@ -15,7 +15,7 @@ import numpy as np
 
 from .errors import RunFileError
 
-__all__ = ["SCHEMA_VERSION", "Run", "run_bytes", "save_run", "load_run", "write_bytes", "atomic_write",
+__all__ = ["fault_member", "SCHEMA_VERSION", "Run", "run_bytes", "save_run", "load_run", "write_bytes", "atomic_write",
            "check_writable"]
 
 #: Version of the run-file layout; a file with another version is refused on load.
@@ -71,6 +71,19 @@ class Run:
 
 
 _ARRAYS = ("t", "v", "yaw_rate", "v_ref", "v_des", "pose", "msg_seq")
+
+
+def fault_member(fault: dict) -> int | None:
+    """The member (robot or vehicle, 1-based) whose signals a run's fault enters, from its drawn parameters
+    (``run.meta["fault"]``): the faulty robot or vehicle, or a faulty link's receiver; None for a healthy or
+    switching run."""
+    if "robot" in fault:
+        return int(fault["robot"])
+    if "link" in fault:  # link l carries member l's speed to member l + 1
+        return int(fault["link"]) + 1
+    if "vehicle" in fault:  # the CAV platoon records the vehicle a fault enters
+        return int(fault["vehicle"])
+    return None
 
 
 def _shapes(robots: int, samples: int) -> dict[str, tuple[int, ...]]:

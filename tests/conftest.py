@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from qbot_lab.config import ExperimentConfig
+from qbot_lab.sim.config import ExperimentConfig
 from qbot_lab.sim.testbed import Testbed
 
 

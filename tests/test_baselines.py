@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from qbot_lab.baselines import BASELINES, fit_baselines, make_baseline, run_features
+from qbot_lab.diagnosis.baselines import BASELINES, fit_baselines, make_baseline, run_features
 from qbot_lab.errors import QbotLabError
-from qbot_lab.experiment import simulate
+from qbot_lab.sim.experiment import simulate
 
 
 @pytest.fixture(scope="module")

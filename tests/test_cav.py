@@ -7,16 +7,16 @@ import numpy as np
 import pytest
 
 from qbot_lab.cav.config import CAVConfig
-from qbot_lab.cav.example import classify_windows, operator_check, switching_example
 from qbot_lab.cav.platoon import Platoon
 from qbot_lab.cav.simulate import simulate
 from qbot_lab.cav.vehicles import paper_coefficients, transfer_function, vehicle
-from qbot_lab.dataset import Dataset, DatasetSpec, generate
+from qbot_lab.data.dataset import Dataset, DatasetSpec, generate
+from qbot_lab.data.executors import InlineExecutor
+from qbot_lab.diagnosis.expert import extended_expert, fault_targets
+from qbot_lab.diagnosis.offline import reversed_detectors
 from qbot_lab.errors import ConfigError
-from qbot_lab.executors import InlineExecutor
-from qbot_lab.expert import extended_expert, fault_targets
-from qbot_lab.offline import reversed_detectors
 from qbot_lab.runs import load_run, save_run
+from qbot_lab.study.cav_example import classify_windows, operator_check, switching_example
 
 
 @pytest.mark.parametrize("model", [1, 2, 3])

@@ -4,8 +4,9 @@ from __future__ import annotations
 
 import pytest
 
-from qbot_lab.config import ExperimentConfig, from_mapping, load_config, to_mapping
+from qbot_lab.config import from_mapping, to_mapping
 from qbot_lab.errors import ConfigError
+from qbot_lab.sim.config import ExperimentConfig, load_config
 
 
 def test_defaults_are_the_papers_experiment():
@@ -18,7 +19,7 @@ def test_defaults_are_the_papers_experiment():
 
 def test_round_trip_through_mappings():
     cfg = ExperimentConfig().replace(sim={"duration": 10}, reference={"period": 1.0})
-    assert from_mapping(to_mapping(cfg)) == cfg
+    assert from_mapping(to_mapping(cfg), ExperimentConfig) == cfg
     assert cfg.sim.duration == 10.0 and isinstance(cfg.sim.duration, float)
 
 
@@ -39,7 +40,7 @@ def test_round_trip_through_mappings():
 )
 def test_bad_values_are_refused_with_a_clear_message(values, message):
     with pytest.raises(ConfigError, match=message.replace("'", ".").replace("(", r"\(")):
-        from_mapping(values)
+        from_mapping(values, ExperimentConfig)
 
 
 def test_load_config_from_toml(tmp_path):

@@ -12,9 +12,9 @@ from pathlib import Path
 import pytest
 
 from qbot_lab.cli import main
-from qbot_lab.dataset import Dataset, DatasetSpec, generate
+from qbot_lab.data.dataset import Dataset, DatasetSpec, generate
+from qbot_lab.data.executors import DaskExecutor, InlineExecutor
 from qbot_lab.errors import RunFileError
-from qbot_lab.executors import DaskExecutor, InlineExecutor
 
 ARGS = ["--per-class", "3", "--seed", "7", "--duration", "5"]
 
@@ -135,7 +135,7 @@ def test_bad_configuration_is_refused_before_any_work(tmp_path, toml, extra, mes
 
 
 def test_the_api_takes_any_executor(tmp_path):
-    from qbot_lab.config import ExperimentConfig
+    from qbot_lab.sim.config import ExperimentConfig
 
     spec = DatasetSpec(ExperimentConfig().replace(sim={"duration": 2.0}), classes=("none",), per_class=2, seed=1)
     generate(tmp_path / "ds", spec, InlineExecutor())

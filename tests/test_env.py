@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from qbot_lab.env import PlatoonEnv
-from qbot_lab.experiment import simulate
+from qbot_lab.sim.env import PlatoonEnv
+from qbot_lab.sim.experiment import simulate
 
 
 @pytest.fixture
@@ -54,3 +54,27 @@ def test_bad_actions_and_stepping_past_the_end(env):
 def test_reset_without_seed_reports_the_seed_it_drew(env):
     _, info = env.reset()
     assert isinstance(info["seed"], int)
+
+
+def test_reset_without_seed_continues_the_environments_generator(config):
+    """reset() after reset(seed=s) draws from a stream seeded by s: a sequence of resets is reproducible."""
+    seeds = []
+    for _ in range(2):
+        env = PlatoonEnv(config.replace(sim={"duration": 1.0}))
+        env.reset(seed=5)
+        seeds.append([env.reset()[1]["seed"] for _ in range(3)])
+    assert seeds[0] == seeds[1] and len(set(seeds[0])) == 3
+
+
+def test_gymnasium_env_checker_passes(config):
+    gymnasium = pytest.importorskip("gymnasium")
+    from gymnasium.utils.env_checker import check_env
+
+    env = PlatoonEnv(config.replace(sim={"duration": 2.0}))
+    assert isinstance(env, gymnasium.Env)
+    obs, _ = env.reset(seed=1)
+    assert env.observation_space.contains(obs)
+    obs, *_ = env.step(env.action_space.sample())
+    assert env.observation_space.contains(obs)
+    check_env(env, skip_render_check=True)
+    env.close()

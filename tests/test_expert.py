@@ -8,12 +8,12 @@ import numpy as np
 import pytest
 
 from qbot_lab.cli import main
-from qbot_lab.dataset import Dataset, DatasetSpec, generate
+from qbot_lab.data.dataset import Dataset, DatasetSpec, generate
+from qbot_lab.data.executors import InlineExecutor
+from qbot_lab.diagnosis.expert import extended_expert, fault_target, paper_expert
+from qbot_lab.diagnosis.offline import evaluate_experts
+from qbot_lab.diagnosis.scoring import score
 from qbot_lab.errors import QbotLabError
-from qbot_lab.evaluation import score
-from qbot_lab.executors import InlineExecutor
-from qbot_lab.expert import extended_expert, fault_target, paper_expert
-from qbot_lab.offline import evaluate_experts
 
 CLASSES = ["motor", "fdi", "delay"]
 
@@ -37,7 +37,7 @@ def test_extended_expert_classifies_held_out_runs(data):
 
 def test_papers_expert_is_weaker_as_theory_says(data):
     """With one operator per class over mixed locations, qbot2's speed from qbot1's and qbot3's is the same
-    transmissibility for a motor fault in qbot2 and FDI on link 1 (DESIGN.md): near chance."""
+    transmissibility for a motor fault in qbot2 and FDI on link 1 (see expert.py): near chance."""
     _, train, test = data
     paper = score([r.label for r in test], paper_expert(CLASSES).fit(train).predict(test), CLASSES)
     extended = score([r.label for r in test], extended_expert(CLASSES).fit(train).predict(test), CLASSES)
@@ -47,7 +47,7 @@ def test_papers_expert_is_weaker_as_theory_says(data):
 def test_a_saved_expert_decides_as_the_original(data):
     import json
 
-    from qbot_lab.expert import TransmissibilityExpert
+    from qbot_lab.diagnosis.expert import TransmissibilityExpert
 
     _, train, test = data
     expert = extended_expert(CLASSES).fit(train)
@@ -102,8 +102,8 @@ def test_bad_input_is_refused(data):
     nan = dataclasses.replace(train[1], v=np.where(np.arange(501) == 7, np.nan, train[1].v))
     with pytest.raises(QbotLabError, match="NaN"):
         expert.predict([nan])
-    with pytest.raises(QbotLabError, match="not fitted on"):
-        extended_expert(["motor", "fdi"]).fit([r for r in train if r.label != "delay"]).predict(test)
+    unlabelled = [dataclasses.replace(r, label="unknown", meta={**r.meta, "fault": {}}) for r in test[:6]]
+    assert expert.predict(unlabelled) == expert.predict(test[:6]), "the expert never reads a run's label"
     with pytest.raises(QbotLabError, match="fewer than"):
         extended_expert(CLASSES).fit([_truncated(r, 100) for r in train])
     with pytest.raises(QbotLabError, match="shares"):

@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from qbot_lab.experiment import simulate
-from qbot_lab.faults import fault_names
-from qbot_lab.metrics import min_gaps, robot_diameter, tracking_lag
+from qbot_lab.data.metrics import min_gaps, robot_diameter, tracking_lag
+from qbot_lab.sim.experiment import simulate
+from qbot_lab.sim.faults import fault_names
 
 SEEDS = list(range(12))
 HEALTHY_LAG = 0.2  # s: a healthy follower's speed trails its predecessor's by two samples

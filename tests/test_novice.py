@@ -9,13 +9,14 @@ import numpy as np
 import pytest
 import torch
 
-from qbot_lab.dagger import TrainingConfig, load_training_config, train
-from qbot_lab.dataset import Dataset, DatasetSpec, generate
-from qbot_lab.executors import InlineExecutor
-from qbot_lab.models import evaluate_model
-from qbot_lab.novice import CheckpointError, Novice
-from qbot_lab.online import OnlineClassifier
-from qbot_lab.switching import follow, switching_run
+from qbot_lab.data.dataset import Dataset, DatasetSpec, generate
+from qbot_lab.data.executors import InlineExecutor
+from qbot_lab.diagnosis.dagger import train
+from qbot_lab.diagnosis.training import TrainingConfig, load_training_config
+from qbot_lab.diagnosis.models import evaluate_model
+from qbot_lab.diagnosis.novice import CheckpointError, Novice
+from qbot_lab.diagnosis.online import OnlineClassifier
+from qbot_lab.study.switching import follow, switching_run
 
 TINY = TrainingConfig(history=40, hidden=(32, 32), d0_epochs=2, dagger_epochs=1, rollouts=3, retrain_epochs=1,
                       validation_per_class=1, stride=4)
@@ -132,7 +133,7 @@ def test_training_configs_load_and_refuse_unknown_keys(tmp_path):
 
 
 def test_a_fourth_class_joins_a_trained_model(trained, config, tmp_path):
-    from qbot_lab.dagger import add_class
+    from qbot_lab.diagnosis.add_class import add_class
 
     root, d0, _ = trained
     generate(tmp_path / "dos", DatasetSpec(config, classes=("dos",), per_class=8, seed=21), InlineExecutor())

@@ -1,4 +1,4 @@
-"""The simulated QBot 2e against what the real robot does (qbot2e.md; Kobuki complaints listed there)."""
+"""The simulated QBot 2e against what the real robot does (sources in assets/mjcf/qbot2e/README.md)."""
 
 from __future__ import annotations
 

@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from qbot_lab.experiment import simulate
-from qbot_lab.metrics import min_gaps, robot_diameter, tracking_lag, tracking_rms
+from qbot_lab.data.metrics import min_gaps, robot_diameter, tracking_lag, tracking_rms
+from qbot_lab.sim.experiment import simulate
 
 SEEDS = list(range(8))
 

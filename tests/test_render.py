@@ -18,10 +18,10 @@ import numpy as np
 import pytest
 
 from qbot_lab.cli import main
-from qbot_lab.experiment import simulate
-from qbot_lab.render import RenderError, RunRenderer
 from qbot_lab.runs import save_run
-from qbot_lab.viewer import run_html, serve
+from qbot_lab.sim.experiment import simulate
+from qbot_lab.viz.render import RenderError, RunRenderer
+from qbot_lab.viz.viewer import run_html, serve
 
 CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
 

@@ -12,9 +12,9 @@ import json
 import pytest
 
 from qbot_lab import cli
-from qbot_lab.baselines import BASELINES
-from qbot_lab.dagger import TrainingConfig
-from qbot_lab.reproduce import ReproductionError, Scale, reproduce, scale
+from qbot_lab.diagnosis.baselines import BASELINES
+from qbot_lab.diagnosis.training import TrainingConfig
+from qbot_lab.study.reproduce import ReproductionError, Scale, reproduce, scale
 
 REDUCED = Scale("reduced", train_per_class=100, test_per_class=10, switching_segment=40.0,
                 training=TrainingConfig(hidden=(128,) * 4, d0_epochs=4, dagger_epochs=1, rollouts=6,
@@ -47,7 +47,7 @@ def _assert_table2(results, per_class, floor):
 def test_reduced_table2_replica(replica):
     out, results = replica
     _assert_table2(results, per_class=10, floor=0.9)
-    # the paper's single operator is near chance on this testbed (DESIGN.md; issue 4's finding)
+    # the paper's single operator is near chance on this testbed (diagnosis/expert.py explains why)
     assert results["methods"]["transmissibility"]["accuracy"] < 0.8
     for name in ("results.json", "table2.md", "evaluation.json", "switching/switching_run.npz"):
         assert (out / name).is_file(), name
@@ -75,7 +75,7 @@ def test_interrupted_reproduction_resumes_with_the_same_table_on_two_workers(tmp
     def interrupted(*args, **kwargs):
         raise KeyboardInterrupt
 
-    monkeypatch.setattr("qbot_lab.switching.switching_experiment", interrupted)
+    monkeypatch.setattr("qbot_lab.study.switching.switching_experiment", interrupted)
     with pytest.raises(KeyboardInterrupt):
         reproduce(out, TINY, seed=0, workers=2)
     done = json.loads((out / "stages.json").read_text())["done"]

@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 
 from qbot_lab.errors import RunFileError
-from qbot_lab.experiment import simulate
 from qbot_lab.runs import load_run, save_run
+from qbot_lab.sim.experiment import simulate
 
 
 @pytest.fixture(scope="module")

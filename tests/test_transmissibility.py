@@ -5,9 +5,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from qbot_lab.data.metrics import best_lag
+from qbot_lab.diagnosis.transmissibility import FIRTransmissibility, windowed_norm
 from qbot_lab.errors import QbotLabError
 from qbot_lab.runs import Run
-from qbot_lab.transmissibility import FIRTransmissibility, estimate_lag, windowed_norm
 
 
 def make_run(v: np.ndarray, yaw: np.ndarray | None = None, label: str = "none") -> Run:
@@ -77,7 +78,7 @@ def test_lag_aware_operator_realigns_each_run():
         v1 = rng.standard_normal(501)
         v2 = np.concatenate([np.zeros(lag), v1[:-lag]])
         runs.append(make_run(np.stack([v1, v2, rng.standard_normal(501)])))
-    assert [estimate_lag(r.v[0], r.v[1], 40) for r in runs] == [12, 25, 7]
+    assert [best_lag(r.v[0], r.v[1], 40) for r in runs] == [12, 25, 7]
     plain = FIRTransmissibility("v2", ("v1",), d=2, r=2).fit(runs)
     aware = FIRTransmissibility("v2", ("v1",), d=2, r=2, lag_input="v1").fit(runs)
     for run in runs:

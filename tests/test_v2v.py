@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from qbot_lab.config import ChannelConfig
-from qbot_lab.experiment import simulate
-from qbot_lab.v2v import Channel
+from qbot_lab.sim.channel import Channel
+from qbot_lab.sim.config import ChannelConfig
+from qbot_lab.sim.experiment import simulate
 
 K = 200
 TIMES = np.arange(K) * 0.1

@@ -12,8 +12,8 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
-from ..config import _check_choices, _check_positive, _check_range, _is_multiple, _merge, from_mapping, to_mapping
-from ..errors import ConfigError
+from qbot_lab.config import check_choices, check_positive, check_range, from_mapping, is_multiple, merge, to_mapping
+from qbot_lab.errors import ConfigError
 
 __all__ = ["CAVConfig", "CAV_FAULTS"]
 
@@ -31,8 +31,8 @@ class CAVSimConfig:
 
     def __post_init__(self) -> None:
         for name in ("duration", "sample_time", "step"):
-            _check_positive(f"sim.{name}", getattr(self, name))
-        if not _is_multiple(self.sample_time, self.step) or not _is_multiple(self.duration, self.sample_time):
+            check_positive(f"sim.{name}", getattr(self, name))
+        if not is_multiple(self.sample_time, self.step) or not is_multiple(self.duration, self.sample_time):
             raise ConfigError("sim.sample_time must be a whole number of sim.step, sim.duration of sample_time")
 
 
@@ -45,8 +45,8 @@ class CAVReferenceConfig:
     period: tuple[float, float] = (1.0, 50.0)
 
     def __post_init__(self) -> None:
-        _check_positive("reference.amplitude", self.amplitude)
-        _check_range("reference.period", self.period, strict=True)
+        check_positive("reference.amplitude", self.amplitude)
+        check_range("reference.period", self.period, strict=True)
 
 
 @dataclass(frozen=True)
@@ -59,7 +59,7 @@ class CAVPlatoonConfig:
     def __post_init__(self) -> None:
         if len(self.models) < 3 or any(m not in (1, 2, 3) for m in self.models):
             raise ConfigError(f"platoon.models must list at least 3 models, each 1, 2 or 3; got {list(self.models)}")
-        _check_positive("platoon.spacing", self.spacing)
+        check_positive("platoon.spacing", self.spacing)
 
 
 @dataclass(frozen=True)
@@ -88,14 +88,14 @@ class CAVFaultConfig:
     def __post_init__(self) -> None:
         if self.name not in CAV_FAULTS:
             raise ConfigError(f"unknown fault {self.name!r} for the CAV platoon; known: {', '.join(CAV_FAULTS)}")
-        _check_range("fault.frequency", self.frequency, strict=True)
-        _check_range("fault.delay", self.delay, strict=True)
+        check_range("fault.frequency", self.frequency, strict=True)
+        check_range("fault.delay", self.delay, strict=True)
         for name in ("motor_loss", "motor_amplitude", "fdi_amplitude", "switching_segment"):
-            _check_positive(f"fault.{name}", getattr(self, name))
+            check_positive(f"fault.{name}", getattr(self, name))
         if self.motor_amplitude >= self.motor_loss:
             raise ConfigError("fault.motor_amplitude must stay below fault.motor_loss (the motor would reverse)")
-        _check_choices("fault.fdi_senders", self.fdi_senders)
-        _check_choices("fault.delay_senders", self.delay_senders)
+        check_choices("fault.fdi_senders", self.fdi_senders)
+        check_choices("fault.delay_senders", self.delay_senders)
         bad = [c for c in self.switching_sequence if c not in ("motor", "fdi", "delay")]
         if bad or not self.switching_sequence:
             raise ConfigError(f"fault.switching_sequence must list motor, fdi or delay; got {bad or '[]'}")
@@ -125,4 +125,4 @@ class CAVConfig:
 
     def replace(self, **sections: Mapping[str, Any]) -> CAVConfig:
         """A copy with some values changed, e.g. ``cfg.replace(fault={"name": "fdi"})``."""
-        return from_mapping(_merge(to_mapping(self), sections), CAVConfig)
+        return from_mapping(merge(to_mapping(self), sections), CAVConfig)

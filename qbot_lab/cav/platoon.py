@@ -14,8 +14,8 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from .parameters import TABLE1, Table1
-from .vehicles import Vehicle, vehicle
+from qbot_lab.cav.parameters import TABLE1, Table1
+from qbot_lab.cav.vehicles import Vehicle, vehicle
 
 __all__ = ["Platoon", "fault_input"]
 

@@ -21,16 +21,16 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from ..runs import SCHEMA_VERSION, Run
-from ..seeding import streams
-from ..signals import band_limited_noise
-from .config import CAVConfig
+from qbot_lab.cav.config import CAVConfig
+from qbot_lab.runs import SCHEMA_VERSION, Run
+from qbot_lab.seeding import streams
+from qbot_lab.signals import band_limited_noise
 
 __all__ = ["simulate", "draw_fault"]
 
 
 def _platoon(config: CAVConfig):
-    from .platoon import Platoon
+    from qbot_lab.cav.platoon import Platoon
 
     return Platoon(config.platoon.models)
 
@@ -81,8 +81,8 @@ def _inside(segment: dict, t: np.ndarray) -> np.ndarray:
 
 def simulate(config: CAVConfig, seeds: Sequence[int]) -> list[Run]:
     """Simulate one run per seed (vectorised over the runs); returns them in seed order."""
-    from .. import __version__
-    from ..config import to_mapping
+    from qbot_lab import __version__
+    from qbot_lab.config import to_mapping
 
     platoon = _platoon(config)
     sys, n, runs = platoon.system, platoon.size, len(seeds)

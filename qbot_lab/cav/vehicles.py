@@ -23,7 +23,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .parameters import TABLE1, Table1
+from qbot_lab.cav.parameters import TABLE1, Table1
 
 __all__ = ["Vehicle", "vehicle", "paper_coefficients", "transfer_function"]
 

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .scene import RobotGeometry
+from qbot_lab.sim.scene import RobotGeometry
 
 __all__ = [
     "COUNTS_PER_WHEEL_TURN",

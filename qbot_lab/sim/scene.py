@@ -8,8 +8,8 @@ from pathlib import Path
 
 import mujoco
 
-from ..errors import AssetError
-from ..paths import ARENA_XML, ROBOT_XML, asset_path
+from qbot_lab.errors import AssetError
+from qbot_lab.paths import ARENA_XML, ROBOT_XML, asset_path
 
 __all__ = ["RobotGeometry", "robot_prefix", "load_spec", "compose_platoon", "robot_geometry", "file_digest"]
 

@@ -3,7 +3,7 @@
 One :class:`Testbed` holds ``runs`` copies of the composed platoon in a :class:`mujoco.batch.Batch` and runs each
 robot's wheel-speed loop, vectorised over runs, robots and wheels, at the controller rate. It knows nothing of
 references, messages or faults: it takes desired (v, omega) per robot and returns encoder measurements, one
-logging sample at a time. The platoon logic lives in :mod:`qbot_lab.experiment`.
+logging sample at a time. The platoon logic lives in :mod:`qbot_lab.sim.experiment`.
 """
 
 from __future__ import annotations
@@ -15,10 +15,10 @@ import mujoco
 import mujoco.batch
 import numpy as np
 
-from ..config import ExperimentConfig
-from ..errors import SimulationError
-from .control import WheelSpeedPI, body_speeds, counts_to_speed, encoder_counts, wheel_setpoints
-from .scene import compose_platoon, robot_geometry, robot_prefix
+from qbot_lab.errors import SimulationError
+from qbot_lab.sim.config import ExperimentConfig
+from qbot_lab.sim.control import WheelSpeedPI, body_speeds, counts_to_speed, encoder_counts, wheel_setpoints
+from qbot_lab.sim.scene import compose_platoon, robot_geometry, robot_prefix
 
 __all__ = ["Measurement", "Testbed"]
 

@@ -1,0 +1,101 @@
+"""What the command groups share: the parser class, argument types, loading configurations and datasets, and
+generating a dataset with a progress bar."""
+
+from __future__ import annotations
+
+import argparse
+import math
+import time
+from pathlib import Path
+
+__all__ = ["Parser", "duration", "seed", "class_list", "experiment_config", "cav_config", "load_datasets",
+           "generate_dataset"]
+
+
+class Parser(argparse.ArgumentParser):
+    """argparse, but a usage error is one line on stderr and exit code 2."""
+
+    def error(self, message: str):  # noqa: D102 - argparse's hook
+        self.exit(2, f"{self.prog}: error: {message}\n")
+
+
+def duration(text: str) -> float:
+    """A positive, finite number of seconds (``--duration``, ``--segment``, ``--fps``)."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+    if not math.isfinite(value) or value <= 0:
+        raise argparse.ArgumentTypeError(f"must be a positive number of seconds, got {text!r}")
+    return value
+
+
+def seed(text: str) -> int:
+    """A non-negative whole number (``--seed``)."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a whole number: {text!r}") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"must not be negative, got {text!r}")
+    return value
+
+
+def class_list(text: str) -> tuple[str, ...]:
+    """Comma-separated fault class names (``--classes motor,fdi``); checked against the platform later."""
+    return tuple(name.strip() for name in text.split(",") if name.strip())
+
+
+def experiment_config(args: argparse.Namespace, **overrides):
+    """The configuration from ``--config``, with ``--duration`` (and other given overrides) applied."""
+    from qbot_lab.sim.config import ExperimentConfig, load_config
+
+    config = load_config(args.config) if args.config else ExperimentConfig()
+    if args.duration is not None:
+        overrides["sim"] = {"duration": args.duration}
+    return config.replace(**overrides)
+
+
+def generate_dataset(out: Path, spec, executor, chunk_size: int, desc: str) -> float:
+    """Generate (or finish) a dataset with a progress bar; SIGTERM stops it like Ctrl-C. Returns the wall time."""
+    import signal
+
+    from tqdm import tqdm
+
+    from qbot_lab.data.dataset import generate
+
+    signal.signal(signal.SIGTERM, signal.default_int_handler)
+    start = time.perf_counter()
+    with tqdm(unit="run", desc=desc, disable=None, smoothing=0.1) as bar:
+
+        def progress(done: int, total: int) -> None:
+            bar.total = total
+            bar.update(done - bar.n)
+
+        generate(out, spec, executor, chunk_size=chunk_size, progress=progress)
+    return time.perf_counter() - start
+
+
+def load_datasets(folders, max_per_class: int | None = None):
+    """Runs of one or more dataset folders (at most ``max_per_class`` of each class), and the first one's
+    experiment configuration."""
+    from collections import Counter
+
+    from qbot_lab.data.dataset import Dataset
+
+    datasets = [Dataset(folder) for folder in folders]
+    taken: Counter = Counter()
+    runs = []
+    for dataset in datasets:
+        for i, label in enumerate(dataset.labels):
+            if max_per_class is None or taken[label] < max_per_class:
+                runs.append(dataset.run(i))
+                taken[label] += 1
+    return runs, datasets[0].config
+
+
+def cav_config(path: Path | None):
+    from qbot_lab.config import read_toml
+    from qbot_lab.data.platforms import config_from_mapping
+
+    return config_from_mapping(read_toml(path) if path else {}, "cav")

@@ -1,0 +1,128 @@
+"""``qbot-lab expert``, ``train``, ``evaluate`` and ``add-class``: the classifiers."""
+
+from __future__ import annotations
+
+import argparse
+import time
+from pathlib import Path
+
+from qbot_lab.cli.args import load_datasets, seed
+from qbot_lab.errors import QbotLabError
+
+
+def register(commands) -> None:
+    """Add this group's commands to the ``qbot-lab`` subparsers."""
+    expert = commands.add_parser("expert", help="fit the transmissibility experts and score them on held-out runs")
+    expert.add_argument("--train", type=Path, required=True, help="training dataset folder")
+    expert.add_argument("--test", type=Path, required=True, help="held-out dataset folder (other seeds)")
+    expert.add_argument("--out", type=Path, help="write the results as JSON here")
+    expert.add_argument("--window", type=int, default=100, help="residual-norm window w in samples (default 100)")
+    expert.add_argument("--seed", type=seed, default=0, help="seed of the validation split (default 0)")
+    expert.set_defaults(handler=expert_command)
+
+    train = commands.add_parser("train", help="train the online novice from D0 with DAgger (resumable)")
+    train.add_argument("--data", type=Path, nargs="+", required=True, help="D0 dataset folder(s) (qbot-lab dataset)")
+    train.add_argument("--out", type=Path, required=True, help="model folder (created; resumed if unfinished)")
+    train.add_argument("--config", type=Path, help="training TOML, e.g. training/quick.toml (default: quick)")
+    train.add_argument("--max-per-class", type=int, help="use at most this many runs of each class (in manifest order)")
+    train.set_defaults(handler=train_command)
+
+    evaluate = commands.add_parser("evaluate", help="score a trained model's experts and novices on a dataset")
+    evaluate.add_argument("--model", type=Path, required=True, help="model folder (qbot-lab train)")
+    evaluate.add_argument("--data", type=Path, nargs="+", required=True, help="dataset folder(s) to score on")
+    evaluate.add_argument("--out", type=Path, help="write the results as JSON here")
+    evaluate.set_defaults(handler=evaluate_command)
+
+    add = commands.add_parser("add-class", help="add a fault class to a trained model by continuing DAgger")
+    add.add_argument("--model", type=Path, required=True, help="trained model folder")
+    add.add_argument("--data", type=Path, required=True, help="dataset of the new class")
+    add.add_argument("--old", type=Path, nargs="+", required=True, help="dataset(s) of the trained classes")
+    add.add_argument("--old-runs", type=int, default=60, help="runs of the trained classes to use (default 60)")
+    add.add_argument("--out", type=Path, required=True, help="folder for the extended model")
+    add.add_argument("--config", type=Path, help="training TOML (epochs, rollouts) for the continued DAgger")
+    add.set_defaults(handler=add_class_command)
+
+
+def expert_command(args: argparse.Namespace) -> None:
+    import json
+
+    import numpy as np
+
+    from qbot_lab.data.dataset import Dataset
+    from qbot_lab.diagnosis.offline import evaluate_experts
+    from qbot_lab.diagnosis.scoring import format_scores
+    from qbot_lab.runs import check_writable, write_bytes
+
+    if args.window < 1:
+        raise QbotLabError(f"--window must be at least 1, got {args.window}")
+    out = check_writable(args.out) if args.out else None
+    start = time.perf_counter()
+    train, test = list(Dataset(args.train)), list(Dataset(args.test))
+    load_s = time.perf_counter() - start
+    results = evaluate_experts(train, test, window=args.window, rng=np.random.default_rng(args.seed))
+    results.update(train=str(args.train), test=str(args.test), timings={**results["timings"], "load_s": load_s})
+    print(f"training runs {len(train)} ({args.train}), held-out runs {len(test)} ({args.test}), window {args.window}")
+    print("\neach addition of the extended expert, on validation runs held out of the training set:")
+    for row in results["ablation_on_validation"]:
+        print(f"  {row['candidate']:<36} accuracy {100 * row['accuracy']:5.1f} %   mean log-margin "
+              f"{row['mean_margin']:+.2f}")
+    orders = ", ".join(f"{k}: d={v['d']} r={v['r']}" for k, v in results["orders"].items())
+    print(f"FIR orders chosen by validation: {orders}\n")
+    print(format_scores({key: results[key] for key in ("transmissibility", "transmissibility_extended")}))
+    t = results["timings"]
+    print(f"\nfit on {len(train)} runs: {t['transmissibility_fit_s']:.2f} s (paper), "
+          f"{t['transmissibility_extended_fit_s']:.2f} s (extended); classify {len(test)} runs: "
+          f"{t['transmissibility_classify_s']:.2f} s, {t['transmissibility_extended_classify_s']:.2f} s; "
+          f"order selection {t['selection_and_fit_s']:.1f} s")
+    if out is not None:
+        write_bytes(out, json.dumps(results, indent=1, sort_keys=True).encode())
+        print(f"wrote {out}")
+
+
+def train_command(args: argparse.Namespace) -> None:
+    from qbot_lab.diagnosis.dagger import train
+    from qbot_lab.diagnosis.training import load_training_config
+
+    settings = load_training_config(args.config)
+    runs, config = load_datasets(args.data, args.max_per_class)
+    log = train(runs, config, args.out, settings, progress=lambda text: print(text, flush=True))
+    last = log["epochs"][-1]
+    print(f"model in {args.out}: D0 {len(runs)} runs, {len(log['epochs']) - 1} DAgger epochs, validation accuracy "
+          f"{100 * last['validation']['accuracy']:.1f} %, per-sample agreement with the expert "
+          f"{100 * last['validation']['sample_agreement']:.1f} %; {log['wall_s']:.0f} s, "
+          f"{log['network_sample_updates']:.3g} network-sample updates")
+
+
+def add_class_command(args: argparse.Namespace) -> None:
+    import numpy as np
+
+    from qbot_lab.diagnosis.add_class import add_class
+    from qbot_lab.diagnosis.training import load_training_config
+
+    settings = load_training_config(args.config)
+    new, config = load_datasets([args.data])
+    old, _ = load_datasets(args.old)
+    pick = np.random.default_rng(settings.seed).permutation(len(old))[: args.old_runs]
+    log = add_class(args.model, new, [old[i] for i in sorted(pick)], config, args.out, settings,
+                    progress=lambda text: print(text, flush=True))
+    last = log["epochs"][-1]
+    print(f"model with {', '.join(log['classes'])} in {args.out}: validation accuracy "
+          f"{100 * last['validation']['accuracy']:.1f} %; {log['wall_s']:.0f} s, "
+          f"{log['network_sample_updates']:.3g} network-sample updates")
+
+
+def evaluate_command(args: argparse.Namespace) -> None:
+    import json
+
+    from qbot_lab.diagnosis.models import evaluate_model
+    from qbot_lab.diagnosis.scoring import format_scores
+    from qbot_lab.runs import check_writable, write_bytes
+
+    out = check_writable(args.out) if args.out else None
+    runs, _ = load_datasets(args.data)
+    results = evaluate_model(args.model, runs)
+    print(f"{len(runs)} runs of {', '.join(map(str, args.data))}, model {args.model}")
+    print(format_scores(results["methods"]))
+    if out is not None:
+        write_bytes(out, json.dumps(results, indent=1, sort_keys=True).encode())
+        print(f"wrote {out}")

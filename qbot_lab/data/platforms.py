@@ -1,0 +1,139 @@
+"""The simulators runs and datasets come from, each a :class:`Platform` registered once by name: ``qbot`` (the
+MuJoCo QBot 2e testbed) and ``cav`` (the paper's linear five-vehicle platoon). Both write the same
+:class:`~qbot_lab.runs.Run` records, so datasets, experts and novices serve either; a configuration's type says
+which platform it belongs to, and a run's metadata names its platform (``qbot`` where it names none)."""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass
+from functools import cache
+from typing import Any
+
+from qbot_lab.errors import ConfigError
+
+__all__ = ["Platform", "PLATFORMS", "get_platform", "platform_of", "platform_of_run", "config_from_mapping",
+           "simulator", "fault_classes"]
+
+
+@dataclass(frozen=True)
+class Platform:
+    """One simulator and what the classifiers need to know of it.
+
+    Attributes
+    ----------
+    name : str
+        The registry name (``qbot``, ``cav``); runs of other platforms than ``qbot`` record it in their metadata.
+    config_class : type
+        Its configuration (a frozen dataclass tree read with :func:`qbot_lab.config.from_mapping`).
+    run : callable
+        ``run(config, seeds, threads) -> list[Run]``: one run per seed.
+    faults : callable
+        ``faults() -> tuple[str, ...]``: the fault classes it can simulate.
+    member : str
+        How its members are named: member k (1-based) is ``f"{member}{k}"`` (``qbot2``, ``vehicle2``).
+    order_grid : tuple of (int, int)
+        The (d, r) FIR orders its experts try (noncausal, causal, in samples).
+    yaw : bool
+        Whether its runs have a yaw-rate channel (the CAV platoon drives straight).
+    holding : callable
+        ``holding() -> tuple[str, ...]``: the classes whose faults hold V2V messages back in time (an expert gives
+        them a lag-aware operator).
+    switching : callable
+        ``switching(config, sequence, segment) -> config``: a run of ``segment`` s of each class in ``sequence``.
+    """
+
+    name: str
+    config_class: type
+    run: Callable[[Any, Sequence[int], int], list]
+    faults: Callable[[], tuple[str, ...]]
+    member: str
+    order_grid: tuple[tuple[int, int], ...]
+    yaw: bool
+    holding: Callable[[], tuple[str, ...]]
+    switching: Callable[[Any, Sequence[str], float], Any]
+
+    def member_name(self, index: int) -> str:
+        """Name of member ``index`` (1-based)."""
+        return f"{self.member}{index}"
+
+
+def _qbot() -> Platform:
+    from qbot_lab.sim.config import ExperimentConfig
+    from qbot_lab.sim.experiment import simulate
+    from qbot_lab.sim.faults import fault_names, get_fault
+
+    def switching(config, sequence, segment):
+        return config.replace(sim={"duration": segment * len(sequence)},
+                              fault={"name": "switching",
+                                     "switching": {"sequence": list(sequence), "segment": segment}})
+
+    return Platform(
+        name="qbot", config_class=ExperimentConfig,
+        run=lambda config, seeds, threads: simulate(config, seeds, threads=threads),
+        faults=fault_names, member="qbot",
+        order_grid=tuple((d, r) for d in (0, 2, 5, 10, 20) for r in (5, 10, 20)), yaw=True,
+        holding=lambda: tuple(name for name in fault_names() if get_fault(name).holds_messages),
+        switching=switching)
+
+
+def _cav() -> Platform:
+    from qbot_lab.cav.config import CAV_FAULTS, CAVConfig
+    from qbot_lab.cav.simulate import simulate
+
+    def switching(config, sequence, segment):
+        return config.replace(sim={"duration": segment * len(sequence)},
+                              fault={"name": "switching", "switching_sequence": list(sequence),
+                                     "switching_segment": segment})
+
+    # the vehicles have modes of 4-17 s (models 2 and 3): longer causal parts are tried
+    return Platform(
+        name="cav", config_class=CAVConfig, run=lambda config, seeds, threads: simulate(config, seeds),
+        faults=lambda: CAV_FAULTS, member="vehicle",
+        order_grid=tuple((d, r) for d in (0, 5, 10) for r in (20, 50, 100)), yaw=False,
+        holding=lambda: ("delay",), switching=switching)
+
+
+#: The registered platforms: name -> a maker, called once on first use (so no simulator is imported before).
+PLATFORMS: dict[str, Callable[[], Platform]] = {"qbot": _qbot, "cav": _cav}
+
+
+@cache
+def get_platform(name: str) -> Platform:
+    """The platform registered as ``name``."""
+    try:
+        make = PLATFORMS[name]
+    except KeyError:
+        raise ConfigError(f"unknown platform {name!r}; known: {', '.join(PLATFORMS)}") from None
+    return make()
+
+
+def platform_of(config: Any) -> str:
+    """The name of the platform whose configuration ``config`` is."""
+    for name in PLATFORMS:
+        if isinstance(config, get_platform(name).config_class):
+            return name
+    raise ConfigError(f"{type(config).__name__} is the configuration of no registered platform")
+
+
+def platform_of_run(run: Any) -> Platform:
+    """The platform a :class:`~qbot_lab.runs.Run` came from (its metadata's ``platform``, else ``qbot``)."""
+    return get_platform(run.meta.get("platform", "qbot"))
+
+
+def config_from_mapping(values: Mapping[str, Any], platform: str = "qbot") -> Any:
+    """The platform's configuration from JSON/TOML values (unknown keys refused)."""
+    from qbot_lab.config import from_mapping
+
+    return from_mapping(values, get_platform(platform).config_class)
+
+
+def simulator(platform: str, threads: int = 1) -> Callable[[Any, Sequence[int]], list]:
+    """``simulate(config, seeds) -> runs`` of the platform (``threads``: the testbed's MuJoCo batch threads)."""
+    run = get_platform(platform).run
+    return lambda config, seeds: run(config, seeds, threads)
+
+
+def fault_classes(platform: str) -> tuple[str, ...]:
+    """Fault class names the platform can simulate."""
+    return tuple(get_platform(platform).faults())

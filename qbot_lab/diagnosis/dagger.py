@@ -1,0 +1,177 @@
+"""DAgger (paper Algorithm 1): the novice learns from D0, then from the expert's labels wherever it disagrees.
+
+Each epoch runs ``rollouts`` fresh simulated runs with the novice in charge; at every sample where the novice's
+online decision differs from the expert's, the expert's labels (every operator's estimate) are recorded; the
+aggregate D grows and the novice is retrained at the end of the epoch. The novice's decision at sample k uses
+the window of samples k - w .. k; it is compared with the expert's decision on that same window. The decisions
+do not act on the platoon here, so DAgger is supervised learning on aggregated disagreements (DAgger matters
+where decisions change what the platoon does next); a mixing schedule ``beta`` (the chance that the expert labels
+a sample whatever the agreement) is kept for users who close the loop.
+
+The model folder's format is :mod:`qbot_lab.diagnosis.models`'s; an interrupted training resumes from its last
+finished epoch.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from qbot_lab.config import to_mapping
+from qbot_lab.data.platforms import platform_of
+from qbot_lab.diagnosis.expert import TransmissibilityExpert
+from qbot_lab.diagnosis.models import TrainingLog, write_expert_file
+from qbot_lab.diagnosis.novice import Novice, NoviceParams, operator_specs
+from qbot_lab.diagnosis.offline import fit_experts
+from qbot_lab.diagnosis.rollouts import disagreement, record_aggregate, replay_aggregate, rollouts, training_samples
+from qbot_lab.diagnosis.scoring import score
+from qbot_lab.diagnosis.training import BetaSchedule, TrainingConfig
+from qbot_lab.runs import Run
+
+__all__ = ["train", "DaggerRun", "dagger_epochs", "validate", "plot_log"]
+
+
+@dataclass
+class DaggerRun:
+    """Everything a DAgger loop works with: where it writes, what it imitates and the data it has so far.
+
+    ``calibration`` runs set the novice's detector levels after each retraining; ``x0``/``y0`` are the base
+    samples (D0's, or a new class's), ``xa``/``ya`` the aggregate of rollout samples; ``validation`` runs are
+    scored after every epoch.
+    """
+
+    out: Path
+    config: Any
+    classes: list[str]
+    expert: TransmissibilityExpert
+    novice: Novice
+    calibration: Sequence[Run]
+    x0: np.ndarray
+    y0: np.ndarray
+    xa: np.ndarray
+    ya: np.ndarray
+    settings: TrainingConfig
+    validation: list[Run]
+    log: TrainingLog
+    header: dict[str, Any]
+    say: Callable[[str], None]
+
+
+def validate(expert: TransmissibilityExpert, novice: Novice, runs: Sequence[Run]) -> dict[str, Any]:
+    """The novice's per-run accuracy on ``runs`` and its per-sample agreement with the expert."""
+    truth = [run.label for run in runs]
+    result = score(truth, novice.predict(runs), novice.classes_)
+    agree = []
+    for run in runs:
+        decided, differ = disagreement(expert, novice, run)
+        agree.append(1.0 - differ.sum() / max(decided.sum(), 1))
+    return {"accuracy": result["accuracy"], "per_class": result["per_class"],
+            "sample_agreement": float(np.mean(agree))}
+
+
+def train(d0: Sequence[Run], config: Any, out: Path, settings: TrainingConfig = TrainingConfig(),
+          progress: Callable[[str], None] | None = None) -> dict[str, Any]:
+    """Train the novice on D0 and improve it with DAgger; resumable. Returns the log."""
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    say = progress or (lambda text: None)
+    classes = list(dict.fromkeys(run.label for run in d0))
+    started = time.perf_counter()
+    say("choosing the experts' FIR orders by validation on D0")
+    fitted = fit_experts(d0, classes, settings.window, np.random.default_rng([settings.seed, 3]))
+    expert, paper = fitted["experts"]["transmissibility_extended"], fitted["experts"]["transmissibility"]
+    header = {"settings": asdict(settings), "classes": classes, "d0_runs": len(d0), "expert_orders": fitted["orders"]}
+    write_expert_file(out, expert, paper, to_mapping(config), platform_of(config))
+    log = TrainingLog(out / "log.json")
+    params = NoviceParams(settings.history, tuple(settings.hidden), settings.window)
+    validation = rollouts(config, classes, settings.validation_per_class * len(classes), settings.seed, 999)
+    done = [e["epoch"] for e in log.entries]
+    novice = Novice(operator_specs(expert), classes, params)
+    x0, y0 = training_samples(d0, expert, novice, stride=settings.stride)
+    xa, ya = x0[:, :0], y0[:, :0]
+    resuming = 0 in done and (out / "novice_d0.pt").exists()
+    updates = 0
+    if resuming:
+        last = max(done)
+        novice, _ = Novice.load(out, f"round-{last:03d}" if last > 0 else "novice_d0")
+        for previous in range(1, last + 1):  # the aggregate so far, from its recorded rollout samples
+            xp, yp = replay_aggregate(out, previous, config, expert, novice)
+            xa, ya = np.concatenate([xa, xp], axis=1), np.concatenate([ya, yp], axis=1)
+        say(f"resuming after epoch {last}")
+    else:
+        novice.net.set_scaling(x0, y0)
+        t0 = time.perf_counter()
+        losses = novice.net.fit(x0, y0, epochs=settings.d0_epochs, batch=settings.batch, lr=settings.lr,
+                                seed=settings.seed, progress=lambda e, loss: say(f"D0 pass {e + 1}: loss {loss:.4f}"))
+        updates += len(novice.specs) * x0.shape[1] * settings.d0_epochs
+        novice.calibrate(d0)
+        novice.save(out, "novice_d0")
+        log.add({"epoch": 0, "loss": losses[-1], "samples_aggregated": 0, "aggregate_size": int(x0.shape[1]),
+                 "disagreement_rate": None, "train_s": time.perf_counter() - t0,
+                 "validation": validate(expert, novice, validation)}, header)
+        last = 0
+    state = DaggerRun(out, config, classes, expert, novice, d0, x0, y0, xa, ya, settings, validation, log, header, say)
+    updates += dagger_epochs(state, last)
+    novice.save(out, "novice", extra={"epochs": settings.dagger_epochs})
+    plot_log(log.entries, out / "dagger.png")
+    wall = time.perf_counter() - started
+    say(f"trained in {wall:.0f} s")
+    return {**header, "epochs": log.entries, "wall_s": wall, "network_sample_updates": updates}
+
+
+def dagger_epochs(state: DaggerRun, last: int) -> int:
+    """DAgger epochs ``last + 1 .. settings.dagger_epochs`` (Algorithm 1's outer loop); returns the
+    network-sample updates spent (networks x samples x passes)."""
+    s, expert, novice, settings = state, state.expert, state.novice, state.settings
+    updates = 0
+    beta = BetaSchedule(settings.beta, settings.beta_decay)
+    rng = np.random.default_rng([settings.seed, 7])
+    for epoch in range(last + 1, settings.dagger_epochs + 1):
+        t0 = time.perf_counter()
+        runs = rollouts(s.config, s.classes, settings.rollouts, settings.seed, epoch)
+        masks, decided, differ = [], 0, 0
+        for run in runs:
+            both, wrong = disagreement(expert, novice, run)
+            take = wrong | (both & (rng.random(run.samples) < beta(epoch - 1)))
+            masks.append(take)
+            decided, differ = decided + int(both.sum()), differ + int(wrong.sum())
+        record_aggregate(s.out, epoch, runs, masks)
+        xn, yn = training_samples(runs, expert, novice, masks=masks)
+        s.xa, s.ya = np.concatenate([s.xa, xn], axis=1), np.concatenate([s.ya, yn], axis=1)
+        x, y = np.concatenate([s.x0, s.xa], axis=1), np.concatenate([s.y0, s.ya], axis=1)
+        losses = novice.net.fit(x, y, epochs=settings.retrain_epochs, batch=settings.batch, lr=settings.lr,
+                                seed=settings.seed + epoch)
+        updates += len(novice.specs) * x.shape[1] * settings.retrain_epochs
+        novice.calibrate(s.calibration)
+        novice.save(s.out, f"round-{epoch:03d}")
+        entry = {"epoch": epoch, "loss": losses[-1] if losses else None, "samples_aggregated": int(xn.shape[1]),
+                 "aggregate_size": int(x.shape[1]), "disagreement_rate": differ / max(decided, 1),
+                 "beta": beta(epoch - 1), "train_s": time.perf_counter() - t0,
+                 "validation": validate(expert, novice, s.validation)}
+        s.log.add(entry, s.header)
+        s.say(f"DAgger epoch {epoch}/{settings.dagger_epochs}: disagreement {100 * entry['disagreement_rate']:.1f} %, "
+              f"+{entry['samples_aggregated']} samples, validation {100 * entry['validation']['accuracy']:.1f} %")
+    return updates
+
+
+def plot_log(entries: list[dict], path: Path) -> None:
+    """DAgger's progress (disagreement and validation accuracy per epoch) as a PNG."""
+    from qbot_lab.figures import pyplot, save_png
+
+    plt = pyplot()
+    epochs = [e["epoch"] for e in entries]
+    fig, (a, b) = plt.subplots(1, 2, figsize=(9, 3.2))
+    a.plot(epochs[1:], [100 * e["disagreement_rate"] for e in entries[1:]], "o-", label="rollout disagreement")
+    a.plot(epochs, [100 * (1 - e["validation"]["sample_agreement"]) for e in entries], "s--",
+           label="validation disagreement")
+    a.set(xlabel="DAgger epoch", ylabel="% of samples", title="novice vs expert, per sample")
+    a.legend()
+    b.plot(epochs, [100 * e["validation"]["accuracy"] for e in entries], "o-")
+    b.set(xlabel="DAgger epoch", ylabel="% runs correct", title="validation accuracy (per run)")
+    fig.tight_layout()
+    save_png(fig, path)

@@ -1,0 +1,284 @@
+"""The offline expert: fault classification by transmissibility residuals (paper Section 5, (5.18)-(5.20)).
+
+A *hypothesis* is a fault class, optionally at one robot, with the transmissibility operators that hold under
+it. Fitted on training runs of that hypothesis, each operator estimates a measured signal from others; under
+the true hypothesis the residual (5.19) is small. The residual norm over a sliding window of ``w`` samples
+(5.20) is computed per operator and added over a hypothesis' operators (with weights that put them on one
+scale). Per sample, the decision is the class with the lowest norm; per run, the class with the lowest *mean*
+norm over the run.
+
+Two experts are built here:
+
+* :func:`paper_expert`, faithful: one operator per class, qbot2's speed from qbot1's and qbot3's, identified on
+  all that class's runs whatever the fault's location; raw residual norms.
+* :func:`extended_expert`: first *where*, then *what*. Per follower robot, a healthy operator (its speed from
+  its predecessor's, its yaw rate from both speeds), identified on runs in which that robot and its incoming
+  link are healthy, locates the fault: the robot whose healthy residual is largest relative to its healthy
+  level. At that robot, a bank of one hypothesis per class, each with two operators identified on that class's
+  runs at that robot: the robot's speed from its predecessor's speed and its own yaw rate, and its yaw rate from
+  both speeds; the delay hypothesis first re-aligns the predecessor's speed by the lag estimated from the data,
+  searched only over lags seen in training. No operator uses the follower's speed: through the follower's
+  inverse dynamics it explains any fault upstream (the reason the paper's operator cannot tell FDI from delay
+  or motor faults at qbot2), so every hypothesis would look alike. FDI, unobservable in the outputs, is then
+  the class left when neither a yaw signature (motor) nor a lag (delay) explains the deviation.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from typing import NamedTuple
+
+import numpy as np
+
+from qbot_lab.diagnosis.transmissibility import (
+    FIRTransmissibility,
+    check_runs,
+    operator_from_json,
+    operator_to_json,
+    signal,
+    windowed_norm,
+)
+from qbot_lab.errors import QbotLabError
+from qbot_lab.runs import Run, fault_member
+
+__all__ = ["Site", "Hypothesis", "TransmissibilityExpert", "paper_expert", "extended_expert", "fault_target",
+           "fault_targets"]
+
+
+def fault_target(run: Run) -> int | None:
+    """The member (1-based) whose signals a training run's fault enters: the faulty robot, or a faulty link's
+    receiver (:func:`qbot_lab.runs.fault_member`)."""
+    return fault_member(run.meta.get("fault", {}))
+
+
+class Site(NamedTuple):
+    """Where a hypothesis holds: a fault class (``"healthy"`` for a localisation detector) at a member (1-based;
+    None for anywhere). The key of a hypothesis' residual norm in the expert and in the novice."""
+
+    label: str
+    target: int | None
+
+    def __str__(self) -> str:
+        return self.label if self.target is None else f"{self.label}@{self.target}"
+
+
+@dataclass
+class Hypothesis:
+    """A fault class at ``target`` (robot number, or None for anywhere) and the operators that hold under it.
+
+    ``weights`` scale each operator's norm before they are added (default 1 each).
+    """
+
+    label: str
+    target: int | None
+    operators: list[FIRTransmissibility]
+    weights: list[float] | None = None
+
+    def __post_init__(self) -> None:
+        if self.weights is None:
+            self.weights = [1.0] * len(self.operators)
+
+    def matches(self, run: Run) -> bool:
+        """Whether ``run`` is a training run of this hypothesis."""
+        return run.label == self.label and (self.target is None or fault_target(run) == self.target)
+
+    @property
+    def site(self) -> Site:
+        """The class and member this hypothesis is about."""
+        return Site(self.label, self.target)
+
+    @property
+    def name(self) -> str:
+        """Its display name, ``class@member``."""
+        return str(self.site)
+
+    def fit(self, runs: Sequence[Run]) -> None:
+        for operator in self.operators:
+            operator.fit(runs)
+
+    def norm(self, run: Run, window: int) -> np.ndarray:
+        """Weighted sum of the operators' windowed residual norms, shape (N,)."""
+        total = np.zeros(run.samples)
+        for operator, weight in zip(self.operators, self.weights):
+            estimate, _ = operator.predict(run)
+            total = total + weight * windowed_norm(signal(run, operator.output) - estimate, window)
+        return total
+
+
+class TransmissibilityExpert:
+    """Residual-norm classifier over a bank of hypotheses (scikit-learn shape: ``fit(runs) -> self``).
+
+    Parameters
+    ----------
+    hypotheses : list of Hypothesis
+        The bank, operators unfitted.
+    window : int
+        Width ``w`` of the sliding window of (5.20), in samples (paper: 100).
+    detectors : list of Hypothesis, optional
+        One healthy hypothesis per candidate robot (label ``"healthy"``, its ``target`` set): when given, the
+        fault is first located at the robot whose healthy norm is largest relative to its healthy level, and
+        only the hypotheses at that robot compete.
+    """
+
+    def __init__(self, hypotheses: list[Hypothesis], window: int = 100, detectors: list[Hypothesis] | None = None):
+        self.hypotheses, self.window, self.detectors = hypotheses, window, detectors or []
+
+    @property
+    def classes_(self) -> list[str]:
+        """The fault classes, in first-appearance order of the bank."""
+        return list(dict.fromkeys(h.label for h in self.hypotheses))
+
+    def fit(self, runs: Sequence[Run]) -> TransmissibilityExpert:
+        """Identify every hypothesis' operators on the training runs that match it."""
+        longest = max(op.length for h in [*self.hypotheses, *self.detectors] for op in h.operators)
+        check_runs(runs, need=longest + self.window + 1)
+        for hypothesis in self.hypotheses:
+            own = [run for run in runs if hypothesis.matches(run)]
+            if not own:
+                raise QbotLabError(f"no training runs of {hypothesis.name}")
+            hypothesis.fit(own)
+        self.detector_levels_ = []
+        for detector in self.detectors:
+            healthy = [run for run in runs if fault_target(run) != detector.target]
+            if not healthy:
+                raise QbotLabError(f"no training runs in which qbot{detector.target} is healthy")
+            detector.fit(healthy)
+            self.detector_levels_.append(float(np.median([np.nanmean(detector.norm(r, self.window))
+                                                          for r in healthy])))
+        self.samples_ = runs[0].samples
+        return self
+
+    def _check(self, run: Run) -> None:
+        if not hasattr(self, "samples_"):
+            raise QbotLabError("the expert is not fitted")
+        longest = max(op.length for h in [*self.hypotheses, *self.detectors] for op in h.operators)
+        check_runs([run], need=longest + self.window + 1)
+
+    def to_json(self) -> dict:
+        """The fitted expert as JSON values: every operator's taps, the detectors' levels."""
+        def hyp(h: Hypothesis) -> dict:
+            return {"label": h.label, "target": h.target, "weights": h.weights,
+                    "operators": [operator_to_json(op) for op in h.operators]}
+
+        return {"kind": "qbot_lab.expert", "window": self.window, "hypotheses": [hyp(h) for h in self.hypotheses],
+                "detectors": [hyp(h) for h in self.detectors],
+                "detector_levels": getattr(self, "detector_levels_", []), "samples": getattr(self, "samples_", None)}
+
+    @classmethod
+    def from_json(cls, data: dict) -> TransmissibilityExpert:
+        """The inverse of :meth:`to_json`."""
+        def hyp(h: dict) -> Hypothesis:
+            return Hypothesis(h["label"], h["target"], [operator_from_json(o) for o in h["operators"]], h["weights"])
+
+        try:
+            expert = cls([hyp(h) for h in data["hypotheses"]], window=int(data["window"]),
+                         detectors=[hyp(h) for h in data["detectors"]])
+            expert.detector_levels_ = [float(x) for x in data["detector_levels"]]
+            if data["samples"] is not None:
+                expert.samples_ = int(data["samples"])
+        except (KeyError, TypeError, ValueError) as exc:
+            raise QbotLabError(f"not a saved transmissibility expert: {exc}") from None
+        return expert
+
+    def anomaly(self, run: Run) -> np.ndarray:
+        """Per detector robot, its healthy norm relative to its healthy level, shape (detectors, N)."""
+        self._check(run)
+        return np.stack([d.norm(run, self.window) / level for d, level in zip(self.detectors, self.detector_levels_)])
+
+    def class_norms(self, run: Run, target: int | None = None) -> np.ndarray:
+        """Per class, the residual norm of its hypothesis (at ``target``, if the bank has several), (classes, N)."""
+        self._check(run)
+        rows = []
+        for label in self.classes_:
+            candidates = [h for h in self.hypotheses if h.label == label and (target is None or h.target in
+                                                                              (None, target))]
+            # a class whose faults never enter the located robot cannot be the cause there
+            rows.append(np.min([h.norm(run, self.window) for h in candidates], axis=0) if candidates
+                        else np.full(run.samples, np.inf))
+        return np.stack(rows)
+
+    def locate(self, run: Run) -> int | None:
+        """The robot the fault is located at (None without detectors)."""
+        if not self.detectors:
+            return None
+        return self.detectors[int(np.argmax(np.nanmean(self.anomaly(run), axis=1)))].target
+
+    def run_scores(self, run: Run) -> np.ndarray:
+        """Per class, the mean residual norm over the run at the located robot: the per-run decision's basis."""
+        return np.nanmean(self.class_norms(run, self.locate(run)), axis=1)
+
+    def decisions(self, run: Run) -> np.ndarray:
+        """Per-sample decisions (indices into :attr:`classes_`, -1 where a norm is undefined), located per run."""
+        norms = self.class_norms(run, self.locate(run))
+        defined = ~np.any(np.isnan(norms), axis=0)
+        return np.where(defined, np.argmin(np.where(np.isnan(norms), np.inf, norms), axis=0), -1)
+
+    def predict(self, runs: Sequence[Run]) -> list[str]:
+        """Per-run decisions: the class with the lowest mean residual norm (from the measured signals alone; a
+        run's label is never read)."""
+        return [self.classes_[int(np.argmin(self.run_scores(run)))] for run in runs]
+
+
+def paper_expert(classes: Sequence[str], d: int = 10, r: int = 10, ridge: float = 0.0,
+                 window: int = 100) -> TransmissibilityExpert:
+    """The paper's expert: per class, one operator estimating qbot2's speed from qbot1's and qbot3's."""
+    return TransmissibilityExpert(
+        [Hypothesis(c, None, [FIRTransmissibility("v2", ("v1", "v3"), d=d, r=r, ridge=ridge)]) for c in classes],
+        window=window)
+
+
+def _robot_operators(target: int, d: int, r: int, ridge: float, lag: bool, yaw: bool, max_lag: int,
+                     reverse: bool = False):
+    """The operators at a follower robot: its speed from its predecessor's (and its own yaw rate), and, with
+    ``yaw``, its yaw rate from both speeds. ``reverse``: the predecessor's speed from the robot's instead (the
+    inverse relation; better where the robot's own dynamics are slower than its zeros, see :func:`fit_experts`)."""
+    sender = f"v{target - 1}"
+    if reverse:
+        return [FIRTransmissibility(sender, (f"v{target}",), d=d, r=r, ridge=ridge, max_lag=max_lag)]
+    lag_input = sender if lag else None
+    speed_inputs = (sender, f"w{target}") if yaw else (sender,)
+    operators = [FIRTransmissibility(f"v{target}", speed_inputs, d=d, r=r, ridge=ridge, lag_input=lag_input,
+                                     max_lag=max_lag)]
+    if yaw:
+        operators.append(FIRTransmissibility(f"w{target}", (sender, f"v{target}"), d=d, r=r, ridge=ridge,
+                                             lag_input=lag_input, lag_reference=f"v{target}", max_lag=max_lag))
+    return operators
+
+
+def extended_expert(classes: Sequence[str], robots: int = 3, d: int = 10, r: int = 10, ridge: float = 1e-6,
+                    window: int = 100, max_lag: int = 40, track: float = 0.235, *, locate: bool = True,
+                    yaw: bool = True, lag: bool = True, holding: Sequence[str] = ("delay",),
+                    targets: Mapping[str, Sequence[int]] | None = None,
+                    reverse_detectors: Sequence[int] = ()) -> TransmissibilityExpert:
+    """The extended expert (module docstring): locate the faulty robot, then a per-class bank at that robot.
+
+    ``locate``, ``yaw`` and ``lag`` switch its three additions off one by one (for the ablation); ``holding``
+    names the classes whose faults hold messages back, which get the lag-aware operator. Yaw-rate norms
+    are weighted by ``track / 2`` (m), which turns rad/s into the m/s of the wheel-speed difference that
+    causes them, so speed and yaw channels add up on one scale. ``targets`` lists, per class, the robots its
+    fault can enter (default: every follower); :func:`fault_targets` reads them off training runs.
+    ``reverse_detectors``: robots whose healthy detector runs the inverse relation (speed only).
+    """
+    weights = [1.0, track / 2] if yaw else [1.0]
+    every = range(2, robots + 1)
+    where = {label: list(targets[label]) if targets else list(every) for label in classes}
+    hypotheses = [Hypothesis(label, target, _robot_operators(target, d, r, ridge, lag and label in holding, yaw,
+                                                             max_lag), weights)
+                  for label in classes for target in where[label]]
+    watched = sorted({t for ts in where.values() for t in ts})
+    detectors = [Hypothesis("healthy", target, _robot_operators(target, d, r, ridge, False, yaw, max_lag,
+                                                                reverse=target in reverse_detectors),
+                            [1.0] if target in reverse_detectors else weights)
+                 for target in watched] if locate else None
+    return TransmissibilityExpert(hypotheses, window=window, detectors=detectors)
+
+
+def fault_targets(runs: Sequence[Run]) -> dict[str, list[int]]:
+    """Per class, the robots its faults enter in ``runs`` (sorted)."""
+    found: dict[str, set[int]] = {}
+    for run in runs:
+        target = fault_target(run)
+        if target is not None:
+            found.setdefault(run.label, set()).add(target)
+    return {label: sorted(ts) for label, ts in found.items()}

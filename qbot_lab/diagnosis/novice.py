@@ -1,0 +1,239 @@
+"""The novice: causal neural networks that imitate the transmissibility expert's estimates (paper Section 6).
+
+The expert's every operator (a signal of one robot estimated from others, per hypothesis: class and robot, and
+the healthy operators that locate the fault) gets a network that estimates the same signal from the *past and
+present* samples of the same input signals only: a window of ``history`` samples ending at k. All networks have
+the paper's shape by default (6 hidden layers of 128, a scaling layer, a linear regression output) and are
+trained together as one ensemble (batched matrix products), with input and output scaling learned from the
+training data and saved with the model. The online decision is the expert's rule on the networks' residuals
+(6.1) with a causal window: E(k) = sqrt(sum over the last ``window`` + 1 samples of e^2), the per-robot healthy
+norms locate the fault, and the lowest class norm at that robot decides.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Sequence
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from qbot_lab.diagnosis.expert import Site, TransmissibilityExpert, fault_target
+from qbot_lab.diagnosis.transmissibility import check_runs, signal
+from qbot_lab.errors import QbotLabError
+from qbot_lab.runs import Run, write_bytes
+
+__all__ = ["OperatorSpec", "operator_specs", "expert_targets", "causal_windows", "causal_norm", "Novice",
+           "CheckpointError", "NoviceParams"]
+
+
+class CheckpointError(QbotLabError):
+    """A model checkpoint that is missing, corrupt, foreign or of another shape."""
+
+
+@dataclass(frozen=True)
+class OperatorSpec:
+    """One network: which expert operator it imitates.
+
+    ``group`` names the hypothesis (``class@member``) or detector (``healthy@member``) it belongs to, for people;
+    the code finds a network's hypothesis by its :attr:`site`.
+    """
+
+    group: str
+    label: str
+    target: int
+    output: str
+    inputs: tuple[str, ...]
+    weight: float
+
+    @property
+    def site(self) -> Site:
+        """The hypothesis or detector (class, member) this network belongs to."""
+        return Site(self.label, self.target)
+
+
+def operator_specs(expert: TransmissibilityExpert) -> list[OperatorSpec]:
+    """The networks a novice needs to imitate ``expert`` (its hypotheses, then its detectors)."""
+    specs = []
+    for hypothesis in [*expert.hypotheses, *expert.detectors]:
+        for operator, weight in zip(hypothesis.operators, hypothesis.weights):
+            specs.append(OperatorSpec(hypothesis.name, hypothesis.label, hypothesis.target, operator.output,
+                                      operator.inputs, float(weight)))
+    return specs
+
+
+def expert_targets(expert: TransmissibilityExpert, run: Run) -> np.ndarray:
+    """Every operator's estimate on ``run``, shape (networks, N); NaN where the noncausal estimate is undefined."""
+    rows = []
+    for hypothesis in [*expert.hypotheses, *expert.detectors]:
+        for operator in hypothesis.operators:
+            rows.append(operator.predict(run)[0])
+    return np.stack(rows)
+
+
+def causal_windows(run: Run, specs: Sequence[OperatorSpec], history: int) -> np.ndarray:
+    """Inputs of every network at every sample: the last ``history`` samples of its input signals, oldest
+    first, zeros before t = 0 (the platoon starts at rest). Shape (networks, N, inputs * history)."""
+    out = []
+    for spec in specs:
+        channels = []
+        for name in spec.inputs:
+            padded = np.concatenate([np.zeros(history - 1), signal(run, name)])
+            channels.append(np.lib.stride_tricks.sliding_window_view(padded, history))
+        out.append(np.concatenate(channels, axis=1))
+    return np.stack(out)
+
+
+def causal_norm(residual: np.ndarray, window: int) -> np.ndarray:
+    """E(k) = sqrt(sum_{i=k-window}^{k} e(i)^2) along the last axis, over the samples seen so far (6.2, causal)."""
+    squares = np.cumsum(np.nan_to_num(residual) ** 2, axis=-1)
+    shifted = np.concatenate([np.zeros(residual.shape[:-1] + (window + 1,)), squares[..., : -window - 1]], axis=-1)
+    return np.sqrt(np.maximum(squares - shifted[..., : squares.shape[-1]], 0.0))
+
+
+@dataclass(frozen=True)
+class NoviceParams:
+    """The novice's shape: ``history`` input samples, ``hidden`` layer widths, residual ``window``."""
+
+    history: int = 40
+    hidden: tuple[int, ...] = (128,) * 6
+    window: int = 100
+
+
+class Novice:
+    """An ensemble of causal networks (one per expert operator) and the online decision rule.
+
+    Parameters
+    ----------
+    specs : list of OperatorSpec
+        What each network imitates (see :func:`operator_specs`).
+    classes : list of str
+        The fault classes, in the expert's order.
+    params : NoviceParams
+        History, layer widths and residual window.
+    """
+
+    def __init__(self, specs: Sequence[OperatorSpec], classes: Sequence[str], params: NoviceParams = NoviceParams()):
+        from qbot_lab.diagnosis.networks import EnsembleMLP
+
+        self.specs, self.classes_, self.params = list(specs), list(classes), params
+        width = {len(spec.inputs) for spec in self.specs}
+        if len(width) != 1:
+            raise QbotLabError("every operator must have the same number of inputs")
+        self.net = EnsembleMLP(len(self.specs), width.pop() * params.history, params.hidden)
+        self.detector_levels_: list[float] = []
+
+    @property
+    def hypotheses(self) -> list[Site]:
+        """The class hypotheses, in order."""
+        return list(dict.fromkeys(s.site for s in self.specs if s.label != "healthy"))
+
+    @property
+    def detectors(self) -> list[Site]:
+        """The healthy (localisation) operators' sites, in order."""
+        return list(dict.fromkeys(s.site for s in self.specs if s.label == "healthy"))
+
+    @property
+    def detector_targets(self) -> list[int]:
+        """The robot each detector watches, in :attr:`detectors` order."""
+        return [d.target for d in self.detectors]
+
+    def estimates(self, run: Run) -> np.ndarray:
+        """Every network's causal estimate over the run, shape (networks, N)."""
+        check_runs([run], need=1)
+        return self.net.predict(causal_windows(run, self.specs, self.params.history))
+
+    def group_norms(self, run: Run, estimates: np.ndarray | None = None) -> dict[Site, np.ndarray]:
+        """Causal residual norm per hypothesis and detector over time (weights as the expert's)."""
+        estimates = self.estimates(run) if estimates is None else estimates
+        norms: dict[str, np.ndarray] = {}
+        for spec, estimate in zip(self.specs, estimates):
+            norm = spec.weight * causal_norm(signal(run, spec.output) - estimate, self.params.window)
+            norms[spec.site] = norms.get(spec.site, 0.0) + norm
+        return norms
+
+    def calibrate(self, runs: Sequence[Run], most: int = 300) -> None:
+        """Learn each detector's healthy level: its median mean norm on runs where its robot is healthy
+        (at most ``most`` of them, evenly spread: a median needs no more)."""
+        runs = list(runs)
+        runs = runs[:: max(1, len(runs) // most)]
+        levels = []
+        for detector, target in zip(self.detectors, self.detector_targets):
+            healthy = [run for run in runs if fault_target(run) != target]
+            levels.append(float(np.median([np.mean(self.group_norms(run)[detector]) for run in healthy])))
+        self.detector_levels_ = levels
+
+    def _located_class_norms(self, norms: dict[Site, np.ndarray], per_sample: bool) -> np.ndarray:
+        """Class norms at the located robot, (classes, N); located per sample or once per run."""
+        anomaly = np.stack([norms[d] / level for d, level in zip(self.detectors, self.detector_levels_)])
+        targets = self.detector_targets
+        at = np.argmax(anomaly, axis=0) if per_sample else np.full(anomaly.shape[1], np.argmax(anomaly.mean(axis=1)))
+        rows = []
+        impossible = np.full(anomaly.shape[1], np.inf)  # a class whose faults never enter that robot
+        for label in self.classes_:
+            per_target = np.stack([norms.get(Site(label, t), impossible) for t in targets])
+            rows.append(np.take_along_axis(per_target, at[None], axis=0)[0])
+        return np.stack(rows)
+
+    def class_norms(self, run: Run, per_sample: bool = True) -> np.ndarray:
+        """Per class, the causal residual norm at the located robot, shape (classes, N)."""
+        return self._located_class_norms(self.group_norms(run), per_sample)
+
+    def decisions(self, run: Run) -> np.ndarray:
+        """The online decision at every sample (index into :attr:`classes_`), from the past alone."""
+        return np.argmin(self.class_norms(run, per_sample=True), axis=0)
+
+    def run_scores(self, run: Run) -> np.ndarray:
+        """Per class, the mean norm over the run (located once per run): the per-run decision's basis."""
+        return self.class_norms(run, per_sample=False)[:, self.params.window :].mean(axis=1)
+
+    def predict(self, runs: Sequence[Run]) -> list[str]:
+        """Per-run decisions: the class with the lowest mean norm."""
+        return [self.classes_[int(np.argmin(self.run_scores(run)))] for run in runs]
+
+    # ---- checkpoints: state_dict + JSON, never a pickle --------------------------------------------------
+
+    def save(self, folder: Path, name: str = "novice", extra: dict[str, Any] | None = None) -> None:
+        """Write ``<name>.pt`` (the networks' state_dict) and ``<name>.json`` (everything else), atomically."""
+        import io
+
+        import torch
+
+        folder = Path(folder)
+        buffer = io.BytesIO()
+        torch.save(self.net.state_dict(), buffer)
+        meta = {"kind": "qbot_lab.novice", "schema_version": 1, "classes": self.classes_,
+                "params": asdict(self.params), "specs": [asdict(s) for s in self.specs],
+                "detector_levels": self.detector_levels_, **(extra or {})}
+        write_bytes(folder / f"{name}.pt", buffer.getvalue())
+        write_bytes(folder / f"{name}.json", json.dumps(meta, indent=1).encode())
+
+    @classmethod
+    def load(cls, folder: Path, name: str = "novice") -> tuple[Novice, dict[str, Any]]:
+        """Read a checkpoint written by :meth:`save` (``weights_only=True``); returns the novice and its JSON."""
+        import torch
+
+        folder = Path(folder)
+        meta_path, weights_path = folder / f"{name}.json", folder / f"{name}.pt"
+        for path in (meta_path, weights_path):
+            if not path.is_file():
+                raise CheckpointError(f"checkpoint file {path} is missing")
+        try:
+            meta = json.loads(meta_path.read_text(encoding="utf-8"))
+            if meta.get("kind") != "qbot_lab.novice" or meta.get("schema_version") != 1:
+                raise CheckpointError(f"{meta_path} is not a qbot_lab novice checkpoint")
+            params = meta["params"]
+            novice = cls([OperatorSpec(**{**s, "inputs": tuple(s["inputs"])}) for s in meta["specs"]],
+                         meta["classes"], NoviceParams(params["history"], tuple(params["hidden"]), params["window"]))
+            novice.detector_levels_ = [float(x) for x in meta["detector_levels"]]
+        except (json.JSONDecodeError, UnicodeDecodeError, KeyError, TypeError, ValueError) as exc:
+            raise CheckpointError(f"{meta_path} is corrupt: {exc}") from None
+        try:
+            state = torch.load(weights_path, map_location="cpu", weights_only=True)
+            novice.net.load_state_dict(state)
+        except Exception as exc:  # torch raises many kinds for a bad file: all mean the same to a user
+            raise CheckpointError(f"{weights_path} is corrupt or does not fit {meta_path}: "
+                                  f"{' '.join(str(exc).split())[:200]}") from None
+        return novice, meta

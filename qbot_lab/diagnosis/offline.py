@@ -1,0 +1,119 @@
+"""Offline evaluation of the transmissibility experts: orders chosen by validation, ablation, held-out scores."""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+
+from qbot_lab.diagnosis.expert import extended_expert, fault_targets, paper_expert
+from qbot_lab.diagnosis.scoring import score
+from qbot_lab.diagnosis.selection import select, validation_split
+from qbot_lab.diagnosis.transmissibility import check_runs
+from qbot_lab.data.platforms import platform_of_run
+from qbot_lab.errors import QbotLabError
+from qbot_lab.runs import Run
+
+__all__ = ["fit_experts", "evaluate_experts", "reversed_detectors"]
+
+
+
+def _check_sets(train: Sequence[Run], test: Sequence[Run]) -> list[str]:
+    check_runs(list(train) + list(test))
+    classes = list(dict.fromkeys(run.label for run in train))
+    unknown = sorted({run.label for run in test} - set(classes))
+    if unknown:
+        raise QbotLabError(f"the test set has class(es) {', '.join(unknown)} that the training set lacks")
+    shared = {run.meta.get("seed") for run in train} & {run.meta.get("seed") for run in test}
+    if shared:
+        raise QbotLabError(f"the test set shares {len(shared)} run seed(s) with the training set; "
+                           "generate it with another --seed")
+    return classes
+
+
+def reversed_detectors(fit: Sequence[Run], held: Sequence[Run], targets: Sequence[int], d: int = 10,
+                       r: int = 50) -> list[int]:
+    """Robots whose healthy relation is identified better backwards (the predecessor's speed from theirs): per
+    robot, both directions are fitted on the ``fit`` runs where it is healthy and compared by their median
+    relative residual on the ``held`` healthy runs. A FIR of the forward relation needs the robot's slow modes;
+    the backward one needs its zeros' (the CAV platoon's model-2 cars: a 17 s mode, zeros at 4 s; model 3: a
+    4.4 s pair)."""
+    from qbot_lab.diagnosis.expert import fault_target
+    from qbot_lab.diagnosis.transmissibility import FIRTransmissibility, signal
+
+    chosen = []
+    for target in targets:
+        fit_ok = [run for run in fit if fault_target(run) != target]
+        held_ok = [run for run in held if fault_target(run) != target]
+        errors = []
+        for output, source in ((f"v{target}", f"v{target - 1}"), (f"v{target - 1}", f"v{target}")):
+            op = FIRTransmissibility(output, (source,), d=d, r=r, ridge=1e-6).fit(fit_ok)
+            rel = []
+            for run in held_ok:
+                estimate, valid = op.predict(run)
+                y = signal(run, output)[valid]
+                rel.append(np.sqrt(np.mean((y - estimate[valid]) ** 2) / max(np.mean(y**2), 1e-12)))
+            errors.append(float(np.median(rel)))
+        if errors[1] < errors[0]:
+            chosen.append(target)
+    return chosen
+
+
+def fit_experts(train: Sequence[Run], classes: Sequence[str], window: int = 100,
+                rng: np.random.Generator | None = None, validation: float = 0.25) -> dict[str, Any]:
+    """Choose orders (and, for the extended expert, show each addition's gain) on a validation split of the
+    training runs, then refit the chosen experts on all training runs."""
+    rng = rng if rng is not None else np.random.default_rng(0)
+    fit, held = validation_split(train, validation, rng)
+    platform = platform_of_run(train[0])  # its yaw channel, its delaying classes, its FIR order grid
+    yaw = platform.yaw
+    where = {"robots": train[0].robots, "targets": fault_targets(train), "holding": platform.holding()}
+    if not yaw:
+        where["reverse_detectors"] = reversed_detectors(fit, held, sorted({t for ts in where["targets"].values()
+                                                                           for t in ts}))
+    ablation = {
+        "paper operator": lambda: paper_expert(classes, window=window),
+        "bank (class x robot), speed only": lambda: extended_expert(classes, window=window, locate=False,
+                                                                     yaw=False, lag=False, **where),
+        "+ fault localisation": lambda: extended_expert(classes, window=window, yaw=False, lag=False, **where),
+    }
+    if yaw:
+        ablation["+ yaw-rate operators"] = lambda: extended_expert(classes, window=window, lag=False, **where)
+    ablation["+ lag-aware delay operator"] = lambda: extended_expert(classes, window=window, yaw=yaw, **where)
+    _, ablation_rows = select(ablation, fit, held, classes)
+    chosen, experts, order_rows, fit_s = {}, {}, {}, {}
+    makers = (("transmissibility", paper_expert),
+              ("transmissibility_extended", lambda c, **kw: extended_expert(c, yaw=yaw, **where, **kw)))
+    for key, make in makers:
+        grid = {f"d={d} r={r}": (lambda d=d, r=r, make=make: make(classes, d=d, r=r, window=window))
+                for d, r in platform.order_grid}
+        best, order_rows[key] = select(grid, fit, held, classes)
+        d, r = (int(part.split("=")[1]) for part in best.split())
+        chosen[key] = {"d": d, "r": r}
+        start = time.perf_counter()
+        experts[key] = make(classes, d=d, r=r, window=window).fit(train)
+        fit_s[key] = time.perf_counter() - start
+    return {"experts": experts, "orders": chosen, "order_search": order_rows, "ablation": ablation_rows,
+            "validation_runs": len(held), "fit_s": fit_s}
+
+
+def evaluate_experts(train: Sequence[Run], test: Sequence[Run], window: int = 100,
+                     rng: np.random.Generator | None = None) -> dict[str, Any]:
+    """Fit both experts on ``train`` and score them on ``test``: per-class k/n, accuracy, confusion, timings."""
+    classes = _check_sets(train, test)
+    start = time.perf_counter()
+    fitted = fit_experts(train, classes, window, rng)
+    selection_s = time.perf_counter() - start
+    results: dict[str, Any] = {"classes": classes, "window": window, "orders": fitted["orders"],
+                               "ablation_on_validation": fitted["ablation"], "order_search": fitted["order_search"],
+                               "timings": {"selection_and_fit_s": selection_s}}
+    truth = [run.label for run in test]
+    for key, expert in fitted["experts"].items():
+        results["timings"][f"{key}_fit_s"] = fitted["fit_s"][key]
+        start = time.perf_counter()
+        predicted = expert.predict(test)
+        results["timings"][f"{key}_classify_s"] = time.perf_counter() - start
+        results[key] = score(truth, predicted, classes)
+    return results

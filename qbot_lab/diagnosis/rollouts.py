@@ -1,0 +1,79 @@
+"""DAgger's data: fresh rollouts from a platform's simulator, where the novice and the expert disagree, the
+network inputs and expert targets of the chosen samples, and the record of them (``aggregate-NNN.json``) from
+which a resumed training rebuilds its aggregate by re-simulating the recorded seeds."""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Sequence
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from qbot_lab.data.dataset import run_seed
+from qbot_lab.data.platforms import platform_of, simulator
+from qbot_lab.diagnosis.expert import TransmissibilityExpert
+from qbot_lab.diagnosis.novice import Novice, causal_windows, expert_targets
+from qbot_lab.runs import Run, write_bytes
+
+if TYPE_CHECKING:
+    from qbot_lab.sim.config import ExperimentConfig
+
+__all__ = ["rollouts", "disagreement", "training_samples", "record_aggregate", "replay_aggregate"]
+
+
+def rollouts(config: ExperimentConfig, classes: Sequence[str], count: int, seed: int, epoch: int) -> list[Run]:
+    """``count`` fresh runs for DAgger epoch ``epoch`` (classes in turn; seeds never shared with a dataset's)."""
+    simulate = simulator(platform_of(config), threads=2)
+    runs = []
+    for c, label in enumerate(classes):
+        seeds = [run_seed(seed, 1000 + epoch, i) for i in range(c, count, len(classes))]
+        if seeds:
+            runs += simulate(config.replace(fault={"name": label}), seeds)
+    return runs
+
+
+def disagreement(expert: TransmissibilityExpert, novice: Novice, run: Run) -> tuple[np.ndarray, np.ndarray]:
+    """Samples where both decide, and where they differ: the novice at k against the expert on window k-w..k."""
+    w = novice.params.window
+    ours = novice.decisions(run)
+    theirs = np.full(run.samples, -1)
+    theirs[w:] = expert.decisions(run)[:-w]
+    decided = (theirs >= 0) & (np.arange(run.samples) >= w)
+    return decided, decided & (ours != theirs)
+
+
+def training_samples(runs: Sequence[Run], expert: TransmissibilityExpert, novice: Novice,
+             masks: Sequence[np.ndarray] | None = None, stride: int = 1) -> tuple[np.ndarray, np.ndarray]:
+    """Network inputs and expert targets of the chosen samples of runs (every ``stride``-th, or by mask)."""
+    xs, ys = [], []
+    for i, run in enumerate(runs):
+        x = causal_windows(run, novice.specs, novice.params.history)
+        y = expert_targets(expert, run)
+        pick = masks[i] if masks is not None else np.arange(run.samples) % stride == 0
+        xs.append(x[:, pick].astype(np.float32))  # float32: the networks' precision, half the memory
+        ys.append(y[:, pick])
+    return np.concatenate(xs, axis=1), np.concatenate(ys, axis=1)
+
+
+def record_aggregate(out: Path, epoch: int, runs: Sequence[Run], masks: Sequence[np.ndarray]) -> None:
+    """Write ``aggregate-NNN.json``: per rollout of epoch ``epoch``, its seed, class and the samples taken."""
+    write_bytes(out / f"aggregate-{epoch:03d}.json", json.dumps(
+        [{"seed": r.meta["seed"], "label": r.label, "samples": np.flatnonzero(m).tolist()}
+         for r, m in zip(runs, masks)]).encode())
+
+
+def replay_aggregate(out: Path, epoch: int, config: ExperimentConfig, expert, novice) -> tuple[np.ndarray, np.ndarray]:
+    """Re-create the samples epoch ``epoch`` aggregated (its rollouts are re-simulated from their seeds)."""
+    simulate = simulator(platform_of(config), threads=2)
+    records = json.loads((out / f"aggregate-{epoch:03d}.json").read_text())
+    runs, masks = [], []
+    for label in dict.fromkeys(r["label"] for r in records):
+        group = [r for r in records if r["label"] == label]
+        runs += simulate(config.replace(fault={"name": label}), [r["seed"] for r in group])
+        for r, run in zip(group, runs[-len(group):]):
+            mask = np.zeros(run.samples, dtype=bool)
+            mask[r["samples"]] = True
+            masks.append(mask)
+    return training_samples(runs, expert, novice, masks=masks)

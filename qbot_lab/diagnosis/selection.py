@@ -1,0 +1,66 @@
+"""Choosing settings by validation on held-out training runs, never by hand and never on the test set."""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from typing import Any
+
+import numpy as np
+
+from qbot_lab.diagnosis.scoring import score
+from qbot_lab.runs import Run
+
+__all__ = ["validation_split", "margin", "select"]
+
+
+def validation_split(runs: Sequence[Run], fraction: float, rng: np.random.Generator) -> tuple[list[Run], list[Run]]:
+    """Split runs into (fit, validation), stratified by class and fault location: ``fraction`` of each group
+    held out, at least one run of every group kept for fitting."""
+    fit, held = [], []
+
+    def group_of(run: Run) -> tuple:
+        return run.label, run.meta.get("fault", {}).get("location")
+
+    for key in dict.fromkeys(group_of(run) for run in runs):
+        group = [run for run in runs if group_of(run) == key]
+        order = rng.permutation(len(group))
+        cut = min(max(1, int(round(fraction * len(group)))), len(group) - 1)
+        held += [group[i] for i in order[:cut]]
+        fit += [group[i] for i in order[cut:]]
+    return fit, held
+
+
+#: Margins are clipped to +-this: a score ratio of e^10 is decisive, and a class the located robot cannot have
+#: (an infinite score) must not make a mean infinite.
+MARGIN_LIMIT = 10.0
+
+
+def margin(scores: np.ndarray, true: int) -> float:
+    """How clearly the true class wins: log of (lowest other score / true score), clipped to
+    +-:data:`MARGIN_LIMIT`; > 0 when it wins."""
+    others = np.delete(scores, true)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        value = np.log(np.min(others) / scores[true])
+    return float(np.clip(np.nan_to_num(value, nan=-MARGIN_LIMIT), -MARGIN_LIMIT, MARGIN_LIMIT))
+
+
+def select(
+    candidates: dict[str, Callable[[], Any]],
+    fit_runs: Sequence[Run],
+    validation_runs: Sequence[Run],
+    classes: Sequence[str],
+) -> tuple[str, list[dict[str, Any]]]:
+    """Fit every candidate expert on ``fit_runs``, score it on ``validation_runs``; the best has the highest
+    accuracy, then the highest mean margin. Returns its name and a row per candidate."""
+    rows = []
+    truth = [run.label for run in validation_runs]
+    for name, make in candidates.items():
+        expert = make().fit(fit_runs)
+        scores = [expert.run_scores(run) for run in validation_runs]
+        predicted = [expert.classes_[int(np.argmin(s))] for s in scores]
+        result = score(truth, predicted, classes)
+        margins = [margin(s, expert.classes_.index(t)) for s, t in zip(scores, truth)]
+        rows.append({"candidate": name, "accuracy": result["accuracy"], "mean_margin": float(np.mean(margins)),
+                     "per_class": result["per_class"]})
+    best = max(rows, key=lambda row: (row["accuracy"], row["mean_margin"]))
+    return best["candidate"], rows

@@ -1,0 +1,96 @@
+"""How the novice is trained: the ``[training]`` settings of ``training/*.toml`` and DAgger's mixing schedule."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+from qbot_lab.config import from_mapping, read_toml
+from qbot_lab.errors import QbotLabError
+
+__all__ = ["TrainingConfig", "load_training_config", "BetaSchedule"]
+
+
+@dataclass(frozen=True)
+class TrainingConfig:
+    """How the novice is trained (``training/quick.toml``, ``training/paper.toml``).
+
+    The experts' FIR orders are chosen by validation on D0 (as ``qbot-lab expert`` does), not set here.
+
+    Parameters
+    ----------
+    history : int
+        Samples of past and present input the networks see (4 s covers the longest delay).
+    hidden : tuple of int
+        Hidden layer widths of every network (paper: six of 128).
+    window : int
+        Residual-norm window w in samples (paper: 100).
+    stride : int
+        Use every ``stride``-th sample of D0 (neighbouring samples say nearly the same).
+    d0_epochs : int
+        Passes over D0 before DAgger.
+    dagger_epochs : int
+        K_e, DAgger epochs (paper: 40).
+    rollouts : int
+        K_r, fresh simulated runs per epoch (paper: 100).
+    retrain_epochs : int
+        Passes over the aggregate D at the end of each DAgger epoch.
+    validation_per_class : int
+        Fresh simulated runs per class scored after every epoch.
+    batch, lr : int, float
+        Minibatch size and Adam learning rate.
+    beta : float
+        Initial chance that the expert labels a sample regardless of agreement; decays as beta * decay^epoch.
+    beta_decay : float
+        Its decay per epoch.
+    seed : int
+        Seed of the weights, the shuffles and the rollouts' runs.
+    """
+
+    history: int = 40
+    hidden: tuple[int, ...] = (128, 128, 128, 128, 128, 128)
+    window: int = 100
+    stride: int = 3
+    d0_epochs: int = 4
+    dagger_epochs: int = 4
+    rollouts: int = 30
+    retrain_epochs: int = 2
+    validation_per_class: int = 10
+    batch: int = 256
+    lr: float = 1e-3
+    beta: float = 0.0
+    beta_decay: float = 0.5
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        for name in ("history", "window", "stride", "d0_epochs", "batch", "validation_per_class"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+                raise QbotLabError(f"training.{name} must be a positive whole number, got {value!r}")
+        for name in ("dagger_epochs", "rollouts", "retrain_epochs", "seed"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int) or value < 0:
+                raise QbotLabError(f"training.{name} must be a whole number >= 0, got {value!r}")
+        if not (0.0 <= self.beta <= 1.0 and 0.0 <= self.beta_decay <= 1.0) or not 0 < self.lr < 1:
+            raise QbotLabError("training.beta and beta_decay must lie in [0, 1], lr in (0, 1)")
+
+
+def load_training_config(path: Path | None) -> TrainingConfig:
+    """The training configuration from a TOML file (table ``[training]``), or the defaults."""
+    if path is None:
+        return TrainingConfig()
+    values = read_toml(path)
+    unknown = set(values) - {"training"}
+    if unknown:
+        raise QbotLabError(f"unknown table(s) {sorted(unknown)} in {path}; expected [training]")
+    return from_mapping(values.get("training", {}), TrainingConfig, "training.")
+
+
+class BetaSchedule:
+    """beta_i = beta * decay^i: the chance, in epoch i, that the expert labels a sample whatever the agreement."""
+
+    def __init__(self, beta: float, decay: float):
+        self.beta, self.decay = beta, decay
+
+    def __call__(self, epoch: int) -> float:
+        return self.beta * self.decay**epoch

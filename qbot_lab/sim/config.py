@@ -1,0 +1,237 @@
+"""The testbed's validated, frozen configuration: the one place for every default number outside the MJCF.
+
+Physical constants of the robot (masses, motor constants, geometry) live in the MJCF file
+``assets/mjcf/qbot2e/qbot2e.xml``; everything else that a user may change lives here, except each fault class's
+own settings, which live with the class in :mod:`qbot_lab.sim.faults` and appear here as ``[fault.<name>]``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from typing import Any
+
+from qbot_lab.config import (
+    check_finite,
+    check_non_negative,
+    check_positive,
+    from_mapping,
+    is_multiple,
+    merge,
+    read_toml,
+    to_mapping,
+)
+from qbot_lab.errors import ConfigError
+from qbot_lab.sim.faults import FaultConfig
+
+__all__ = ["SimConfig", "ReferenceConfig", "ControllerConfig", "PlatoonConfig", "FaultConfig", "ChannelConfig",
+           "ToleranceConfig", "ExperimentConfig", "load_config"]
+
+
+@dataclass(frozen=True)
+class SimConfig:
+    """Time grid of a run.
+
+    Parameters
+    ----------
+    duration : float
+        Length of a run in s (paper: 50 s).
+    sample_time : float
+        Logging and V2V message period in s (paper: 0.1 s, so a 50 s run has 501 samples).
+    timestep : float
+        MuJoCo physics time step in s; the controller period must be a whole number of steps.
+    """
+
+    duration: float = 50.0
+    sample_time: float = 0.1
+    timestep: float = 0.005
+
+    def __post_init__(self) -> None:
+        check_positive("sim.duration", self.duration)
+        check_positive("sim.sample_time", self.sample_time)
+        check_positive("sim.timestep", self.timestep)
+        if not is_multiple(self.duration, self.sample_time):
+            raise ConfigError(
+                f"sim.duration ({self.duration} s) must be a whole number of sample times ({self.sample_time} s)"
+            )
+
+    @property
+    def samples(self) -> int:
+        """Number of logged samples, both ends included (501 for 50 s at 0.1 s)."""
+        return int(round(self.duration / self.sample_time)) + 1
+
+
+@dataclass(frozen=True)
+class ReferenceConfig:
+    """qbot1's desired speed: band-limited white noise (see :mod:`qbot_lab.signals`).
+
+    Parameters
+    ----------
+    amplitude : float
+        Maximum absolute desired speed in m/s (paper: 0.15 m/s).
+    period : float
+        Hold period of the noise samples in s (not stated in the paper; assumed 0.5 s).
+    """
+
+    amplitude: float = 0.15
+    period: float = 0.5
+
+    def __post_init__(self) -> None:
+        check_non_negative("reference.amplitude", self.amplitude)
+        check_positive("reference.period", self.period)
+
+
+@dataclass(frozen=True)
+class ControllerConfig:
+    """The QBot 2e's own wheel-speed loop (README of the robot model, "Controller").
+
+    Parameters
+    ----------
+    rate : float
+        Controller rate in Hz (the QUARC QBot 2e model runs at 100 Hz).
+    kp : float
+        Proportional gain in V per rad/s of wheel-speed error.
+    ki : float
+        Integral gain in V per rad of integrated wheel-speed error.
+    """
+
+    rate: float = 100.0
+    kp: float = 0.157
+    ki: float = 7.4
+
+    def __post_init__(self) -> None:
+        check_positive("controller.rate", self.rate)
+        check_non_negative("controller.kp", self.kp)
+        check_non_negative("controller.ki", self.ki)
+
+    @property
+    def period(self) -> float:
+        """Controller period in s."""
+        return 1.0 / self.rate
+
+
+@dataclass(frozen=True)
+class PlatoonConfig:
+    """The robots and how they start.
+
+    Parameters
+    ----------
+    robots : int
+        Number of robots in the line (paper: 3); robot i + 1 follows robot i.
+    spacing : float
+        Initial distance between neighbouring robot centres in m (a robot is 0.35 m across).
+    """
+
+    robots: int = 3
+    spacing: float = 3.0
+
+    def __post_init__(self) -> None:
+        if isinstance(self.robots, bool) or not isinstance(self.robots, int) or self.robots < 1:
+            raise ConfigError(f"platoon.robots must be a positive whole number, got {self.robots!r}")
+        check_positive("platoon.spacing", self.spacing)
+        if self.spacing < 0.4:
+            raise ConfigError(f"platoon.spacing must be at least 0.4 m so robots do not overlap, got {self.spacing!r}")
+
+
+@dataclass(frozen=True)
+class ChannelConfig:
+    """The V2V channel's imperfections, all off by default (a message sent at t arrives at t).
+
+    Parameters
+    ----------
+    latency : float
+        Constant delivery latency in s.
+    jitter : float
+        Extra latency drawn uniformly in [0, jitter] s per message; above the 0.1 s message period, messages
+        overtake each other and the receiver discards the late ones.
+    loss : float
+        Probability that a message is lost.
+    duplication : float
+        Probability that a message is delivered a second time, up to one message period later.
+    """
+
+    latency: float = 0.0
+    jitter: float = 0.0
+    loss: float = 0.0
+    duplication: float = 0.0
+
+    def __post_init__(self) -> None:
+        check_non_negative("channel.latency", self.latency)
+        check_non_negative("channel.jitter", self.jitter)
+        for name in ("loss", "duplication"):
+            value = getattr(self, name)
+            check_finite(f"channel.{name}", value)
+            if not 0.0 <= value < 1.0:
+                raise ConfigError(f"channel.{name} must be a probability in [0, 1), got {value!r}")
+
+
+@dataclass(frozen=True)
+class ToleranceConfig:
+    """Manufacturing tolerances, drawn once per run and robot from the ``robot`` stream (uniform, relative).
+
+    Parameters
+    ----------
+    mass : float
+        Half-width of the relative spread of each robot's masses and inertias (0.05: within 5 %).
+    wheel_radius : float
+        Half-width of the relative spread of each robot's wheel radius (both wheels alike).
+    motor_constant : float
+        Half-width of the relative spread of each motor's constant K (per wheel).
+    """
+
+    mass: float = 0.05
+    wheel_radius: float = 0.005
+    motor_constant: float = 0.02
+
+    def __post_init__(self) -> None:
+        for name in ("mass", "wheel_radius", "motor_constant"):
+            value = getattr(self, name)
+            check_non_negative(f"tolerance.{name}", value)
+            if value >= 0.5:
+                raise ConfigError(f"tolerance.{name} must be below 0.5 (a relative spread), got {value!r}")
+
+
+@dataclass(frozen=True)
+class ExperimentConfig:
+    """Everything that defines a run, apart from its seed."""
+
+    sim: SimConfig = field(default_factory=SimConfig)
+    reference: ReferenceConfig = field(default_factory=ReferenceConfig)
+    controller: ControllerConfig = field(default_factory=ControllerConfig)
+    platoon: PlatoonConfig = field(default_factory=PlatoonConfig)
+    fault: FaultConfig = field(default_factory=FaultConfig)
+    channel: ChannelConfig = field(default_factory=ChannelConfig)
+    tolerance: ToleranceConfig = field(default_factory=ToleranceConfig)
+
+    def __post_init__(self) -> None:
+        # the fault class checks what it needs of the other sections (robots, links, run length)
+        self.fault.check(self, self.sim.duration)
+        if not is_multiple(self.controller.period, self.sim.timestep):
+            raise ConfigError(
+                f"controller period ({self.controller.period} s) must be a whole number of "
+                f"sim.timestep ({self.sim.timestep} s)"
+            )
+        if not is_multiple(self.sim.sample_time, self.controller.period):
+            raise ConfigError(
+                f"sim.sample_time ({self.sim.sample_time} s) must be a whole number of "
+                f"controller periods ({self.controller.period} s)"
+            )
+
+    @property
+    def substeps(self) -> int:
+        """Physics steps per controller period."""
+        return int(round(self.controller.period / self.sim.timestep))
+
+    @property
+    def ticks_per_sample(self) -> int:
+        """Controller periods per logged sample."""
+        return int(round(self.sim.sample_time / self.controller.period))
+
+    def replace(self, **sections: Mapping[str, Any]) -> ExperimentConfig:
+        """A copy with some values changed, e.g. ``cfg.replace(sim={"duration": 10.0})``."""
+        return from_mapping(merge(to_mapping(self), sections), ExperimentConfig)
+
+
+def load_config(path) -> ExperimentConfig:
+    """Read an :class:`ExperimentConfig` from a TOML file (tables ``[sim]``, ``[reference]``, ...)."""
+    return from_mapping(read_toml(path), ExperimentConfig)

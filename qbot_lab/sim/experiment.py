@@ -1,0 +1,222 @@
+"""The platoon experiment of paper Section 8: reference to qbot1, each follower tracks the speed it receives.
+
+:class:`Experiment` runs a batch of runs sample by sample (reset / step, the loop a Gymnasium environment or a
+user's own controller drives); :func:`simulate` runs it to the end and returns :class:`~qbot_lab.runs.Run`
+records.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from qbot_lab import __version__
+from qbot_lab.config import to_mapping
+from qbot_lab.paths import ROBOT_XML, asset_path
+from qbot_lab.runs import Run
+from qbot_lab.seeding import check_seed, streams
+from qbot_lab.signals import band_limited_noise
+from qbot_lab.sim.channel import Channel
+from qbot_lab.sim.config import ExperimentConfig
+from qbot_lab.sim.faults import TimeGrid, get_fault
+from qbot_lab.sim.scene import file_digest
+from qbot_lab.sim.testbed import Measurement, Testbed
+
+__all__ = ["Observation", "Experiment", "simulate"]
+
+
+@dataclass(frozen=True)
+class Observation:
+    """What the platoon shows at one sample, for ``runs`` runs.
+
+    Attributes
+    ----------
+    time : float
+        Simulation time in s.
+    v, yaw_rate : ndarray, shape (runs, robots)
+        Measured forward speeds (m/s) and turn rates (rad/s).
+    v_ref : ndarray, shape (runs,)
+        qbot1's desired speed at this sample in m/s.
+    received : ndarray, shape (runs, robots)
+        The desired speed each robot holds from now to the next sample: the reference for qbot1, the last
+        message from its predecessor for the others (m/s).
+    pose : ndarray, shape (runs, robots, 3)
+        True x, y (m) and heading (rad).
+    """
+
+    time: float
+    v: np.ndarray
+    yaw_rate: np.ndarray
+    v_ref: np.ndarray
+    received: np.ndarray
+    pose: np.ndarray
+
+
+class Experiment:
+    """Runs of the velocity-following platoon, stepped together one 0.1 s sample at a time.
+
+    Parameters
+    ----------
+    config : ExperimentConfig
+        The experiment's configuration (its ``fault.name`` is the fault class of every run).
+    runs : int
+        How many runs to step together (one per seed given to :meth:`reset`).
+    threads : int
+        MuJoCo batch threads; any count gives the same bits.
+    robot_xml : Path, optional
+        A robot MJCF to use instead of the packaged QBot 2e.
+    """
+
+    def __init__(self, config: ExperimentConfig, runs: int = 1, threads: int = 1, robot_xml: Path | None = None):
+        self.config = config
+        self.robot_xml = Path(robot_xml) if robot_xml is not None else asset_path(ROBOT_XML)
+        self.testbed = Testbed(config, runs=runs, threads=threads, robot_xml=self.robot_xml)
+        self.fault = get_fault(config.fault.name)
+        self.grid = TimeGrid.of(config)
+        self.samples = config.sim.samples
+        self.times = self.grid.samples
+        self._k = -1
+
+    @property
+    def runs(self) -> int:
+        """Number of runs stepped together."""
+        return self.testbed.runs
+
+    @property
+    def done(self) -> bool:
+        """True once the last sample of the run has been observed."""
+        return self._k >= self.samples - 1
+
+    def reset(self, seeds: Sequence[int]) -> Observation:
+        """Start one run per seed; returns the observation at t = 0."""
+        seeds = [check_seed(s) for s in seeds]
+        if len(seeds) != self.runs:
+            raise ValueError(f"need {self.runs} seeds, got {len(seeds)}")
+        self.seeds = seeds
+        rngs = [streams(seed) for seed in seeds]
+        cfg, ref = self.config, self.config.reference
+        self.v_ref = np.stack([
+            band_limited_noise(r["reference"], duration=cfg.sim.duration, amplitude=ref.amplitude,
+                               period=ref.period)(self.times)
+            for r in rngs
+        ])
+        self.tolerances = [_draw_tolerances(r["robot"], cfg) for r in rngs]
+        self.testbed.set_tolerances(*(np.stack([t[name] for t in self.tolerances]) for name in _TOLERANCES))
+        realizations = [self.fault.realize(r["fault"], cfg, self.grid) for r in rngs]
+        self.fault_params = [f.params for f in realizations]
+        effects = [f.effects for f in realizations]
+        ticks = cfg.ticks_per_sample
+        wheel = np.stack([e.wheel_offset for e in effects], axis=1)  # (T, runs, robots, 2)
+        self._wheel_offset = wheel.reshape((self.samples - 1, ticks) + wheel.shape[1:])
+        self._payload_offset = np.stack([e.payload_offset for e in effects])
+        self.channel = Channel(cfg.channel, [r["channel"] for r in rngs], self.times,
+                               np.stack([e.link_delay for e in effects]), np.stack([e.link_drop for e in effects]))
+        self._tick_times = self.grid.ticks.reshape(self.samples - 1, ticks)
+        shape = (self.runs, self.testbed.robots, self.samples)
+        links = (self.runs, self.testbed.robots - 1, self.samples)
+        self._log = {"v": np.zeros(shape), "yaw_rate": np.zeros(shape), "v_des": np.zeros(shape),
+                     "pose": np.zeros(shape + (3,)), "msg_seq": np.zeros(links)}
+        self._k = 0
+        return self._observe(self.testbed.reset())
+
+    def step(self, v_des: np.ndarray | None = None, omega_des: np.ndarray | None = None) -> Observation:
+        """Advance one sample period.
+
+        By default qbot1 tracks the reference and each follower the speed it holds from the V2V link, checked
+        at every controller tick (the platoon law); pass ``v_des`` (runs, robots) in m/s and/or ``omega_des``
+        (runs, robots) in rad/s to drive the robots with a controller of your own.
+        """
+        if self._k < 0:
+            raise RuntimeError("call reset() before step()")
+        if self.done:
+            raise RuntimeError(f"the run has ended at {self.config.sim.duration} s; call reset()")
+        k = self._k
+        if v_des is None:
+            held, _ = self.channel.receive(k, self._tick_times[k])  # (ticks, runs, links)
+            leader = np.broadcast_to(self.v_ref[None, :, k, None], held.shape[:2] + (1,))
+            v = np.concatenate([leader, held], axis=-1)
+        else:
+            v = np.broadcast_to(np.asarray(v_des, dtype=float), self._received.shape)
+        omega = 0.0 if omega_des is None else np.broadcast_to(np.asarray(omega_des, dtype=float), self._received.shape)
+        self._log["v_des"][:, :, k] = v[0] if v.ndim == 3 else v
+        measurement = self.testbed.advance(v, omega, self._wheel_offset[k])
+        self._k += 1
+        return self._observe(measurement)
+
+    def _observe(self, m: Measurement) -> Observation:
+        k = self._k
+        for name in ("v", "yaw_rate", "pose"):
+            self._log[name][:, :, k] = getattr(m, name)
+        # V2V: robots 1 .. R-1 send their measured speed (plus any injected data) at every sample.
+        self.channel.send(k, m.v[:, :-1] + self._payload_offset[:, :, k])
+        held, seq = self.channel.receive(k, self.times[k : k + 1])
+        self._log["msg_seq"][:, :, k] = seq[0]
+        received = np.concatenate([self.v_ref[:, k, None], held[0]], axis=-1)
+        self._received = received
+        if self.done:
+            self._log["v_des"][:, :, k] = received
+        return Observation(time=m.time, v=m.v, yaw_rate=m.yaw_rate, v_ref=self.v_ref[:, k], received=received,
+                           pose=m.pose)
+
+    def records(self) -> list[Run]:
+        """The finished runs as :class:`Run` records (one per seed)."""
+        if not self.done:
+            raise RuntimeError("the runs are not finished")
+        return [
+            Run(t=self.times.copy(), v=self._log["v"][i], yaw_rate=self._log["yaw_rate"][i], v_ref=self.v_ref[i],
+                v_des=self._log["v_des"][i], pose=self._log["pose"][i], msg_seq=self._log["msg_seq"][i],
+                label=self.fault.name, meta=self._meta(i))
+            for i in range(self.runs)
+        ]
+
+    def _meta(self, i: int) -> dict[str, Any]:
+        import mujoco
+
+        return {
+            "seed": self.seeds[i],
+            "config": to_mapping(self.config),
+            "fault": {"name": self.fault.name, **self.fault_params[i]},
+            "tolerances": {name: np.asarray(value).tolist() for name, value in self.tolerances[i].items()},
+            "channel": self.channel.statistics(i),
+            "robots": [f"qbot{j + 1}" for j in range(self.testbed.robots)],
+            "model": {"robot_xml": self.robot_xml.name, "sha256": file_digest(self.robot_xml)},
+            "versions": {"qbot_lab": __version__, "mujoco": mujoco.__version__, "numpy": np.__version__},
+        }
+
+
+_TOLERANCES = ("mass", "wheel_radius", "motor_constant")
+
+
+def _draw_tolerances(rng: np.random.Generator, config: ExperimentConfig) -> dict[str, np.ndarray]:
+    """One run's relative scales: mass and wheel radius per robot, motor constant per wheel (uniform)."""
+    tol, robots = config.tolerance, config.platoon.robots
+    return {
+        "mass": 1.0 + tol.mass * rng.uniform(-1, 1, robots),
+        "wheel_radius": 1.0 + tol.wheel_radius * rng.uniform(-1, 1, robots),
+        "motor_constant": 1.0 + tol.motor_constant * rng.uniform(-1, 1, (robots, 2)),
+    }
+
+
+def simulate(
+    config: ExperimentConfig,
+    seeds: Sequence[int],
+    *,
+    threads: int = 1,
+    robot_xml: Path | None = None,
+    progress: Callable[[int], None] | None = None,
+) -> list[Run]:
+    """Simulate one run per seed, all stepped together, and return their records.
+
+    ``progress``, if given, is called with the number of samples advanced after each sample.
+    """
+    experiment = Experiment(config, runs=len(seeds), threads=threads, robot_xml=robot_xml)
+    experiment.reset(seeds)
+    while not experiment.done:
+        experiment.step()
+        if progress is not None:
+            progress(1)
+    return experiment.records()

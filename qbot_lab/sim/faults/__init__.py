@@ -1,0 +1,17 @@
+"""Fault classes of the QBot testbed, one file each, registered by name as they are imported: ``none``,
+``motor``, ``fdi``, ``delay``, ``dos``, ``switching`` (this order is the order of ``--fault`` choices and of the
+``[fault.*]`` tables in a run's metadata). A new class is one new file: a :class:`Fault` subclass with its
+``Settings`` dataclass, decorated with :func:`register`. May import: the top-level ``qbot_lab`` modules only."""
+# isort: skip_file  (the import order below is the registration order)
+
+from qbot_lab.sim.faults.base import (Fault, FaultConfig, FaultEffects, FaultRealization, TimeGrid, fault_names,
+                                      get_fault, link_name, register, unregister)
+from qbot_lab.sim.faults import healthy  # noqa: F401
+from qbot_lab.sim.faults import motor  # noqa: F401
+from qbot_lab.sim.faults import fdi  # noqa: F401
+from qbot_lab.sim.faults import delay  # noqa: F401
+from qbot_lab.sim.faults import dos  # noqa: F401
+from qbot_lab.sim.faults import switching  # noqa: F401
+
+__all__ = ["Fault", "FaultConfig", "FaultEffects", "FaultRealization", "TimeGrid", "fault_names", "get_fault",
+           "link_name", "register", "unregister"]

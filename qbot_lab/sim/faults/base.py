@@ -1,0 +1,279 @@
+"""What a fault class is, the registry that holds them, and the ``[fault]`` configuration built from it.
+
+A fault class turns a run's random stream into a :class:`FaultRealization`: the drawn parameters (written into
+the run's metadata) and the fault's :class:`FaultEffects` on the run's time grids, which the experiment applies:
+added wheel commands (motor faults), added message payloads (FDI), extra message delays (delay) and dropped
+messages (loss). A class owns its settings: a frozen dataclass ``Settings`` read from the TOML table
+``[fault.<name>]`` and checked against the rest of the configuration by :meth:`Fault.check`. Registering the
+class (:func:`register`) is all it takes to make it a choice of ``--fault``, a TOML table and a dataset class.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any, ClassVar
+
+import numpy as np
+
+from qbot_lab.config import check_range, from_mapping, to_mapping
+from qbot_lab.errors import ConfigError
+from qbot_lab.signals import band_limited_noise
+
+if TYPE_CHECKING:
+    from qbot_lab.sim.config import ExperimentConfig
+
+__all__ = ["TimeGrid", "FaultEffects", "FaultRealization", "Fault", "FaultConfig", "register", "unregister",
+           "fault_names", "get_fault", "link_name", "check_links", "noise_at", "draw_frequency", "noise"]
+
+_REGISTRY: dict[str, type[Fault]] = {}
+
+
+def link_name(link: int) -> str:
+    """Name of V2V link ``link`` (1-based): link 1 carries qbot1's speed to qbot2."""
+    return f"qbot{link}->qbot{link + 1}"
+
+
+@dataclass(frozen=True)
+class TimeGrid:
+    """The time grids of one run.
+
+    Attributes
+    ----------
+    samples : ndarray, shape (K,)
+        Logging and message times in s.
+    ticks : ndarray, shape (T,)
+        Controller tick times in s, ``T = (K - 1) * ticks_per_sample``.
+    robots : int
+        Number of robots (links = robots - 1).
+    """
+
+    samples: np.ndarray
+    ticks: np.ndarray
+    robots: int
+
+    @classmethod
+    def of(cls, config: ExperimentConfig) -> TimeGrid:
+        """The grids of a run with this configuration."""
+        samples = np.arange(config.sim.samples) * config.sim.sample_time
+        ticks = np.arange((config.sim.samples - 1) * config.ticks_per_sample) * config.controller.period
+        return cls(samples=samples, ticks=ticks, robots=config.platoon.robots)
+
+
+@dataclass
+class FaultEffects:
+    """What a fault does to one run, on its time grids (zeros where it does nothing).
+
+    Attributes
+    ----------
+    wheel_offset : ndarray, shape (T, robots, 2)
+        Added to each wheel's speed command (left, right) at each controller tick, in m/s.
+    payload_offset : ndarray, shape (links, K)
+        Added to the speed carried by the message each link sends at each sample, in m/s.
+    link_delay : ndarray, shape (links, K)
+        Extra delay of the message each link sends at each sample, in s.
+    link_drop : ndarray of bool, shape (links, K)
+        True where a link's message is lost.
+    """
+
+    wheel_offset: np.ndarray
+    payload_offset: np.ndarray
+    link_delay: np.ndarray
+    link_drop: np.ndarray
+
+    #: Effects on the controller-tick grid (time on their first axis); the others are per message (last axis).
+    ON_TICKS: ClassVar[tuple[str, ...]] = ("wheel_offset",)
+
+    @classmethod
+    def none(cls, grid: TimeGrid) -> FaultEffects:
+        """No effect at all."""
+        links, samples = grid.robots - 1, len(grid.samples)
+        return cls(
+            wheel_offset=np.zeros((len(grid.ticks), grid.robots, 2)),
+            payload_offset=np.zeros((links, samples)),
+            link_delay=np.zeros((links, samples)),
+            link_drop=np.zeros((links, samples), dtype=bool),
+        )
+
+    def splice(self, other: FaultEffects, ticks: np.ndarray, sent: np.ndarray) -> None:
+        """Take ``other``'s effects at the controller ticks ``ticks`` and the messages ``sent`` (boolean masks)."""
+        for item in dataclasses.fields(self):
+            mine, theirs = getattr(self, item.name), getattr(other, item.name)
+            if item.name in self.ON_TICKS:
+                mine[ticks] = theirs[ticks]
+            else:
+                mine[..., sent] = theirs[..., sent]
+
+
+@dataclass
+class FaultRealization:
+    """One run's fault: JSON-ready parameters for the metadata, and the effects for the simulation."""
+
+    params: dict[str, Any]
+    effects: FaultEffects = field(repr=False)
+
+
+class Fault:
+    """A fault class: subclass, set ``name`` (and ``Settings``, a frozen dataclass of its TOML table, if it has
+    settings), implement :meth:`realize` (and :meth:`check`, if its settings depend on other sections),
+    decorate with :func:`register`.
+
+    ``holds_messages``: the fault holds V2V messages back in time (an expert's lag-aware operator is for it).
+    """
+
+    name: ClassVar[str]
+    Settings: ClassVar[type | None] = None
+    holds_messages: ClassVar[bool] = False
+
+    def realize(self, rng: np.random.Generator, config: ExperimentConfig, grid: TimeGrid) -> FaultRealization:
+        """Draw this run's fault (location, frequency, amplitude, delay, signal) from ``rng``."""
+        raise NotImplementedError
+
+    def check(self, config: ExperimentConfig, span: float) -> None:
+        """Refuse settings that do not fit the rest of ``config``; the fault acts for ``span`` s (the run, or a
+        switching segment). Raise :class:`~qbot_lab.errors.ConfigError`."""
+
+
+def register(cls: type[Fault]) -> type[Fault]:
+    """Class decorator: make a fault class available by its ``name``."""
+    if cls.name in _REGISTRY:
+        raise ValueError(f"fault {cls.name!r} is registered already")
+    if cls.name in ("name", "frequency"):
+        raise ValueError(f"fault name {cls.name!r} is taken by a [fault] key")
+    _REGISTRY[cls.name] = cls
+    return cls
+
+
+def unregister(name: str) -> None:
+    """Remove fault class ``name`` from the registry (a plug-in or a test that is done with it)."""
+    _REGISTRY.pop(name, None)
+
+
+def fault_names() -> tuple[str, ...]:
+    """Names of the registered fault classes, in registration order."""
+    return tuple(_REGISTRY)
+
+
+def get_fault(name: str) -> Fault:
+    """A fresh instance of the fault class ``name``."""
+    try:
+        return _REGISTRY[name]()
+    except KeyError:
+        raise KeyError(f"unknown fault {name!r}; known: {', '.join(_REGISTRY)}") from None
+
+
+def check_links(key: str, links: tuple[int, ...], config: ExperimentConfig) -> None:
+    """Refuse a ``[fault.*]`` list ``key`` of links beyond the platoon's (a platoon of R robots has R - 1)."""
+    have = config.platoon.robots - 1
+    if max(links) > have:
+        raise ConfigError(f"{key} names {max(links)}, but a platoon of {config.platoon.robots} has only {have}")
+
+
+def draw_frequency(rng: np.random.Generator, config: ExperimentConfig) -> float:
+    """A fault signal's frequency in Hz, uniform over ``fault.frequency``."""
+    low, high = config.fault.frequency
+    return float(rng.uniform(low, high))
+
+
+def noise(rng: np.random.Generator, config: ExperimentConfig, frequency: float, amplitude: float):
+    """Band-limited noise over the run, held for 1 / ``frequency`` s, of maximum ``amplitude``."""
+    return band_limited_noise(rng, duration=config.sim.duration, amplitude=amplitude, period=1.0 / frequency)
+
+
+def noise_at(rng: np.random.Generator, config: ExperimentConfig, choices, amplitude: float):
+    """Draw where a noise fault sits, its frequency and its signal (in that order, from ``rng``)."""
+    where = int(rng.choice(choices))
+    frequency = draw_frequency(rng, config)
+    return where, frequency, noise(rng, config, frequency, amplitude)
+
+
+class FaultConfig:
+    """Which fault a run carries (``[fault]``), and how each fault class is drawn (``[fault.<name>]``).
+
+    Parameters
+    ----------
+    name : str
+        A registered fault class (``none``, ``motor``, ``fdi``, ``delay``, ...).
+    frequency : tuple of float
+        Range in Hz of the fault signal's frequency, drawn uniformly per run (paper: 0.02 to 1 Hz); the noise
+        is held for 1 / frequency s.
+    **sections
+        Settings of registered fault classes by name (their ``Settings`` dataclass); missing ones take their
+        defaults. Read one as an attribute: ``config.fault.delay.delay``.
+    """
+
+    def __init__(self, name: str = "none", frequency: tuple[float, float] = (0.02, 1.0), **sections: Any):
+        if name not in _REGISTRY:
+            raise ConfigError(f"unknown fault {name!r}; known: {', '.join(_REGISTRY)}")
+        check_range("fault.frequency", frequency, strict=True)
+        tables = _tables()
+        unknown = sorted(set(sections) - set(tables))
+        if unknown:
+            raise ConfigError(f"unknown configuration key fault.{unknown[0]!r}; known: "
+                              f"{', '.join(sorted(['name', 'frequency', *tables]))}")
+        values = {key: sections.get(key) or kind() for key, kind in tables.items()}
+        for key, value in values.items():
+            if not isinstance(value, tables[key]):
+                raise ConfigError(f"fault.{key} must be a {tables[key].__name__}, got {value!r}")
+        object.__setattr__(self, "_values", {"name": name, "frequency": tuple(frequency), **values})
+
+    def __getattr__(self, key: str) -> Any:
+        try:
+            return object.__getattribute__(self, "_values")[key]
+        except KeyError:
+            raise AttributeError(f"no fault setting {key!r}") from None
+
+    def __setattr__(self, key: str, value: Any) -> None:
+        raise dataclasses.FrozenInstanceError(f"cannot assign to field {key!r}")
+
+    def __eq__(self, other: object) -> bool:
+        return isinstance(other, FaultConfig) and self._values == other._values
+
+    def __hash__(self) -> int:
+        return hash(tuple(self._values.items()))
+
+    def __repr__(self) -> str:
+        return "FaultConfig(" + ", ".join(f"{k}={v!r}" for k, v in self._values.items()) + ")"
+
+    def check(self, config: ExperimentConfig, span: float) -> None:
+        """The running class' checks against the rest of ``config`` (it acts for ``span`` s)."""
+        get_fault(self.name).check(config, span)
+
+    def to_mapping(self) -> dict:
+        """JSON- and TOML-ready values: ``name``, ``frequency``, then one table per fault class with settings."""
+        return {key: (list(value) if key == "frequency" else value if key == "name" else to_mapping(value))
+                for key, value in self._values.items()}
+
+    @classmethod
+    def from_mapping(cls, values: Mapping[str, Any], prefix: str = "fault.") -> FaultConfig:
+        """Read ``[fault]`` and its ``[fault.<name>]`` tables, refusing unknown keys and wrong types."""
+        if not isinstance(values, Mapping):
+            raise ConfigError(f"{prefix.rstrip('.')} must be a table, got {values!r}")
+        kwargs: dict[str, Any] = {}
+        tables = _tables()
+        for key, value in values.items():
+            if key == "name":
+                if not isinstance(value, str):
+                    raise ConfigError(f"{prefix}name must be a string, got {value!r}")
+                kwargs[key] = value
+            elif key == "frequency":
+                if not isinstance(value, (list, tuple)):
+                    raise ConfigError(f"{prefix}frequency must be a list, got {value!r}")
+                kwargs[key] = tuple(float(v) if _is_number(v) else v for v in value)
+            elif key in tables:
+                kwargs[key] = from_mapping(value, tables[key], f"{prefix}{key}.")
+            else:
+                raise ConfigError(f"unknown configuration key {prefix}{key!r}; known: "
+                                  f"{', '.join(sorted(['name', 'frequency', *tables]))}")
+        return cls(**kwargs)
+
+
+def _tables() -> dict[str, type]:
+    """The settings dataclass of every registered class that has one, in registration order."""
+    return {name: kind.Settings for name, kind in _REGISTRY.items() if kind.Settings is not None}
+
+
+def _is_number(value: object) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool)
+

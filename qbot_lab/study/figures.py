@@ -1,0 +1,115 @@
+"""The figures of a Table 2 reproduction (paper Figs. 8, 9, 11, 12, and confusion matrices), as PNG.
+
+Fig. 10 (the switching run) is :func:`qbot_lab.study.switching.plot_switching`; DAgger's progress is the model
+folder's ``dagger.png``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from qbot_lab.diagnosis.expert import fault_target
+from qbot_lab.diagnosis.models import METHODS
+from qbot_lab.diagnosis.novice import Novice
+from qbot_lab.diagnosis.transmissibility import signal
+from qbot_lab.figures import pyplot, save_png
+from qbot_lab.runs import Run
+from qbot_lab.study.table2 import NAMES, PAPER, PAPER_CLASSES, ROWS
+
+__all__ = ["plot_estimates", "plot_mean_norms", "plot_per_class", "plot_confusions"]
+
+
+def plot_estimates(novice: Novice, runs: Sequence[Run], path: Path, title: str) -> None:
+    """Figs. 8 and 9: per run (one of each class), the faulty robot's measured speed and the novice's online
+    estimate of it under every class hypothesis at that robot."""
+    plt = pyplot()
+    fig, axes = plt.subplots(len(runs), 1, figsize=(9, 2.4 * len(runs)), sharex=True, squeeze=False)
+    for ax, run in zip(axes[:, 0], runs):
+        target = fault_target(run)
+        estimates = novice.estimates(run)
+        output = f"v{target}"
+        ax.plot(run.t, signal(run, output), color="k", lw=1.4, label=f"measured {output}")
+        for label in novice.classes_:
+            for spec, estimate in zip(novice.specs, estimates):
+                if spec.site == (label, target) and spec.output == output:
+                    ax.plot(run.t, estimate, lw=0.9, label=f"{label} network")
+        ax.set(ylabel="speed (m/s)", title=f"{run.label} fault at {run.meta['fault']['location']}")
+        ax.legend(loc="upper right", fontsize=7, ncol=4)
+    axes[-1, 0].set_xlabel("time (s)")
+    fig.suptitle(title)
+    fig.tight_layout()
+    save_png(fig, path)
+
+
+def plot_mean_norms(classes: Sequence[str], truth: Sequence[str], run_scores: dict[str, list], path: Path) -> None:
+    """Fig. 11 analogue: per residual-based method, the mean over the held-out runs of each class of every
+    hypothesis' run-averaged residual norm (the lowest bar of a group is that method's typical decision)."""
+    plt = pyplot()
+    methods = [m for m in METHODS if m in run_scores]
+    fig, axes = plt.subplots(1, len(methods), figsize=(3.4 * len(methods), 3.4), squeeze=False)
+    truth = np.array(truth)
+    width = 0.8 / len(classes)
+    for ax, method in zip(axes[0], methods):
+        scores = np.array(run_scores[method])
+        for j, hypothesis in enumerate(classes):
+            means = [scores[truth == c, j].mean() for c in classes]
+            ax.bar(np.arange(len(classes)) + (j - (len(classes) - 1) / 2) * width, means, width,
+                   label=f"{hypothesis} hypothesis")
+        ax.set_xticks(range(len(classes)), [f"true {c}" for c in classes], fontsize=8)
+        ax.set(title=NAMES[method].split(" (")[0], ylabel="mean residual norm (m/s)", yscale="log")
+    axes[0, 0].legend(fontsize=7)
+    fig.tight_layout()
+    save_png(fig, path)
+
+
+def plot_per_class(methods: dict[str, dict[str, Any]], path: Path) -> None:
+    """Fig. 12 analogue: per class, the share of held-out runs each Table 2 method classifies correctly, with
+    the paper's figure (black tick) where it reports one. Our baselines output classes, not signal estimates,
+    so the comparison is in accuracy, not residual norm."""
+    plt = pyplot()
+    keys = [k for k in ROWS if k in methods]
+    classes = methods[keys[0]]["classes"]
+    fig, ax = plt.subplots(figsize=(11, 3.8))
+    width = 0.8 / len(classes)
+    for j, c in enumerate(classes):
+        x = np.arange(len(keys)) + (j - (len(classes) - 1) / 2) * width
+        ours = [methods[k]["per_class"][c]["correct"] / methods[k]["per_class"][c]["total"] for k in keys]
+        ax.bar(x, ours, width, label=c)
+        if c in PAPER_CLASSES:
+            paper = [PAPER[k][0][PAPER_CLASSES.index(c)] / 40 if k in PAPER else np.nan for k in keys]
+            ax.scatter(x, paper, marker="_", s=120, color="k", zorder=3,
+                       label="paper" if j == 0 else None)
+    ax.set_xticks(range(len(keys)), [NAMES[k].split(" (")[0].replace(", ", ",\n") for k in keys], fontsize=7,
+                  rotation=30, ha="right")
+    ax.set(ylabel="runs classified correctly", ylim=(0, 1.2), title="per-class accuracy on the held-out runs")
+    ax.legend(fontsize=8, ncol=4, loc="upper left")
+    fig.tight_layout()
+    save_png(fig, path)
+
+
+def plot_confusions(methods: dict[str, dict[str, Any]], path: Path) -> None:
+    """Every method's confusion matrix (rows: true class, columns: decided), in a grid."""
+    plt = pyplot()
+    keys = [k for k in ROWS if k in methods]
+    cols = 4
+    rows = -(-len(keys) // cols)
+    fig, axes = plt.subplots(rows, cols, figsize=(3.0 * cols, 2.9 * rows), squeeze=False)
+    for ax in axes.flat[len(keys):]:
+        ax.axis("off")
+    for ax, key in zip(axes.flat, keys):
+        s = methods[key]
+        matrix = np.array(s["confusion"])
+        ax.imshow(matrix, cmap="Blues", vmin=0, vmax=max(1, matrix.sum(axis=1).max()))
+        for (i, j), n in np.ndenumerate(matrix):
+            ax.text(j, i, str(n), ha="center", va="center", fontsize=8,
+                    color="white" if n > matrix.max() / 2 else "black")
+        ticks = range(len(s["classes"]))
+        ax.set_xticks(ticks, s["classes"], fontsize=7)
+        ax.set_yticks(ticks, s["classes"], fontsize=7)
+        ax.set_title(f"{NAMES[key].split(' (')[0]}\n{100 * s['accuracy']:.1f} %", fontsize=8)
+    fig.tight_layout()
+    save_png(fig, path)

@@ -1,0 +1,232 @@
+"""The paper's experimental result (Section 9, Table 2, Figs. 8-12) reproduced on the simulated testbed.
+
+One call runs every stage in turn, each reading the previous stages' files, and records each stage as it
+finishes, so an interrupted reproduction resumes from the first unfinished stage (and the dataset and training
+stages resume inside themselves)::
+
+    DIR/stages.json          what was asked (scale, seed) and the stages finished, with their wall times
+    DIR/data/train, data/test  training runs (D0) and the held-out runs, from disjoint seeds
+    DIR/model/               experts, novice before and after DAgger, DAgger log and plot (qbot-lab train)
+    DIR/evaluation.json      every method's per-class k/n, confusion, per-run decisions and residual norms
+    DIR/switching/           the switching-fault run, its online decisions and Fig. 10
+    DIR/figures/             Figs. 8, 9, 11, 12, confusion matrices, DAgger progress
+    DIR/results.json, table2.md
+
+The same scale and seed give the same table, whatever the number of workers.
+"""
+
+from __future__ import annotations
+
+import json
+import platform
+import shutil
+import time
+from collections.abc import Callable
+from dataclasses import asdict, dataclass, field, replace
+from pathlib import Path
+from typing import Any
+
+from qbot_lab import __version__
+from qbot_lab.config import to_mapping
+from qbot_lab.diagnosis.training import TrainingConfig, load_training_config
+from qbot_lab.errors import QbotLabError
+from qbot_lab.runs import write_bytes
+from qbot_lab.sim.config import ExperimentConfig
+
+__all__ = ["Scale", "scale", "SCALES", "STAGES", "reproduce", "ReproductionError"]
+
+STAGES = ("train_data", "test_data", "model", "evaluation", "switching", "report")
+SCALES = ("quick", "paper")
+_STATE = "stages.json"
+
+
+class ReproductionError(QbotLabError):
+    """A reproduction folder that cannot be used as asked."""
+
+
+@dataclass(frozen=True)
+class Scale:
+    """How big a reproduction is: D0 runs per class, held-out runs per class, training, switching segment (s)."""
+
+    name: str
+    train_per_class: int
+    test_per_class: int = 40
+    training: TrainingConfig = field(default_factory=TrainingConfig)
+    switching_segment: float = 90.0
+
+
+def scale(name: str) -> Scale:
+    """``quick`` (D0 of 100 runs per class, ``training/quick.toml``: minutes) or ``paper`` (the paper's D0 of
+    2000 runs per class, K_e = 40 x K_r = 100: about an hour here)."""
+    from qbot_lab.paths import training_preset
+
+    sizes = {"quick": 100, "paper": 2000}
+    if name not in sizes:
+        raise ReproductionError(f"unknown scale {name!r}; known: {', '.join(SCALES)}")
+    return Scale(name, sizes[name], training=load_training_config(training_preset(name)))
+
+
+class _Stages:
+    """``DIR/stages.json``: the reproduction asked for and the stages finished (atomically rewritten)."""
+
+    def __init__(self, out: Path, wanted: dict[str, Any]):
+        self.path = out / _STATE
+        if self.path.exists():
+            try:
+                saved = json.loads(self.path.read_text(encoding="utf-8"))
+                asked, self.done = saved["asked"], dict(saved["done"])
+            except (OSError, UnicodeDecodeError, json.JSONDecodeError, KeyError, TypeError) as exc:
+                raise ReproductionError(f"{self.path} is unreadable ({exc}); choose another --out") from None
+            if asked != wanted:
+                raise ReproductionError(f"{out} holds a reproduction with other settings (scale "
+                                        f"{asked.get('scale', {}).get('name')!r}, seed {asked.get('seed')}); "
+                                        "choose another --out")
+        elif out.exists() and any(out.iterdir()):
+            raise ReproductionError(f"{out} is not empty and holds no reproduction; choose another --out")
+        else:
+            self.done = {}
+        self.wanted = wanted
+        try:
+            out.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise ReproductionError(f"cannot create {out}: {exc.strerror or exc}") from None
+        self._save()
+
+    def _save(self) -> None:
+        write_bytes(self.path, json.dumps({"asked": self.wanted, "done": self.done}, indent=1).encode())
+
+    def run(self, name: str, work: Callable[[], None], say: Callable[[str], None]) -> None:
+        if name in self.done:
+            say(f"[{name}] finished earlier ({self.done[name]:.0f} s): kept")
+            return
+        say(f"[{name}] ...")
+        start = time.perf_counter()
+        work()
+        self.done[name] = time.perf_counter() - start
+        self._save()
+        say(f"[{name}] done in {self.done[name]:.1f} s")
+
+
+def _versions() -> dict[str, str]:
+    from importlib.metadata import version
+
+    versions = {"qbot_lab": __version__, "python": platform.python_version()}
+    for package in ("mujoco", "numpy", "scipy", "torch", "scikit-learn"):
+        versions[package] = version(package)
+    return versions
+
+
+def reproduce(out: Path, scale: Scale, seed: int = 0, workers: int = 1,
+              say: Callable[[str], None] | None = None,
+              progress: Callable[[str, int, int], None] | None = None) -> dict[str, Any]:
+    """Run (or finish) the reproduction of ``scale`` with ``seed`` in folder ``out``; returns ``results.json``'s
+    content. ``say`` gets one line per step; ``progress(stage, done, total)`` follows the dataset stages."""
+    from qbot_lab.data.dataset import DatasetSpec
+
+    out, say = Path(out), say or (lambda text: None)
+    settings = replace(scale.training, seed=seed)
+    config = ExperimentConfig()
+    seeds = {"train": seed, "test": seed + 1, "switching": seed, "training": seed}
+    specs = {"train": DatasetSpec(config, per_class=scale.train_per_class, seed=seeds["train"]),
+             "test": DatasetSpec(config, per_class=scale.test_per_class, seed=seeds["test"])}
+    asked = {"scale": {**asdict(scale), "training": asdict(settings)}, "seed": seed,
+             "experiment": to_mapping(config)}
+    stages = _Stages(out, json.loads(json.dumps(asked)))
+    data = {name: out / "data" / name for name in specs}
+
+    def dataset(name: str) -> Callable[[], None]:
+        def work() -> None:
+            from qbot_lab.data.dataset import generate
+            from qbot_lab.data.executors import make_executor
+
+            generate(data[name], specs[name], make_executor("process", workers),
+                     progress=(lambda done, total: progress(f"{name} data", done, total)) if progress else None)
+        return work
+
+    def runs(name: str) -> list:
+        from qbot_lab.data.dataset import Dataset
+
+        return list(Dataset(data[name]))
+
+    def model() -> None:
+        from qbot_lab.diagnosis.dagger import train
+
+        train(runs("train"), config, out / "model", settings, progress=lambda text: say(f"  {text}"))
+
+    def evaluation() -> None:
+        from qbot_lab.diagnosis.baselines import evaluate_baselines
+        from qbot_lab.diagnosis.models import evaluate_model
+
+        train_runs, test_runs = runs("train"), runs("test")
+        shared = {r.meta["seed"] for r in train_runs} & {r.meta["seed"] for r in test_runs}
+        if shared:
+            raise ReproductionError(f"{len(shared)} held-out run seed(s) are also training seeds")
+        ours = evaluate_model(out / "model", test_runs)
+        base = evaluate_baselines(train_runs, test_runs, ours["classes"], seed=seed)
+        result = {"classes": ours["classes"], "methods": {**ours["methods"], **base["methods"]},
+                  "truth": [r.label for r in test_runs], "locations": [r.meta["fault"]["location"]
+                                                                         for r in test_runs],
+                  "run_scores": ours["run_scores"], "baseline_predicted": base["predicted"],
+                  "classify_s": {**ours["classify_s"], "baselines": base["classify_s"]},
+                  "baseline_fit_s": base["fit_s"]}
+        write_bytes(out / "evaluation.json", json.dumps(result).encode())
+
+    def switching() -> None:
+        from qbot_lab.study.switching import switching_experiment
+
+        switching_experiment(out / "model", seeds["switching"], out / "switching", segment=scale.switching_segment)
+
+    def report() -> None:
+        _report(out, seeds, asked, stages.done)
+
+    for name, work in (("train_data", dataset("train")), ("test_data", dataset("test")), ("model", model),
+                       ("evaluation", evaluation), ("switching", switching), ("report", report)):
+        stages.run(name, work, say)
+    return json.loads((out / "results.json").read_text(encoding="utf-8"))
+
+
+def _report(out: Path, seeds: dict[str, int], asked: dict[str, Any],
+            done: dict[str, float]) -> None:
+    """results.json, table2.md and every figure, from the stages' files."""
+    from qbot_lab.data.dataset import Dataset
+    from qbot_lab.diagnosis.novice import Novice
+    from qbot_lab.study.figures import plot_confusions, plot_estimates, plot_mean_norms, plot_per_class
+    from qbot_lab.study.switching import plot_switching
+    from qbot_lab.study.table2 import format_table2, markdown_table2
+
+    evaluation = json.loads((out / "evaluation.json").read_text(encoding="utf-8"))
+    switching = json.loads((out / "switching" / "switching.json").read_text(encoding="utf-8"))
+    log = json.loads((out / "model" / "log.json").read_text(encoding="utf-8"))
+    figures = out / "figures"
+    figures.mkdir(exist_ok=True)
+    methods, classes = evaluation["methods"], evaluation["classes"]
+
+    test = Dataset(out / "data" / "test")
+    examples = [test.run(test.labels.index(c)) for c in classes]
+    for name, checkpoint, title in (("fig8_estimates_d0.png", "novice_d0", "online estimates before DAgger (D0)"),
+                                    ("fig9_estimates_dagger.png", "novice", "online estimates after DAgger")):
+        novice, _ = Novice.load(out / "model", checkpoint)
+        plot_estimates(novice, examples, figures / name, title)
+    plot_switching(switching, figures / "fig10_switching.png")
+    plot_mean_norms(classes, evaluation["truth"], evaluation["run_scores"], figures / "fig11_mean_norms.png")
+    plot_per_class(methods, figures / "fig12_per_class.png")
+    plot_confusions(methods, figures / "confusions.png")
+    shutil.copyfile(out / "model" / "dagger.png", figures / "dagger.png")
+
+    table = markdown_table2(methods)
+    write_bytes(out / "table2.md", (f"# Table 2, reproduced ({asked['scale']['name']} scale, seed {asked['seed']})"
+                                    f"\n\n{table}\n").encode())
+    results = {
+        "schema_version": 1, "kind": "qbot_lab.reproduction", "classes": classes,
+        "methods": {key: {"per_class": m["per_class"], "accuracy": m["accuracy"], "correct": m["correct"],
+                          "total": m["total"], "confusion": m["confusion"]} for key, m in methods.items()},
+        "switching": switching["segments"],
+        "dagger": [{k: e[k] for k in ("epoch", "samples_aggregated", "disagreement_rate", "validation")}
+                   for e in log["epochs"]],
+        "configuration": asked, "seeds": seeds,
+        "timings": {"stages_s": dict(done), "classify_s": evaluation["classify_s"],
+                    "baseline_fit_s": evaluation["baseline_fit_s"]},
+        "versions": _versions(),
+        "table2": format_table2(methods),
+    }
+    write_bytes(out / "results.json", json.dumps(results, indent=1).encode())

@@ -1,0 +1,5 @@
+"""Watching runs: replay of a run file's poses, offscreen video with overlay and plots (MuJoCo renderer, OpenCV,
+H.264), and the meshcat browser viewer. Heavy optional imports (OpenCV, meshcat) happen only here.
+
+May import: the top-level ``qbot_lab`` modules, :mod:`qbot_lab.sim` (the scene) and :mod:`qbot_lab.diagnosis`
+(a model's residual norms beside the video)."""

@@ -1,0 +1,250 @@
+"""Offscreen video of a run: MuJoCo's renderer (EGL; software rendering where there is no GPU), a camera that
+keeps every robot in view, an overlay with time, fault and speeds, H.264 through imageio-ffmpeg.
+
+Tuned for CPU rendering: no shadows, reflections, skybox or multisampling (each costs more than it shows at
+640 x 480 on llvmpipe). The package sets ``MUJOCO_GL=egl`` (unless the user chose another backend) before
+MuJoCo is first imported.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Callable, Iterator
+from pathlib import Path
+
+import numpy as np
+
+from qbot_lab.errors import QbotLabError
+from qbot_lab.runs import Run
+from qbot_lab.viz.replay import Replay, fault_at
+
+__all__ = ["CAMERAS", "RunRenderer", "PlotPanel", "write_video", "RenderError"]
+
+#: Named views: (azimuth, elevation) in degrees; all track the robots' centre and zoom to keep them in view.
+CAMERAS = {"track": (90.0, -30.0), "side": (90.0, -8.0), "top": (90.0, -89.0), "chase": (180.0, -20.0)}
+_FOVY = 45.0  # degrees, MuJoCo's free-camera default
+_MARGIN = 0.5  # m added around the robots' spread
+
+
+class RenderError(QbotLabError):
+    """Rendering or encoding cannot be done as asked."""
+
+
+class RunRenderer:
+    """Frames of a replayed run from the platoon model, with the robots posed as the run recorded them.
+
+    Parameters
+    ----------
+    run : Run
+        The run to show.
+    width, height : int
+        Frame size in pixels (even numbers: H.264 needs them).
+    fps : float
+        Frames per second of run time.
+    camera : str
+        One of :data:`CAMERAS`.
+    """
+
+    def __init__(self, run: Run, width: int = 640, height: int = 480, fps: float = 30.0, camera: str = "track"):
+        import mujoco
+
+        from qbot_lab.sim.scene import robot_geometry, robot_prefix
+        from qbot_lab.viz.replay import platoon_model
+
+        if camera not in CAMERAS:
+            raise RenderError(f"unknown camera {camera!r}; known: {', '.join(CAMERAS)}")
+        for name, value in (("width", width), ("height", height)):
+            if not 16 <= value <= 4096 or value % 2:
+                raise RenderError(f"{name} must be an even number of pixels between 16 and 4096, got {value}")
+        self.model = platoon_model(run)
+        self.model.vis.global_.offwidth = max(width, self.model.vis.global_.offwidth)
+        self.model.vis.global_.offheight = max(height, self.model.vis.global_.offheight)
+        self.model.vis.quality.offsamples = 0
+        self.data = mujoco.MjData(self.model)
+        self.replay = Replay.of(run, fps)
+        self.run, self.width, self.height, self.fps, self.camera_name = run, width, height, fps, camera
+        geometry = robot_geometry(self.model, robot_prefix(0))
+        self._wheels = self.replay.wheel_angles(geometry.wheel_radius, geometry.track)
+        self._root = [self.model.joint(f"{robot_prefix(i)}root").qposadr[0] for i in range(run.robots)]
+        self._wheel_adr = [[self.model.joint(f"{robot_prefix(i)}{w}").qposadr[0] for w in ("left_wheel",
+                                                                                             "right_wheel")]
+                           for i in range(run.robots)]
+        self._z = [float(self.model.qpos0[adr + 2]) for adr in self._root]
+        try:
+            self.renderer = mujoco.Renderer(self.model, height, width)
+        except Exception as exc:  # no EGL/OSMesa context: say which backend failed
+            raise RenderError(f"cannot open an offscreen OpenGL context (MUJOCO_GL={os.environ.get('MUJOCO_GL')!r}; "
+                              "it must be set before mujoco is first imported): "
+                              f"{' '.join(str(exc).split())[:160]}") from None
+        self.cam = mujoco.MjvCamera()
+        self.cam.azimuth, self.cam.elevation = CAMERAS[camera]
+        self._mujoco = mujoco
+
+    @property
+    def frames(self) -> int:
+        return self.replay.frames
+
+    def pose(self, frame: int) -> None:
+        """Put every robot where the run had it at ``frame`` and aim the camera."""
+        mujoco = self._mujoco
+        for i, adr in enumerate(self._root):
+            x, y, heading = self.replay.poses[i, frame]
+            self.data.qpos[adr : adr + 7] = [x, y, self._z[i], np.cos(heading / 2), 0.0, 0.0, np.sin(heading / 2)]
+            self.data.qpos[self._wheel_adr[i]] = self._wheels[i, frame]
+        mujoco.mj_kinematics(self.model, self.data)
+        mujoco.mj_camlight(self.model, self.data)  # the lights follow the kinematics
+        xy = self.replay.poses[:, frame, :2]
+        low, high = xy.min(axis=0) - _MARGIN, xy.max(axis=0) + _MARGIN
+        self.cam.lookat[:] = [*(0.5 * (low + high)), 0.15]
+        aspect = self.width / self.height
+        half_extent = max(0.5 * (high[0] - low[0]) / aspect, 0.5 * (high[1] - low[1]), 0.6)
+        self.cam.distance = 1.05 * half_extent / np.tan(np.radians(_FOVY / 2)) + 0.5
+
+    def _update(self, segmentation: bool = False) -> None:
+        flags = self._mujoco.mjtRndFlag
+        self.renderer.update_scene(self.data, self.cam)
+        for flag in (flags.mjRND_SHADOW, flags.mjRND_REFLECTION, flags.mjRND_SKYBOX):
+            self.renderer.scene.flags[flag] = 0
+        if segmentation:
+            self.renderer.enable_segmentation_rendering()
+        else:
+            self.renderer.disable_segmentation_rendering()
+
+    def frame(self, frame: int, overlay: bool = True) -> np.ndarray:
+        """The picture of ``frame``: (height, width, 3) uint8 RGB."""
+        self.pose(frame)
+        self._update()
+        image = self.renderer.render()
+        return self._overlay(image, frame) if overlay else image
+
+    def segmentation(self, frame: int) -> np.ndarray:
+        """Per pixel, the id of the geom drawn there (-1 for none), (height, width)."""
+        self.pose(frame)
+        self._update(segmentation=True)
+        ids = self.renderer.render()[..., 0].copy()
+        self.renderer.disable_segmentation_rendering()
+        return ids
+
+    def project(self, point: np.ndarray) -> tuple[float, float]:
+        """Pixel (column, row) of a world point in the last rendered view (call after :meth:`frame`)."""
+        cam = self.renderer.scene.camera[0]
+        pos, forward, up = np.array(cam.pos), np.array(cam.forward), np.array(cam.up)
+        right = np.cross(forward, up)
+        d = np.asarray(point, dtype=float) - pos
+        depth = d @ forward
+        x, y = (d @ right) * cam.frustum_near / depth, (d @ up) * cam.frustum_near / depth
+        height = cam.frustum_top - cam.frustum_bottom
+        half_width = 0.5 * height * self.width / self.height  # left and right are set to match the aspect
+        u = (x - (cam.frustum_center - half_width)) / (2 * half_width)
+        v = (y - cam.frustum_bottom) / height
+        return u * self.width, (1.0 - v) * self.height
+
+    def robot_point(self, robot: int, frame: int) -> np.ndarray:
+        """A world point on robot ``robot`` (0-based) at ``frame``: its centre, 0.1 m up."""
+        x, y, _ = self.replay.poses[robot, frame]
+        return np.array([x, y, 0.1])
+
+    def _overlay(self, image: np.ndarray, frame: int) -> np.ndarray:
+        import cv2
+
+        t = float(self.replay.times[frame])
+        name, location = fault_at(self.run, t)
+        lines = [f"t = {t:6.1f} s", f"fault: {name}" + (f" at {location}" if location else "")]
+        lines += [f"qbot{i + 1}: {self.replay.v[i, frame]:+.3f} m/s" for i in range(self.run.robots)]
+        image = np.ascontiguousarray(image)
+        scale = max(0.35, self.height / 1200)
+        step = int(46 * scale)
+        box_w, box_h = int(560 * scale), step * len(lines) + int(12 * scale)
+        image[:box_h, :box_w] = (0.45 * image[:box_h, :box_w]).astype(np.uint8)
+        for k, text in enumerate(lines):
+            cv2.putText(image, text, (int(8 * scale), step * (k + 1) - int(6 * scale)), cv2.FONT_HERSHEY_SIMPLEX,
+                        scale, (255, 255, 255), max(1, int(round(2 * scale))), cv2.LINE_AA)
+        return image
+
+    def close(self) -> None:
+        self.renderer.close()
+
+
+class PlotPanel:
+    """Plots to show beside the video: the robots' speeds and, given a trained novice, its online class residual
+    norms, drawn once with matplotlib; each frame gets a copy with a cursor at its time."""
+
+    def __init__(self, run: Run, width: int, height: int, novice=None):
+        from qbot_lab.figures import pyplot
+
+        plt = pyplot()
+        rows = 2 if novice is not None else 1
+        fig, axes = plt.subplots(rows, 1, figsize=(width / 100, height / 100), dpi=100, sharex=True, squeeze=False)
+        speed = axes[0, 0]
+        for i in range(run.robots):
+            speed.plot(run.t, run.v[i], lw=0.9, label=f"qbot{i + 1}")
+        speed.set(ylabel="speed (m/s)", xlim=(run.t[0], run.t[-1]))
+        speed.legend(fontsize=7, loc="upper right", ncol=run.robots)
+        if novice is not None:
+            norms = novice.class_norms(run)
+            residual = axes[1, 0]
+            for label, row in zip(novice.classes_, norms):
+                residual.plot(run.t, row, lw=0.9, label=f"{label} networks")
+            residual.set(ylabel="residual norm", yscale="log")
+            residual.legend(fontsize=7, loc="upper right", ncol=len(novice.classes_))
+        axes[-1, 0].set_xlabel("time (s)")
+        fig.tight_layout()
+        fig.canvas.draw()
+        self.image = np.ascontiguousarray(np.asarray(fig.canvas.buffer_rgba())[..., :3])
+        left, right = (speed.transData.transform([(t, 0)])[0, 0] for t in (run.t[0], run.t[-1]))
+        self._t0, self._scale = float(run.t[0]), (right - left) / float(run.t[-1] - run.t[0])
+        self._left = left
+        plt.close(fig)
+
+    def at(self, t: float) -> np.ndarray:
+        """The panel with a cursor at time ``t`` (s)."""
+        import cv2
+
+        image = self.image.copy()
+        column = int(round(self._left + (t - self._t0) * self._scale))
+        cv2.line(image, (column, 0), (column, image.shape[0] - 1), (200, 30, 30), 1)
+        return image
+
+
+def _encoder(path: Path, width: int, height: int, fps: float) -> tuple[Callable[[np.ndarray], None],
+                                                                       Callable[[], None], str]:
+    """(write frame, finish, codec): H.264 with imageio-ffmpeg's bundled ffmpeg, else OpenCV's mp4v."""
+    try:
+        import imageio_ffmpeg
+
+        writer = imageio_ffmpeg.write_frames(str(path), (width, height), fps=fps, codec="libx264",
+                                             pix_fmt_out="yuv420p", macro_block_size=2, quality=6,
+                                             ffmpeg_log_level="error", output_params=["-preset", "veryfast"])
+        writer.send(None)
+        return writer.send, writer.close, "h264"
+    except (ImportError, RuntimeError, OSError):
+        import cv2
+
+        video = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"mp4v"), fps, (width, height))
+        if not video.isOpened():
+            raise RenderError(f"no video encoder could open {path}") from None
+        return (lambda frame: video.write(np.ascontiguousarray(frame[..., ::-1]))), video.release, "mp4v"
+
+
+def write_video(frames: Iterator[np.ndarray], count: int, path: Path, width: int, height: int, fps: float,
+                progress: Callable[[int], None] | None = None) -> str:
+    """Encode ``count`` RGB frames to ``path`` (written beside it first, renamed when complete); returns the
+    codec used."""
+    path = Path(path)
+    tmp = path.with_name(f".{path.name}.part.mp4")
+    write, finish, codec = _encoder(tmp, width, height, fps)
+    try:
+        for frame in frames:
+            write(frame)
+            if progress:
+                progress(1)
+        finish()
+        os.replace(tmp, path)
+    except BaseException:
+        try:
+            finish()
+        except Exception:  # the encoder may already be broken: the partial file goes either way
+            pass
+        tmp.unlink(missing_ok=True)
+        raise
+    return codec
