@@ -9,6 +9,7 @@ from dataclasses import asdict
 from pathlib import Path
 from typing import Any
 
+from qbot_lab.data.platforms import get_platform
 from qbot_lab.diagnosis.dagger import DaggerRun, dagger_epochs, plot_log, validate
 from qbot_lab.diagnosis.expert import Hypothesis, TransmissibilityExpert, _robot_operators
 from qbot_lab.diagnosis.models import TrainingLog, read_expert_file, write_expert_file
@@ -50,8 +51,10 @@ def add_class(model: Path, new: Sequence[Run], old: Sequence[Run], config: Any, 
     if any(run.label != label for run in new) or label in trained.classes_:
         raise QbotLabError(f"give runs of one new class; the model already knows {', '.join(trained.classes_)}")
     template = expert.hypotheses[0].operators[0]
-    added = [Hypothesis(label, target, _robot_operators(target, template.d, template.r, template.ridge, False, True,
-                                                        template.max_lag), expert.hypotheses[0].weights)
+    platform = get_platform(saved.get("platform", "qbot"))  # its yaw channel; whether the class holds messages
+    lag = label in platform.holding()
+    added = [Hypothesis(label, target, _robot_operators(target, template.d, template.r, template.ridge, lag,
+                                                        platform.yaw, template.max_lag), expert.hypotheses[0].weights)
              for target in sorted({h.target for h in expert.hypotheses})]
     for hypothesis in added:
         hypothesis.fit([run for run in new if hypothesis.matches(run)])
