@@ -188,6 +188,14 @@ def noise_at(rng: np.random.Generator, config: ExperimentConfig, choices, amplit
     return where, frequency, noise(rng, config, frequency, amplitude)
 
 
+@dataclass(frozen=True)
+class _Head:
+    """The ``[fault]`` keys that are not a class's table, typed for :func:`~qbot_lab.config.from_mapping`."""
+
+    name: str = "none"
+    frequency: tuple[float, float] = (0.02, 1.0)
+
+
 class FaultConfig:
     """Which fault a run carries (``[fault]``), and how each fault class is drawn (``[fault.<name>]``).
 
@@ -203,7 +211,7 @@ class FaultConfig:
         defaults. Read one as an attribute: ``config.fault.delay.delay``.
     """
 
-    def __init__(self, name: str = "none", frequency: tuple[float, float] = (0.02, 1.0), **sections: Any):
+    def __init__(self, name: str = _Head.name, frequency: tuple[float, float] = _Head.frequency, **sections: Any):
         if name not in _REGISTRY:
             raise ConfigError(f"unknown fault {name!r}; known: {', '.join(_REGISTRY)}")
         check_range("fault.frequency", frequency, strict=True)
@@ -250,30 +258,16 @@ class FaultConfig:
         """Read ``[fault]`` and its ``[fault.<name>]`` tables, refusing unknown keys and wrong types."""
         if not isinstance(values, Mapping):
             raise ConfigError(f"{prefix.rstrip('.')} must be a table, got {values!r}")
-        kwargs: dict[str, Any] = {}
         tables = _tables()
-        for key, value in values.items():
-            if key == "name":
-                if not isinstance(value, str):
-                    raise ConfigError(f"{prefix}name must be a string, got {value!r}")
-                kwargs[key] = value
-            elif key == "frequency":
-                if not isinstance(value, (list, tuple)):
-                    raise ConfigError(f"{prefix}frequency must be a list, got {value!r}")
-                kwargs[key] = tuple(float(v) if _is_number(v) else v for v in value)
-            elif key in tables:
-                kwargs[key] = from_mapping(value, tables[key], f"{prefix}{key}.")
-            else:
-                raise ConfigError(f"unknown configuration key {prefix}{key!r}; known: "
-                                  f"{', '.join(sorted(['name', 'frequency', *tables]))}")
-        return cls(**kwargs)
+        unknown = sorted(set(values) - {"name", "frequency", *tables})
+        if unknown:
+            raise ConfigError(f"unknown configuration key {prefix}{unknown[0]!r}; known: "
+                              f"{', '.join(sorted(['name', 'frequency', *tables]))}")
+        head = from_mapping({k: v for k, v in values.items() if k not in tables}, _Head, prefix)
+        sections = {k: from_mapping(v, tables[k], f"{prefix}{k}.") for k, v in values.items() if k in tables}
+        return cls(head.name, head.frequency, **sections)
 
 
 def _tables() -> dict[str, type]:
     """The settings dataclass of every registered class that has one, in registration order."""
     return {name: kind.Settings for name, kind in _REGISTRY.items() if kind.Settings is not None}
-
-
-def _is_number(value: object) -> bool:
-    return isinstance(value, (int, float)) and not isinstance(value, bool)
-
