@@ -25,6 +25,7 @@ def _is_number(value: object) -> bool:
 
 
 def check_finite(name: str, value: float) -> None:
+    """Refuse a value of key ``name`` that is not a finite number (:class:`ConfigError`)."""
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         raise ConfigError(f"{name} must be a number, got {value!r}")
     if not math.isfinite(value):
@@ -32,23 +33,27 @@ def check_finite(name: str, value: float) -> None:
 
 
 def check_positive(name: str, value: float) -> None:
+    """Refuse a value of key ``name`` that is not a finite number above 0."""
     check_finite(name, value)
     if value <= 0:
         raise ConfigError(f"{name} must be positive, got {value!r}")
 
 
 def check_non_negative(name: str, value: float) -> None:
+    """Refuse a value of key ``name`` that is not a finite number at or above 0."""
     check_finite(name, value)
     if value < 0:
         raise ConfigError(f"{name} must not be negative, got {value!r}")
 
 
 def is_multiple(value: float, step: float) -> bool:
+    """Whether ``value`` is a whole number of ``step`` (to rounding)."""
     ratio = value / step
     return abs(ratio - round(ratio)) < 1e-9 * max(1.0, ratio)
 
 
 def check_range(name: str, value: tuple[float, float], low: float = 0.0, strict: bool = False) -> None:
+    """Refuse a ``[low, high]`` pair that is not finite, reversed, or below ``low`` (at or below, ``strict``)."""
     if len(value) != 2:
         raise ConfigError(f"{name} must be a [low, high] pair, got {list(value)!r}")
     for item in value:
@@ -60,11 +65,13 @@ def check_range(name: str, value: tuple[float, float], low: float = 0.0, strict:
 
 
 def check_choices(name: str, value: tuple[int, ...]) -> None:
+    """Refuse an empty list, or one with anything but positive whole numbers (robots, links)."""
     if not value or any(isinstance(v, bool) or not isinstance(v, int) or v < 1 for v in value):
         raise ConfigError(f"{name} must be a non-empty list of positive whole numbers, got {list(value)!r}")
 
 
 def merge(base: dict, update: Mapping) -> dict:
+    """``base`` with ``update`` merged in, table by table (neither is changed)."""
     out = dict(base)
     for key, value in update.items():
         if isinstance(value, Mapping) and isinstance(out.get(key), dict):

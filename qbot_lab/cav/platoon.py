@@ -20,13 +20,15 @@ from qbot_lab.cav.vehicles import Vehicle, vehicle
 __all__ = ["Platoon", "fault_input"]
 
 
+#: Where each fault class enters the platoon: ``d_k`` on the link into vehicle k (4.2, 4.3), ``m_k`` inside it (4.1).
+FAULT_INPUTS = {"fdi": "d", "delay": "d", "motor": "m"}
+
+
 def fault_input(label: str, vehicle_index: int) -> str:
     """The platoon input of a fault class at vehicle ``vehicle_index`` (1-based): ``d_k`` or ``m_k``."""
-    if label in ("fdi", "delay"):
-        return f"d{vehicle_index}"
-    if label == "motor":
-        return f"m{vehicle_index}"
-    raise ValueError(f"no fault input for class {label!r}")
+    if label not in FAULT_INPUTS:
+        raise ValueError(f"no fault input for class {label!r}")
+    return f"{FAULT_INPUTS[label]}{vehicle_index}"
 
 
 class Platoon:
