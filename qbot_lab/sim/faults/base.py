@@ -25,7 +25,8 @@ if TYPE_CHECKING:
     from qbot_lab.sim.config import ExperimentConfig
 
 __all__ = ["TimeGrid", "FaultEffects", "FaultRealization", "Fault", "FaultConfig", "register", "unregister",
-           "fault_names", "get_fault", "link_name", "check_links", "noise_at", "draw_frequency", "noise"]
+           "fault_names", "get_fault", "link_name", "check_robots", "check_links", "noise_at", "draw_frequency",
+           "noise"]
 
 _REGISTRY: dict[str, type[Fault]] = {}
 
@@ -163,11 +164,19 @@ def get_fault(name: str) -> Fault:
         raise KeyError(f"unknown fault {name!r}; known: {', '.join(_REGISTRY)}") from None
 
 
+def check_robots(key: str, robots: tuple[int, ...], config: ExperimentConfig) -> None:
+    """Refuse a ``[fault.*]`` list ``key`` of robots beyond the platoon's."""
+    _check_within(key, robots, config.platoon.robots, config)
+
+
 def check_links(key: str, links: tuple[int, ...], config: ExperimentConfig) -> None:
     """Refuse a ``[fault.*]`` list ``key`` of links beyond the platoon's (a platoon of R robots has R - 1)."""
-    have = config.platoon.robots - 1
-    if max(links) > have:
-        raise ConfigError(f"{key} names {max(links)}, but a platoon of {config.platoon.robots} has only {have}")
+    _check_within(key, links, config.platoon.robots - 1, config)
+
+
+def _check_within(key: str, values: tuple[int, ...], have: int, config: ExperimentConfig) -> None:
+    if max(values) > have:
+        raise ConfigError(f"{key} names {max(values)}, but a platoon of {config.platoon.robots} has only {have}")
 
 
 def draw_frequency(rng: np.random.Generator, config: ExperimentConfig) -> float:

@@ -5,8 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from qbot_lab.config import check_choices, check_non_negative
-from qbot_lab.errors import ConfigError
-from qbot_lab.sim.faults.base import Fault, FaultEffects, FaultRealization, noise_at, register
+from qbot_lab.sim.faults.base import Fault, FaultEffects, FaultRealization, check_robots, noise_at, register
 
 
 @dataclass(frozen=True)
@@ -46,7 +45,4 @@ class MotorFault(Fault):
         return FaultRealization(params=params, effects=effects)
 
     def check(self, config, span):
-        robots = config.fault.motor.robots
-        if max(robots) > config.platoon.robots:
-            raise ConfigError(f"fault.motor.robots names {max(robots)}, but a platoon of {config.platoon.robots} "
-                              f"has only {config.platoon.robots}")
+        check_robots("fault.motor.robots", config.fault.motor.robots, config)
