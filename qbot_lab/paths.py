@@ -6,13 +6,17 @@ from pathlib import Path
 
 from qbot_lab.errors import AssetError
 
-__all__ = ["ASSETS", "asset_path", "ROBOT_XML", "SCENE_XML", "ARENA_XML", "TRAINING", "training_preset"]
+__all__ = ["ASSETS", "asset_path", "ROBOT_XML", "SCENE_XML", "ARENA_XML", "TRAINING", "training_preset", "PRESETS",
+           "experiment_preset", "config_path"]
 
 #: The package's asset folder (a link to the repository's top-level ``assets/``; a copy in a wheel).
 ASSETS = Path(__file__).resolve().parent / "assets"
 
 #: The packaged training configurations (a link to the repository's top-level ``training/``).
 TRAINING = Path(__file__).resolve().parent / "training"
+
+#: The packaged experiment presets, ``design`` and ``lab`` (a link to the repository's top-level ``presets/``).
+PRESETS = Path(__file__).resolve().parent / "presets"
 
 ROBOT_XML = "mjcf/qbot2e/qbot2e.xml"
 SCENE_XML = "mjcf/qbot2e/scene.xml"
@@ -27,10 +31,28 @@ def asset_path(relative: str, root: Path | None = None) -> Path:
     return path
 
 
-def training_preset(name: str) -> Path:
-    """The packaged training TOML ``training/<name>.toml`` (``quick``, ``paper``, ``add_class``)."""
-    path = TRAINING / f"{name}.toml"
+def _preset(folder: Path, name: str, kind: str) -> Path:
+    path = folder / f"{name}.toml"
     if not path.is_file():
-        known = ", ".join(sorted(p.stem for p in TRAINING.glob("*.toml")))
-        raise AssetError(f"no training preset {name!r} ({path}); known: {known}")
+        known = ", ".join(sorted(p.stem for p in folder.glob("*.toml")))
+        raise AssetError(f"no {kind} preset {name!r} ({path}); known: {known}")
     return path
+
+
+def training_preset(name: str) -> Path:
+    """The packaged training TOML ``training/<name>.toml`` (``quick``, ``paper``, ``lab``, ``add_class``, ``cav``)."""
+    return _preset(TRAINING, name, "training")
+
+
+def experiment_preset(name: str) -> Path:
+    """The packaged experiment TOML ``presets/<name>.toml`` (``design``, ``lab``)."""
+    return _preset(PRESETS, name, "experiment")
+
+
+def config_path(text: str | Path) -> Path:
+    """An experiment TOML given as a path or as a preset's name: ``design``, ``lab`` or a file (a file of that
+    name in the working directory wins only when it is given with a suffix or a folder)."""
+    path = Path(text)
+    if path.suffix or len(path.parts) > 1:
+        return path
+    return experiment_preset(str(text))

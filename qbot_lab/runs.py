@@ -47,6 +47,8 @@ class Run:
         The fault class (``"none"`` for a healthy run).
     meta : dict
         Configuration, seed, drawn fault parameters, model digest and package versions.
+    gyro : ndarray, shape (R, N), optional
+        Each robot's gyro yaw rate in rad/s (the QBot testbed records it; ideal in the design tier).
     """
 
     t: np.ndarray
@@ -58,6 +60,7 @@ class Run:
     msg_seq: np.ndarray
     label: str
     meta: dict[str, Any]
+    gyro: np.ndarray | None = None
 
     @property
     def robots(self) -> int:
@@ -140,6 +143,8 @@ def run_bytes(run: Run) -> bytes:
     """The ``.npz`` file contents of ``run`` (compressed). The same run gives the same bytes."""
     meta = dict(run.meta, schema_version=SCHEMA_VERSION)
     arrays = {name: np.ascontiguousarray(getattr(run, name), dtype=np.float64) for name in _ARRAYS}
+    if run.gyro is not None:
+        arrays["gyro"] = np.ascontiguousarray(run.gyro, dtype=np.float64)
     arrays["label"] = np.array(run.label)
     arrays["meta"] = np.array(json.dumps(meta, sort_keys=True))
     buffer = io.BytesIO()
@@ -181,9 +186,13 @@ def load_run(path: Path) -> Run:
     if version != SCHEMA_VERSION:
         raise RunFileError(f"run file {path} has schema version {version!r}; this qbot_lab reads {SCHEMA_VERSION}")
     robots, samples = contents["v"].shape if contents["v"].ndim == 2 else (0, 0)
-    for name, shape in _shapes(robots, samples).items():
+    shapes = _shapes(robots, samples)
+    if "gyro" in contents:
+        shapes["gyro"] = (robots, samples)
+    for name, shape in shapes.items():
         if contents[name].shape != shape or robots == 0:
             raise RunFileError(f"run file {path}: {name} has shape {contents[name].shape}, expected {shape}")
         if not np.all(np.isfinite(contents[name])):
             raise RunFileError(f"run file {path}: {name} holds non-finite values")
-    return Run(**{name: contents[name] for name in _ARRAYS}, label=str(contents["label"]), meta=meta)
+    return Run(**{name: contents[name] for name in _ARRAYS}, label=str(contents["label"]), meta=meta,
+               gyro=contents.get("gyro"))

@@ -18,7 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["HeldNoise", "band_limited_noise"]
+__all__ = ["HeldNoise", "band_limited_noise", "burst_states"]
 
 
 @dataclass(frozen=True)
@@ -54,3 +54,19 @@ def band_limited_noise(
         raise ValueError(f"need duration >= 0, period > 0, amplitude >= 0; got {duration}, {period}, {amplitude}")
     samples = rng.standard_normal(max(1, int(np.ceil(duration / period - 1e-9))))
     return HeldNoise(values=amplitude * samples / np.max(np.abs(samples)), period=float(period))
+
+
+def burst_states(draws: np.ndarray, enter: float, leave: float) -> np.ndarray:
+    """States of a two-state (Gilbert) Markov chain, one step per entry of ``draws`` along its last axis.
+
+    ``draws`` are uniform in [0, 1). The chain starts good; after a good step it turns bad where the draw is below
+    ``enter``, after a bad step it turns good where the draw is below ``leave`` (per-step probabilities). Returns
+    a bool array of ``draws``' shape, True where the step is bad.
+    """
+    states = np.zeros(draws.shape, dtype=bool)
+    state = np.zeros(draws.shape[:-1], dtype=bool)
+    for k in range(draws.shape[-1]):
+        u = draws[..., k]
+        state = np.where(state, u >= leave, u < enter)
+        states[..., k] = state
+    return states

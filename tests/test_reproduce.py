@@ -1,8 +1,9 @@
 """Replicas of Table 2 and of the switching-fault experiment, end to end through ``reproduce``.
 
-The default suite runs a reduced replica (100 training and 10 held-out runs per class, networks of 4 x 128, one
-DAgger epoch); resuming and worker counts are checked on a tiny one. The paper-scale replica is behind the
-``paper`` marker: ``python -m pytest -m paper`` (about an hour on 2 cores).
+The default suite runs a reduced replica (100 training and 10 held-out runs per class of each tier, networks of
+4 x 128, one DAgger epoch) under both protocols (``paper``: trained on the design tier, scored on the lab tier;
+``same``: scored on the design tier); resuming and worker counts are checked on a tiny one. The paper-scale
+replica is behind the ``paper`` marker: ``python -m pytest -m paper`` (about an hour on 2 cores).
 """
 
 from __future__ import annotations
@@ -31,32 +32,61 @@ def replica(tmp_path_factory):
     return out, reproduce(out, REDUCED, seed=0, workers=1)
 
 
-def _assert_table2(results, per_class, floor):
-    assert set(results["methods"]) == set(METHODS)
-    for key, method in results["methods"].items():
+def _assert_shape(methods, per_class):
+    assert set(methods) == set(METHODS)
+    for key, method in methods.items():
         assert {c: v["total"] for c, v in method["per_class"].items()} == dict.fromkeys(("motor", "fdi", "delay"),
                                                                                         per_class), key
-    ours = results["methods"]["transmissibility_dagger"]["accuracy"]
+
+
+def _assert_table2(methods, per_class, floor):
+    _assert_shape(methods, per_class)
+    ours = methods["transmissibility_dagger"]["accuracy"]
     assert ours >= floor
-    assert results["methods"]["transmissibility_extended"]["accuracy"] >= floor
+    assert methods["transmissibility_extended"]["accuracy"] >= floor
     # the paper's ordering: the online classifier is not behind any baseline (ties at 100 % happen here)
     for key in BASELINES:
-        assert ours >= results["methods"][key]["accuracy"], key
+        assert ours >= methods[key]["accuracy"], key
 
 
 def test_reduced_table2_replica(replica):
     out, results = replica
-    _assert_table2(results, per_class=10, floor=0.9)
+    protocols = results["protocols"]
+    assert set(protocols) == {"paper", "same"} and results["protocol"] == "paper"
+    # trained and scored on the design tier, the method and most baselines classify every run
+    _assert_table2(protocols["same"]["methods"], per_class=10, floor=0.9)
+    # the paper's protocol: the same classifiers on lab-tier runs; the top-level keys are its table
+    _assert_shape(protocols["paper"]["methods"], per_class=10)
+    assert results["methods"] == protocols["paper"]["methods"] and results["table2"] == protocols["paper"]["table2"]
+    for entry in protocols.values():
+        assert set(entry["dagger_lab"]) == {"novice_d0", "transmissibility_dagger"}
     # the paper's single operator is near chance on this testbed (diagnosis/expert.py explains why)
-    assert results["methods"]["transmissibility"]["accuracy"] < 0.8
-    for name in ("results.json", "table2.md", "evaluation.json", "switching/switching_run.npz"):
+    assert protocols["same"]["methods"]["transmissibility"]["accuracy"] < 0.8
+    for name in ("results.json", "table2.md", "evaluation.json", "switching/switching_run.npz",
+                 "model_lab/novice.pt"):
         assert (out / name).is_file(), name
     for name in ("fig8_estimates_d0", "fig9_estimates_dagger", "fig10_switching", "fig11_mean_norms",
-                 "fig12_per_class", "confusions", "dagger"):
+                 "fig12_per_class", "confusions", "dagger", "dagger_lab_rollouts", "transfer"):
         assert (out / "figures" / f"{name}.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n", name
-    assert results["seeds"]["train"] != results["seeds"]["test"]
+    assert len({results["seeds"][k] for k in ("train", "test", "lab")}) == 3
     assert set(results["versions"]) >= {"qbot_lab", "mujoco", "torch", "scikit-learn"}
     assert "115/120" in results["table2"]  # the paper's column is printed beside ours
+    table = (out / "table2.md").read_text()
+    assert table.index("Protocol `paper`") < table.index("Protocol `same`")
+
+
+def test_the_paper_protocol_scores_on_lab_tier_runs_and_trains_on_design_ones(replica):
+    from qbot_lab.data.dataset import Dataset
+
+    out, results = replica
+    tiers = {name: Dataset(out / "data" / name).run(0).meta for name in ("train", "test", "lab")}
+    assert "lab" in tiers["lab"] and "lab" not in tiers["train"] and "lab" not in tiers["test"]
+    assert tiers["lab"]["config"]["channel"]["reference_link"] is True
+    seeds = {name: {r.meta["seed"] for r in Dataset(out / "data" / name)} for name in ("train", "test", "lab")}
+    assert not (seeds["train"] & seeds["lab"]) and not (seeds["test"] & seeds["lab"])
+    # DAgger's rollouts: from the design tier for model/, from the lab tier for model_lab/
+    assert json.loads((out / "model" / "log.json").read_text())["settings"]["rollout_tier"] == "design"
+    assert json.loads((out / "model_lab" / "log.json").read_text())["settings"]["rollout_tier"] == "lab"
 
 
 def test_reduced_switching_replica(replica):
@@ -79,14 +109,14 @@ def test_interrupted_reproduction_resumes_with_the_same_table_on_two_workers(tmp
     with pytest.raises(KeyboardInterrupt):
         reproduce(out, TINY, seed=0, workers=2)
     done = json.loads((out / "stages.json").read_text())["done"]
-    assert list(done) == ["train_data", "test_data", "model", "evaluation"]
+    assert list(done) == ["train_data", "test_data", "lab_data", "model", "model_lab", "evaluation"]
     kept = {p: p.stat().st_mtime_ns for p in (out / "data/train/manifest.json", out / "model/novice.pt",
                                               out / "evaluation.json")}
     monkeypatch.undo()
     again = reproduce(out, TINY, seed=0, workers=2)
     assert {p: p.stat().st_mtime_ns for p in kept} == kept  # finished stages were not redone
     assert (out / "table2.md").read_text() == (tmp_path / "whole" / "table2.md").read_text()
-    assert again["methods"] == whole["methods"] and again["switching"] == whole["switching"]
+    assert again["protocols"] == whole["protocols"] and again["switching"] == whole["switching"]
 
 
 def test_a_folder_of_another_reproduction_is_refused(replica, tmp_path):
@@ -125,6 +155,7 @@ def test_presets_are_the_training_files():
 @pytest.mark.paper
 def test_paper_scale_table2_replica(tmp_path_factory):
     results = reproduce(tmp_path_factory.mktemp("paper"), scale("paper"), seed=0, workers=2)
-    _assert_table2(results, per_class=40, floor=0.958)
+    _assert_table2(results["protocols"]["same"]["methods"], per_class=40, floor=0.958)
+    _assert_shape(results["methods"], per_class=40)
     for segment in results["switching"]:
         assert segment["time_to_correct_s"] is not None, segment

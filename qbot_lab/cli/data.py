@@ -17,7 +17,7 @@ def register(commands) -> None:
     data.add_argument("--seed", type=seed, default=0, help="dataset seed (default 0); run seeds derive from it")
     data.add_argument("--workers", type=int, default=1, help="parallel workers (default 1)")
     data.add_argument("--out", type=Path, required=True, help="dataset folder (created; resumed if unfinished)")
-    data.add_argument("--config", type=Path, help="TOML file with configuration overrides")
+    data.add_argument("--config", help="experiment preset (design, lab) or TOML file of overrides (default design)")
     data.add_argument("--classes", type=class_list, default=DEFAULT_CLASSES,
                       help=f"comma-separated fault classes (default {','.join(DEFAULT_CLASSES)})")
     data.add_argument("--duration", type=duration, help="run length in s (default: the configuration's, 50 s)")

@@ -23,7 +23,8 @@ def register(commands) -> None:
     train = commands.add_parser("train", help="train the online novice from D0 with DAgger (resumable)")
     train.add_argument("--data", type=Path, nargs="+", required=True, help="D0 dataset folder(s) (qbot-lab dataset)")
     train.add_argument("--out", type=Path, required=True, help="model folder (created; resumed if unfinished)")
-    train.add_argument("--config", type=Path, help="training TOML, e.g. training/quick.toml (default: quick)")
+    train.add_argument("--config", help="training preset (quick, paper, lab: quick with DAgger's rollouts from the "
+                       "lab tier, cav) or TOML file (default: quick)")
     train.add_argument("--max-per-class", type=int, help="use at most this many runs of each class (in manifest order)")
     train.set_defaults(handler=train_command)
 
@@ -39,7 +40,7 @@ def register(commands) -> None:
     add.add_argument("--old", type=Path, nargs="+", required=True, help="dataset(s) of the trained classes")
     add.add_argument("--old-runs", type=int, default=60, help="runs of the trained classes to use (default 60)")
     add.add_argument("--out", type=Path, required=True, help="folder for the extended model")
-    add.add_argument("--config", type=Path, help="training TOML (epochs, rollouts) for the continued DAgger")
+    add.add_argument("--config", help="training preset or TOML (epochs, rollouts) for the continued DAgger")
     add.set_defaults(handler=add_class_command)
 
 

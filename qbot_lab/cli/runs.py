@@ -17,7 +17,7 @@ def register(commands) -> None:
     sim.add_argument("--seed", type=seed, default=0, help="random seed (default 0)")
     sim.add_argument("--duration", type=duration, help="run length in s (default: the configuration's, 50 s)")
     sim.add_argument("--fault", choices=fault_names(), help="fault class (default: the configuration's, none)")
-    sim.add_argument("--config", type=Path, help="TOML file with configuration overrides")
+    sim.add_argument("--config", help="experiment preset (design, lab) or TOML file of overrides (default design)")
     sim.add_argument("--robot", type=Path, help="robot MJCF to use instead of the packaged QBot 2e")
     sim.add_argument("--out", type=Path, required=True, help="output run file (.npz)")
     sim.set_defaults(handler=simulate_command)

@@ -12,7 +12,7 @@ from qbot_lab.cli.args import duration, seed
 
 def register(commands) -> None:
     """Add this group's commands to the ``qbot-lab`` subparsers."""
-    from qbot_lab.study.reproduce import SCALES
+    from qbot_lab.study.reproduce import PROTOCOLS, SCALES
 
     switch = commands.add_parser("switching", help="the switching-fault experiment with a trained model")
     switch.add_argument("--model", type=Path, required=True, help="model folder (qbot-lab train)")
@@ -27,6 +27,10 @@ def register(commands) -> None:
     repro.add_argument("--out", type=Path, default=Path("reproduction"),
                        help="output folder (default ./reproduction; resumed if unfinished)")
     repro.add_argument("--seed", type=seed, default=0, help="seed of every stage (default 0)")
+    repro.add_argument("--protocol", choices=list(PROTOCOLS), default="paper",
+                       help="the table first printed and kept at the top of results.json: paper (trained on the "
+                            "design tier, scored on the lab tier, as the paper did) or same (scored on the design "
+                            "tier); both are computed (default paper)")
     repro.add_argument("--workers", type=int, default=os.cpu_count() or 1,
                        help="parallel simulation workers (default: all cores); results do not depend on it")
     repro.set_defaults(handler=reproduce_command)
@@ -61,13 +65,17 @@ def reproduce_command(args: argparse.Namespace) -> None:
     start = time.perf_counter()
     try:
         results = reproduce(args.out, scale(args.scale), args.seed, args.workers,
-                            say=lambda text: print(text, flush=True), progress=progress)
+                            say=lambda text: print(text, flush=True), progress=progress, protocol=args.protocol)
     finally:
         for bar in bars.values():
             bar.close()
-    print(f"\nTable 2 reproduced ({args.scale} scale, seed {args.seed}; {results['methods']['q_svm']['total']} "
-          "held-out runs; the paper's figures on the right):\n")
-    print(results["table2"])
+    for name in sorted(results["protocols"], key=lambda n: n != args.protocol):
+        entry = results["protocols"][name]
+        tier = {"lab": "lab-tier", "test": "design-tier"}[entry["held_out"]]
+        print(f"\nTable 2, protocol {name!r} ({args.scale} scale, seed {args.seed}; trained on the design tier, "
+              f"scored on {entry['methods']['q_svm']['total']} {tier} runs; the paper's figures on the right):\n")
+        print(entry["table2"])
+        print("\n" + entry["dagger_lab_table"])
     print("\nswitching-fault run (DAgger novice, online):")
     print("\n".join(describe_segments({"segments": results["switching"]})))
     stages = results["timings"]["stages_s"]

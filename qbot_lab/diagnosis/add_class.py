@@ -15,7 +15,7 @@ from qbot_lab.diagnosis.expert import Hypothesis, TransmissibilityExpert, _robot
 from qbot_lab.diagnosis.models import TrainingLog, read_expert_file, write_expert_file
 from qbot_lab.diagnosis.novice import Novice, operator_specs
 from qbot_lab.diagnosis.rollouts import rollouts, training_samples
-from qbot_lab.diagnosis.training import TrainingConfig
+from qbot_lab.diagnosis.training import TrainingConfig, rollout_config
 from qbot_lab.errors import QbotLabError
 from qbot_lab.runs import Run
 
@@ -88,8 +88,8 @@ def add_class(model: Path, new: Sequence[Run], old: Sequence[Run], config: Any, 
     validation = rollouts(config, classes, settings.validation_per_class * len(classes), settings.seed, 999)
     log.add({"epoch": 0, "samples_aggregated": 0, "aggregate_size": int(x_all.shape[1]), "disagreement_rate": None,
              "validation": validate(expert, novice, validation)}, header)
-    state = DaggerRun(out, config, classes, expert, novice, runs, x_all, y_all, x_all[:, :0], y_all[:, :0], settings,
-                      validation, log, header, say)
+    state = DaggerRun(out, rollout_config(config, settings), classes, expert, novice, runs, x_all, y_all,
+                      x_all[:, :0], y_all[:, :0], settings, validation, log, header, say)
     updates += dagger_epochs(state, 0)
     novice.save(out, "novice", extra={"epochs": settings.dagger_epochs, "added_class": label})
     plot_log(log.entries, out / "dagger.png")

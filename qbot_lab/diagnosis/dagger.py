@@ -30,7 +30,7 @@ from qbot_lab.diagnosis.novice import Novice, NoviceParams, operator_specs
 from qbot_lab.diagnosis.offline import fit_experts
 from qbot_lab.diagnosis.rollouts import disagreement, record_aggregate, replay_aggregate, rollouts, training_samples
 from qbot_lab.diagnosis.scoring import score
-from qbot_lab.diagnosis.training import BetaSchedule, TrainingConfig
+from qbot_lab.diagnosis.training import BetaSchedule, TrainingConfig, rollout_config
 from qbot_lab.runs import Run
 
 __all__ = ["train", "DaggerRun", "dagger_epochs", "validate", "plot_log"]
@@ -42,7 +42,7 @@ class DaggerRun:
 
     ``calibration`` runs set the novice's detector levels after each retraining; ``x0``/``y0`` are the base
     samples (D0's, or a new class's), ``xa``/``ya`` the aggregate of rollout samples; ``validation`` runs are
-    scored after every epoch.
+    scored after every epoch; ``config`` is the configuration the rollouts run in (``training.rollout_tier``).
     """
 
     out: Path
@@ -100,7 +100,7 @@ def train(d0: Sequence[Run], config: Any, out: Path, settings: TrainingConfig = 
         last = max(done)
         novice, _ = Novice.load(out, f"round-{last:03d}" if last > 0 else "novice_d0")
         for previous in range(1, last + 1):  # the aggregate so far, from its recorded rollout samples
-            xp, yp = replay_aggregate(out, previous, config, expert, novice)
+            xp, yp = replay_aggregate(out, previous, rollout_config(config, settings), expert, novice)
             xa, ya = np.concatenate([xa, xp], axis=1), np.concatenate([ya, yp], axis=1)
         say(f"resuming after epoch {last}")
     else:
@@ -115,7 +115,8 @@ def train(d0: Sequence[Run], config: Any, out: Path, settings: TrainingConfig = 
                  "disagreement_rate": None, "train_s": time.perf_counter() - t0,
                  "validation": validate(expert, novice, validation)}, header)
         last = 0
-    state = DaggerRun(out, config, classes, expert, novice, d0, x0, y0, xa, ya, settings, validation, log, header, say)
+    state = DaggerRun(out, rollout_config(config, settings), classes, expert, novice, d0, x0, y0, xa, ya, settings,
+                      validation, log, header, say)
     updates += dagger_epochs(state, last)
     novice.save(out, "novice", extra={"epochs": settings.dagger_epochs})
     plot_log(log.entries, out / "dagger.png")

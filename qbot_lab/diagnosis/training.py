@@ -8,7 +8,10 @@ from pathlib import Path
 from qbot_lab.config import from_mapping, read_toml
 from qbot_lab.errors import QbotLabError
 
-__all__ = ["TrainingConfig", "load_training_config", "BetaSchedule"]
+__all__ = ["TrainingConfig", "ROLLOUT_TIERS", "load_training_config", "BetaSchedule", "rollout_config"]
+
+#: Where DAgger's rollouts may come from.
+ROLLOUT_TIERS = ("design", "lab")
 
 
 @dataclass(frozen=True)
@@ -45,6 +48,10 @@ class TrainingConfig:
         Its decay per epoch.
     seed : int
         Seed of the weights, the shuffles and the rollouts' runs.
+    rollout_tier : str
+        Where DAgger's rollouts come from: ``"design"`` (D0's own configuration) or ``"lab"`` (the same with the
+        packaged lab preset's departures; QBot platform only). The expert labels them from their measured
+        outputs alone; the validation runs stay in D0's configuration.
     """
 
     history: int = 40
@@ -61,6 +68,7 @@ class TrainingConfig:
     beta: float = 0.0
     beta_decay: float = 0.5
     seed: int = 0
+    rollout_tier: str = "design"
 
     def __post_init__(self) -> None:
         for name in ("history", "window", "stride", "d0_epochs", "batch", "validation_per_class"):
@@ -71,19 +79,40 @@ class TrainingConfig:
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value < 0:
                 raise QbotLabError(f"training.{name} must be a whole number >= 0, got {value!r}")
+        if self.rollout_tier not in ROLLOUT_TIERS:
+            raise QbotLabError(f"training.rollout_tier must be one of {', '.join(ROLLOUT_TIERS)}, "
+                               f"got {self.rollout_tier!r}")
         if not (0.0 <= self.beta <= 1.0 and 0.0 <= self.beta_decay <= 1.0) or not 0 < self.lr < 1:
             raise QbotLabError("training.beta and beta_decay must lie in [0, 1], lr in (0, 1)")
 
 
-def load_training_config(path: Path | None) -> TrainingConfig:
-    """The training configuration from a TOML file (table ``[training]``), or the defaults."""
+def load_training_config(path: Path | str | None) -> TrainingConfig:
+    """The training configuration from a TOML file (table ``[training]``) or a packaged preset's name
+    (``quick``, ``paper``, ``lab``, ...), or the defaults."""
     if path is None:
         return TrainingConfig()
+    if not Path(path).suffix and len(Path(path).parts) == 1:
+        from qbot_lab.paths import training_preset
+
+        path = training_preset(str(path))
     values = read_toml(path)
     unknown = set(values) - {"training"}
     if unknown:
         raise QbotLabError(f"unknown table(s) {sorted(unknown)} in {path}; expected [training]")
     return from_mapping(values.get("training", {}), TrainingConfig, "training.")
+
+
+def rollout_config(config, settings: TrainingConfig):
+    """The configuration DAgger's rollouts run in: D0's, or D0's moved to the lab tier."""
+    if settings.rollout_tier == "design":
+        return config
+    from qbot_lab.data.platforms import platform_of
+    from qbot_lab.sim.config import lab_tier
+
+    if platform_of(config) != "qbot":
+        raise QbotLabError(f"training.rollout_tier = {settings.rollout_tier!r} needs the QBot platform, "
+                           f"not {platform_of(config)!r}")
+    return lab_tier(config)
 
 
 class BetaSchedule:

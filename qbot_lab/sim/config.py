@@ -23,9 +23,10 @@ from qbot_lab.config import (
 )
 from qbot_lab.errors import ConfigError
 from qbot_lab.sim.faults import FaultConfig
+from qbot_lab.sim.lab import LabConfig
 
 __all__ = ["SimConfig", "ReferenceConfig", "ControllerConfig", "PlatoonConfig", "FaultConfig", "ChannelConfig",
-           "ToleranceConfig", "ExperimentConfig", "load_config"]
+           "ToleranceConfig", "LabConfig", "ExperimentConfig", "load_config", "lab_tier"]
 
 
 @dataclass(frozen=True)
@@ -135,7 +136,9 @@ class PlatoonConfig:
 
 @dataclass(frozen=True)
 class ChannelConfig:
-    """The V2V channel's imperfections, all off by default (a message sent at t arrives at t).
+    """The wireless channel's imperfections, all off by default (a message sent at t arrives at t).
+
+    The V2V links always go through it; with ``reference_link`` the computer-to-qbot1 reference link does too.
 
     Parameters
     ----------
@@ -144,25 +147,55 @@ class ChannelConfig:
     jitter : float
         Extra latency drawn uniformly in [0, jitter] s per message; above the 0.1 s message period, messages
         overtake each other and the receiver discards the late ones.
+    jitter_tail : float
+        Mean in s of a further, exponentially distributed latency per message (the heavy tail of Wi-Fi).
     loss : float
-        Probability that a message is lost.
+        Probability that a message is lost (in the channel's good state).
     duplication : float
         Probability that a message is delivered a second time, up to one message period later.
+    burst_enter, burst_leave : float
+        Per-message probabilities of entering and leaving the bad state of a Gilbert-Elliott chain (0: no bursts).
+    burst_loss : float
+        Probability that a message sent in the bad state is lost.
+    burst_latency : float
+        Extra latency in s of a message sent in the bad state (a latency spike).
+    reference_link : bool
+        Whether qbot1 receives its reference over the same kind of channel (else it has it at once).
     """
 
     latency: float = 0.0
     jitter: float = 0.0
+    jitter_tail: float = 0.0
     loss: float = 0.0
     duplication: float = 0.0
+    burst_enter: float = 0.0
+    burst_leave: float = 1.0
+    burst_loss: float = 0.0
+    burst_latency: float = 0.0
+    reference_link: bool = False
 
     def __post_init__(self) -> None:
-        check_non_negative("channel.latency", self.latency)
-        check_non_negative("channel.jitter", self.jitter)
+        for name in ("latency", "jitter", "jitter_tail", "burst_latency"):
+            check_non_negative(f"channel.{name}", getattr(self, name))
         for name in ("loss", "duplication"):
             value = getattr(self, name)
             check_finite(f"channel.{name}", value)
             if not 0.0 <= value < 1.0:
                 raise ConfigError(f"channel.{name} must be a probability in [0, 1), got {value!r}")
+        for name in ("burst_enter", "burst_leave", "burst_loss"):
+            value = getattr(self, name)
+            check_finite(f"channel.{name}", value)
+            if not 0.0 <= value <= 1.0:
+                raise ConfigError(f"channel.{name} must be a probability in [0, 1], got {value!r}")
+        if self.burst_enter > 0 and self.burst_leave == 0:
+            raise ConfigError("channel.burst_leave must be above 0 when channel.burst_enter is (a burst must end)")
+        if not isinstance(self.reference_link, bool):
+            raise ConfigError(f"channel.reference_link must be true or false, got {self.reference_link!r}")
+
+    @property
+    def wifi(self) -> bool:
+        """Whether any departure beyond latency, uniform jitter, loss and duplication is on."""
+        return bool(self.jitter_tail or self.burst_enter or self.reference_link)
 
 
 @dataclass(frozen=True)
@@ -177,14 +210,18 @@ class ToleranceConfig:
         Half-width of the relative spread of each robot's wheel radius (both wheels alike).
     motor_constant : float
         Half-width of the relative spread of each motor's constant K (per wheel).
+    wheel_mismatch : float
+        Half-width of the relative difference between a robot's right and left wheel radii (0: alike), which
+        makes a robot that drives its wheels alike turn slowly.
     """
 
     mass: float = 0.05
     wheel_radius: float = 0.005
     motor_constant: float = 0.02
+    wheel_mismatch: float = 0.0
 
     def __post_init__(self) -> None:
-        for name in ("mass", "wheel_radius", "motor_constant"):
+        for name in ("mass", "wheel_radius", "motor_constant", "wheel_mismatch"):
             value = getattr(self, name)
             check_non_negative(f"tolerance.{name}", value)
             if value >= 0.5:
@@ -202,6 +239,7 @@ class ExperimentConfig:
     fault: FaultConfig = field(default_factory=FaultConfig)
     channel: ChannelConfig = field(default_factory=ChannelConfig)
     tolerance: ToleranceConfig = field(default_factory=ToleranceConfig)
+    lab: LabConfig = field(default_factory=LabConfig)
 
     def __post_init__(self) -> None:
         # the fault class checks what it needs of the other sections (robots, links, run length)
@@ -216,6 +254,10 @@ class ExperimentConfig:
                 f"sim.sample_time ({self.sim.sample_time} s) must be a whole number of "
                 f"controller periods ({self.controller.period} s)"
             )
+        sensor = self.lab.sensor_period
+        if sensor and not (is_multiple(sensor, self.controller.period) and is_multiple(self.sim.sample_time, sensor)):
+            raise ConfigError(f"lab.sensor_period ({sensor} s) must be a whole number of controller periods "
+                              f"({self.controller.period} s) and divide sim.sample_time ({self.sim.sample_time} s)")
 
     @property
     def substeps(self) -> int:
@@ -233,5 +275,16 @@ class ExperimentConfig:
 
 
 def load_config(path) -> ExperimentConfig:
-    """Read an :class:`ExperimentConfig` from a TOML file (tables ``[sim]``, ``[reference]``, ...)."""
-    return from_mapping(read_toml(path), ExperimentConfig)
+    """Read an :class:`ExperimentConfig` from a TOML file (tables ``[sim]``, ``[reference]``, ...) or a packaged
+    preset's name (``"design"``, ``"lab"``); keys it leaves out keep their defaults (the design tier)."""
+    from qbot_lab.paths import config_path
+
+    return from_mapping(read_toml(config_path(path)), ExperimentConfig)
+
+
+def lab_tier(config: ExperimentConfig) -> ExperimentConfig:
+    """``config`` moved to the lab tier: the packaged ``lab`` preset's departures applied over it (its run
+    length, reference and faults kept)."""
+    from qbot_lab.paths import experiment_preset
+
+    return from_mapping(merge(to_mapping(config), read_toml(experiment_preset("lab"))), ExperimentConfig)

@@ -23,6 +23,7 @@ from qbot_lab.signals import band_limited_noise
 from qbot_lab.sim.channel import Channel
 from qbot_lab.sim.config import ExperimentConfig
 from qbot_lab.sim.faults import TimeGrid, get_fault
+from qbot_lab.sim.lab import draw_lab, gyro_reading
 from qbot_lab.sim.scene import file_digest
 from qbot_lab.sim.testbed import Measurement, Testbed
 
@@ -38,7 +39,8 @@ class Observation:
     time : float
         Simulation time in s.
     v, yaw_rate : ndarray, shape (runs, robots)
-        Measured forward speeds (m/s) and turn rates (rad/s).
+        Measured forward speeds (m/s) and turn rates (rad/s), from the wheel encoders (the run records each
+        robot's gyro too).
     v_ref : ndarray, shape (runs,)
         qbot1's desired speed at this sample in m/s.
     received : ndarray, shape (runs, robots)
@@ -105,7 +107,17 @@ class Experiment:
             for r in rngs
         ])
         self.tolerances = [_draw_tolerances(r["robot"], cfg) for r in rngs]
-        self.testbed.set_tolerances(*(np.stack([t[name] for t in self.tolerances]) for name in _TOLERANCES))
+        mass, radius, motor = (np.stack([t[name] for t in self.tolerances]) for name in _TOLERANCES)
+        self.testbed.set_tolerances(mass, _wheel_radii(radius, np.stack([t.get("wheel_mismatch", np.zeros(
+            cfg.platoon.robots)) for t in self.tolerances])), motor)
+        self.lab = None
+        if cfg.lab.enabled:
+            sensor_rate = 1.0 / (cfg.lab.sensor_period or cfg.controller.period)
+            self.lab = [draw_lab(r["lab"], cfg.lab, cfg.platoon.robots, len(self.grid.ticks), self.samples,
+                                 sensor_rate) for r in rngs]
+            self.testbed.set_lab(self.lab)
+            self._gyro = {name: np.stack([getattr(s, name) for s in self.lab])
+                          for name in ("gyro_bias", "gyro_scale", "gyro_noise")}
         realizations = [self.fault.realize(r["fault"], cfg, self.grid) for r in rngs]
         self.fault_params = [f.params for f in realizations]
         effects = [f.effects for f in realizations]
@@ -113,13 +125,22 @@ class Experiment:
         wheel = np.stack([e.wheel_offset for e in effects], axis=1)  # (T, runs, robots, 2)
         self._wheel_offset = wheel.reshape((self.samples - 1, ticks) + wheel.shape[1:])
         self._payload_offset = np.stack([e.payload_offset for e in effects])
+        wifi = [r["wifi"] for r in rngs]
         self.channel = Channel(cfg.channel, [r["channel"] for r in rngs], self.times,
-                               np.stack([e.link_delay for e in effects]), np.stack([e.link_drop for e in effects]))
+                               np.stack([e.link_delay for e in effects]), np.stack([e.link_drop for e in effects]),
+                               wifi_rngs=wifi)
+        # With a reference link, the channel's first link is the computer's to qbot1, then the V2V links.
+        self._reference_link = cfg.channel.reference_link
+        if self._reference_link:
+            shape = (self.runs, 1, self.samples)
+            reference = Channel(cfg.channel, wifi, self.times, np.zeros(shape), np.zeros(shape, dtype=bool),
+                                wifi_rngs=wifi)
+            self.channel = Channel.joined([reference, self.channel])
         self._tick_times = self.grid.ticks.reshape(self.samples - 1, ticks)
         shape = (self.runs, self.testbed.robots, self.samples)
         links = (self.runs, self.testbed.robots - 1, self.samples)
-        self._log = {"v": np.zeros(shape), "yaw_rate": np.zeros(shape), "v_des": np.zeros(shape),
-                     "pose": np.zeros(shape + (3,)), "msg_seq": np.zeros(links)}
+        self._log = {"v": np.zeros(shape), "yaw_rate": np.zeros(shape), "gyro": np.zeros(shape),
+                     "v_des": np.zeros(shape), "pose": np.zeros(shape + (3,)), "msg_seq": np.zeros(links)}
         self._k = 0
         return self._observe(self.testbed.reset())
 
@@ -137,8 +158,11 @@ class Experiment:
         k = self._k
         if v_des is None:
             held, _ = self.channel.receive(k, self._tick_times[k])  # (ticks, runs, links)
-            leader = np.broadcast_to(self.v_ref[None, :, k, None], held.shape[:2] + (1,))
-            v = np.concatenate([leader, held], axis=-1)
+            if self._reference_link:
+                v = held
+            else:
+                leader = np.broadcast_to(self.v_ref[None, :, k, None], held.shape[:2] + (1,))
+                v = np.concatenate([leader, held], axis=-1)
         else:
             v = np.broadcast_to(np.asarray(v_des, dtype=float), self._received.shape)
         omega = 0.0 if omega_des is None else np.broadcast_to(np.asarray(omega_des, dtype=float), self._received.shape)
@@ -149,34 +173,46 @@ class Experiment:
 
     def _observe(self, m: Measurement) -> Observation:
         k = self._k
+        self._log["gyro"][:, :, k] = m.true_yaw_rate  # the gyro's errors are added in records()
         for name in ("v", "yaw_rate", "pose"):
             self._log[name][:, :, k] = getattr(m, name)
         # V2V: robots 1 .. R-1 send their measured speed (plus any injected data) at every sample.
-        self.channel.send(k, m.v[:, :-1] + self._payload_offset[:, :, k])
-        held, seq = self.channel.receive(k, self.times[k : k + 1])
-        self._log["msg_seq"][:, :, k] = seq[0]
-        received = np.concatenate([self.v_ref[:, k, None], held[0]], axis=-1)
+        payload = m.v[:, :-1] + self._payload_offset[:, :, k]
+        if self._reference_link:  # and the computer sends qbot1 its reference
+            self.channel.send(k, np.concatenate([self.v_ref[:, k, None], payload], axis=-1))
+            held, seq = self.channel.receive(k, self.times[k : k + 1])
+            received, seq = held[0], seq[0, :, 1:]
+        else:
+            self.channel.send(k, payload)
+            held, seq = self.channel.receive(k, self.times[k : k + 1])
+            received, seq = np.concatenate([self.v_ref[:, k, None], held[0]], axis=-1), seq[0]
+        self._log["msg_seq"][:, :, k] = seq
         self._received = received
         if self.done:
             self._log["v_des"][:, :, k] = received
-        return Observation(time=m.time, v=m.v, yaw_rate=m.yaw_rate, v_ref=self.v_ref[:, k], received=received,
-                           pose=m.pose)
+        return Observation(time=m.time, v=m.v, yaw_rate=m.yaw_rate, v_ref=self.v_ref[:, k],
+                           received=received, pose=m.pose)
 
     def records(self) -> list[Run]:
         """The finished runs as :class:`Run` records (one per seed)."""
         if not self.done:
             raise RuntimeError("the runs are not finished")
+        gyro = self._log["gyro"]
+        if self.lab is not None and self.config.lab.gyro_enabled:
+            g = self._gyro
+            gyro = gyro_reading(gyro, g["gyro_bias"][..., None], g["gyro_scale"][..., None], g["gyro_noise"],
+                                self.config.lab.gyro_resolution)
         return [
             Run(t=self.times.copy(), v=self._log["v"][i], yaw_rate=self._log["yaw_rate"][i], v_ref=self.v_ref[i],
                 v_des=self._log["v_des"][i], pose=self._log["pose"][i], msg_seq=self._log["msg_seq"][i],
-                label=self.fault.name, meta=self._meta(i))
+                label=self.fault.name, meta=self._meta(i), gyro=gyro[i])
             for i in range(self.runs)
         ]
 
     def _meta(self, i: int) -> dict[str, Any]:
         import mujoco
 
-        return {
+        meta = {
             "seed": self.seeds[i],
             "config": to_mapping(self.config),
             "fault": {"name": self.fault.name, **self.fault_params[i]},
@@ -186,19 +222,35 @@ class Experiment:
             "model": {"robot_xml": self.robot_xml.name, "sha256": file_digest(self.robot_xml)},
             "versions": {"qbot_lab": __version__, "mujoco": mujoco.__version__, "numpy": np.__version__},
         }
+        if self.lab is not None:
+            meta["lab"] = self.lab[i].params()
+        if self._reference_link:
+            meta["reference_channel"], *meta["channel"] = meta["channel"]
+        return meta
 
 
 _TOLERANCES = ("mass", "wheel_radius", "motor_constant")
 
 
 def _draw_tolerances(rng: np.random.Generator, config: ExperimentConfig) -> dict[str, np.ndarray]:
-    """One run's relative scales: mass and wheel radius per robot, motor constant per wheel (uniform)."""
+    """One run's relative scales: mass and wheel radius per robot, motor constant per wheel (uniform), and
+    the right-minus-left wheel radius difference per robot when ``tolerance.wheel_mismatch`` is on."""
     tol, robots = config.tolerance, config.platoon.robots
-    return {
+    drawn = {
         "mass": 1.0 + tol.mass * rng.uniform(-1, 1, robots),
         "wheel_radius": 1.0 + tol.wheel_radius * rng.uniform(-1, 1, robots),
         "motor_constant": 1.0 + tol.motor_constant * rng.uniform(-1, 1, (robots, 2)),
     }
+    if tol.wheel_mismatch:  # drawn last: the design tier's draws are unchanged
+        drawn["wheel_mismatch"] = tol.wheel_mismatch * rng.uniform(-1, 1, robots)
+    return drawn
+
+
+def _wheel_radii(scale: np.ndarray, mismatch: np.ndarray) -> np.ndarray:
+    """Per-wheel radius scales (runs, robots, 2: left, right) from a robot's scale and its relative mismatch."""
+    if not mismatch.any():
+        return np.repeat(scale[..., None], 2, axis=-1)
+    return scale[..., None] * (1.0 + 0.5 * mismatch[..., None] * np.array([-1.0, 1.0]))
 
 
 def simulate(

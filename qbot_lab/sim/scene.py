@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import hashlib
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -38,7 +39,8 @@ def file_digest(path: Path) -> str:
 
 
 def compose_platoon(
-    robots: int, spacing: float, timestep: float, robot_xml: Path | None = None
+    robots: int, spacing: float, timestep: float, robot_xml: Path | None = None,
+    edit: Callable[[mujoco.MjSpec], None] | None = None,
 ) -> mujoco.MjModel:
     """The platoon scene: ``robots`` copies of the robot on the arena floor, in a line along +x.
 
@@ -52,6 +54,8 @@ def compose_platoon(
         Physics time step in s.
     robot_xml : Path, optional
         A robot MJCF to use instead of the packaged QBot 2e (same joint and actuator names).
+    edit : callable, optional
+        Called with each robot's spec before it is attached (the lab tier's changes to the robot).
     """
     robot_path = Path(robot_xml) if robot_xml is not None else asset_path(ROBOT_XML)
     world = load_spec(asset_path(ARENA_XML))
@@ -61,6 +65,8 @@ def compose_platoon(
     world.option.timestep = timestep
     for index in range(robots):
         spec = first if index == 0 else load_spec(robot_path)  # a body can be attached from one spec only once
+        if edit is not None:
+            edit(spec)
         base = spec.body(ROOT_BODY)
         if base is None:
             raise AssetError(f"robot MJCF {robot_path} has no body named {ROOT_BODY!r}")

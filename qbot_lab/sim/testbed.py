@@ -4,6 +4,10 @@ One :class:`Testbed` holds ``runs`` copies of the composed platoon in a :class:`
 robot's wheel-speed loop, vectorised over runs, robots and wheels, at the controller rate. It knows nothing of
 references, messages or faults: it takes desired (v, omega) per robot and returns encoder measurements, one
 logging sample at a time. The platoon logic lives in :mod:`qbot_lab.sim.experiment`.
+
+In the lab tier (:mod:`qbot_lab.sim.lab`) the same loop runs through a :class:`~qbot_lab.sim.drivetrain.DriveTrain`
+(backlash, loop jitter, battery supply, driver dead band), reads its encoders at the base's sensor rate, and the
+floor and casters take per-run friction; the design tier's path is the one it always was.
 """
 
 from __future__ import annotations
@@ -15,14 +19,17 @@ import mujoco
 import mujoco.batch
 import numpy as np
 
-from qbot_lab.errors import SimulationError
+from qbot_lab.errors import ConfigError, SimulationError
 from qbot_lab.sim.config import ExperimentConfig
 from qbot_lab.sim.control import WheelSpeedPI, body_speeds, counts_to_speed, encoder_counts, wheel_setpoints
+from qbot_lab.sim.drivetrain import DriveTrain
+from qbot_lab.sim.lab import LabConfig, LabState
 from qbot_lab.sim.scene import compose_platoon, robot_geometry, robot_prefix
 
 __all__ = ["Measurement", "Testbed"]
 
 WHEELS = ("left_wheel", "right_wheel")
+CASTERS = ("front_caster", "back_caster")
 #: Model fields that manufacturing tolerances change, per run.
 _TOLERANCED = ("body_mass", "body_inertia", "geom_size", "geom_rbound", "geom_aabb", "actuator_gainprm")
 
@@ -41,12 +48,28 @@ class Measurement:
         Turn rate from the same counts, in rad/s.
     pose : ndarray, shape (runs, robots, 3)
         True x (m), y (m) and heading (rad) of each robot.
+    true_yaw_rate : ndarray, shape (runs, robots)
+        True turn rate of each robot's base in rad/s (what a gyro senses).
     """
 
     time: float
     v: np.ndarray
     yaw_rate: np.ndarray
     pose: np.ndarray
+    true_yaw_rate: np.ndarray
+
+
+def _lab_robot(lab: LabConfig):
+    """The lab's compile-time changes to one robot's spec: casters that drag on the floor, and tyres whose own
+    friction (set per run) decides their contacts (MuJoCo otherwise takes the larger of tyre's and floor's)."""
+    def edit(spec) -> None:
+        if lab.caster_friction:
+            for name in CASTERS:
+                spec.geom(name).condim = 3
+        if lab.wheel_friction:
+            for name in WHEELS:
+                spec.geom(name.replace("wheel", "tyre")).priority = 2
+    return edit
 
 
 class Testbed:
@@ -70,17 +93,24 @@ class Testbed:
         self.config = config
         self.runs = runs
         self.robots = config.platoon.robots
-        self.model = compose_platoon(self.robots, config.platoon.spacing, config.sim.timestep, robot_xml)
+        self.lab = config.lab if config.lab.enabled else None
+        self.model = compose_platoon(self.robots, config.platoon.spacing, config.sim.timestep, robot_xml,
+                                     edit=_lab_robot(self.lab) if self.lab else None)
         # The controller's kinematic constants are the nominal robot's, as in the robot's own software.
         self.geometry = robot_geometry(self.model, robot_prefix(0))
         names = [[f"{robot_prefix(i)}{wheel}" for wheel in WHEELS] for i in range(self.robots)]
         self._wheel_qpos = np.array([[self.model.joint(n).qposadr[0] for n in row] for row in names])
         self._actuators = np.array([[self.model.actuator(n).id for n in row] for row in names])
+        self._wheel_dof = np.array([[self.model.joint(n).dofadr[0] for n in row] for row in names])
         self._root_qpos = np.array([self.model.joint(f"{robot_prefix(i)}root").qposadr[0] for i in range(self.robots)])
+        self._yaw_dof = np.array([self.model.joint(f"{robot_prefix(i)}root").dofadr[0] + 5 for i in range(self.robots)])
         voltage_limit = self.model.actuator_ctrlrange[self._actuators, 1]
         self.batch = mujoco.batch.Batch(self.model, nsim=runs, nthread=threads)
         self._qpos = self.batch.bind("qpos")
+        self._qvel = self.batch.bind("qvel")
         self._ctrl = self.batch.bind("ctrl")
+        self._drive: DriveTrain | None = None
+        self._sensor_ticks = max(1, int(round(self.lab.sensor_period / config.controller.period))) if self.lab else 1
         shape = (runs, self.robots, 2)
         self.wheel_loop = WheelSpeedPI(
             config.controller.kp, config.controller.ki, config.controller.period, voltage_limit, shape
@@ -92,8 +122,11 @@ class Testbed:
         prefixes = [robot_prefix(i) for i in range(self.robots)]
         self._robot_bodies = [[b for b in range(self.model.nbody) if self.model.body(b).name.startswith(p)]
                               for p in prefixes]
-        self._robot_wheel_geoms = [[g for g in range(self.model.ngeom) if self.model.geom(g).name.startswith(p)
-                                    and self.model.geom(g).name.endswith(("_wheel", "_tyre"))] for p in prefixes]
+        self._side_geoms = [[[self.model.geom(f"{p}{side}_{part}").id for part in ("wheel", "tyre")]
+                             for side in ("left", "right")] for p in prefixes]
+        self._tyres = np.array([[self.model.geom(f"{p}{side}_tyre").id for side in ("left", "right")]
+                                for p in prefixes])
+        self._casters = np.array([[self.model.geom(f"{p}{name}").id for name in CASTERS] for p in prefixes])
 
     @property
     def time(self) -> float:
@@ -102,26 +135,57 @@ class Testbed:
 
     def set_tolerances(self, mass: np.ndarray, wheel_radius: np.ndarray, motor_constant: np.ndarray) -> None:
         """Give every run its own robots: relative scales of masses and inertias (runs, robots), wheel radii
-        (runs, robots) and motor constants (runs, robots, 2). Ones restore the nominal robot. Call before
-        :meth:`reset`. The controllers keep the nominal constants, as real robots' software does."""
+        (runs, robots, 2: left, right) and motor constants (runs, robots, 2). Ones restore the nominal robot. Call
+        before :meth:`reset`. The controllers keep the nominal constants, as real robots' software does."""
         fields = {name: self.batch.expand(name) for name in _TOLERANCED}
         for name, values in fields.items():
             values[...] = self._nominal[name]
         for i in range(self.robots):
-            bodies, geoms = self._robot_bodies[i], self._robot_wheel_geoms[i]
+            bodies = self._robot_bodies[i]
             fields["body_mass"][:, bodies] *= mass[:, i, None]
             fields["body_inertia"][:, bodies] *= mass[:, i, None, None]
-            fields["geom_size"][:, geoms, 0] *= wheel_radius[:, i, None]
-            fields["geom_rbound"][:, geoms] *= wheel_radius[:, i, None]
-            fields["geom_aabb"][:, geoms, 3:] *= wheel_radius[:, i, None, None]
+            for side, geoms in enumerate(self._side_geoms[i]):
+                fields["geom_size"][:, geoms, 0] *= wheel_radius[:, i, side, None]
+                fields["geom_rbound"][:, geoms] *= wheel_radius[:, i, side, None]
+                fields["geom_aabb"][:, geoms, 3:] *= wheel_radius[:, i, side, None, None]
             fields["actuator_gainprm"][:, self._actuators[i], 1] *= motor_constant[:, i]
         self.batch.set_const()
 
+    def set_lab(self, states: list[LabState]) -> None:
+        """Give every run its lab state (one per run): floor and caster friction, battery, loop jitter. Call
+        after :meth:`set_tolerances` and before :meth:`reset`; only for a configuration with the lab on."""
+        if self.lab is None:
+            raise ValueError("set_lab needs a configuration with a [lab] departure on")
+        friction = self.batch.expand("geom_friction")
+        for key, geoms in (("wheel_friction", self._tyres), ("caster_friction", self._casters)):
+            values = np.stack([getattr(s, key) for s in states])  # (runs, robots, 2)
+            if not np.isnan(values).all():
+                friction[:, geoms, 0] = values
+        supply = np.broadcast_to(self.model.actuator_ctrlrange[self._actuators, 1], (self.runs, self.robots, 2))
+        battery = np.array([s.battery for s in states])
+        if not np.isnan(battery).all():
+            supply = np.broadcast_to(battery[:, None, None], supply.shape)
+            ctrlrange = self.batch.expand("actuator_ctrlrange")
+            ctrlrange[:, self._actuators.ravel()] = battery[:, None, None] * np.array([-1.0, 1.0])
+        if self.lab.dead_zone >= supply.min():
+            raise ConfigError(f"lab.dead_zone ({self.lab.dead_zone} V) must lie below the supply "
+                              f"({supply.min():.2f} V)")
+        jitter = np.stack([s.jitter for s in states], axis=1)  # (ticks, runs, robots)
+        first = self._actuators[0, 0]  # the dcmotor's gainprm holds (resistance in ohm, motor constant K)
+        resistance, constant = self.model.actuator_gainprm[first, :2]
+        motor = (float(constant), float(self.model.actuator_gear[first, 0]), float(resistance))
+        self._drive = DriveTrain(self.lab, (self.runs, self.robots, 2), np.array(supply), jitter, motor)
+
     def reset(self) -> Measurement:
         """Put every run back at the start (robots at rest in a line) and return the first sample."""
+        if self.lab is not None and self._drive is None:
+            raise ValueError("a lab-tier testbed needs set_lab() before reset()")
         self.batch.reset()
         self.wheel_loop.reset()
         self._ticks = 0
+        if self._drive is not None:
+            self._drive.reset()
+            self._measured = np.zeros_like(self._tick_counts)
         self._tick_counts[...] = self._sample_counts[...] = self._counts()
         return self._measure()
 
@@ -142,17 +206,37 @@ class Testbed:
         if wheel_offset is not None:
             setpoint = setpoint + np.broadcast_to(wheel_offset, shape + (2,)) / self.geometry.wheel_radius
         period = self.config.controller.period
-        for tick in range(ticks):
-            counts = self._counts()
-            measured = counts_to_speed(counts - self._tick_counts, period)
-            self._tick_counts = counts
-            self._ctrl[:, self._actuators] = self.wheel_loop(setpoint[tick], measured)
-            self.batch.step(nstep=self.config.substeps)
-            self._ticks += 1
+        if self._drive is not None:
+            self._advance_lab(setpoint, period)
+        else:
+            for tick in range(ticks):
+                counts = self._counts()
+                measured = counts_to_speed(counts - self._tick_counts, period)
+                self._tick_counts = counts
+                self._ctrl[:, self._actuators] = self.wheel_loop(setpoint[tick], measured)
+                self.batch.step(nstep=self.config.substeps)
+                self._ticks += 1
         self._check()
         return self._measure()
 
+    def _advance_lab(self, setpoint: np.ndarray, period: float) -> None:
+        """The lab's wheel loop: encoders at the sensor rate, read late; battery supply; dead band."""
+        drive, hold = self._drive, self._sensor_ticks
+        # the battery under the motors' current, once a sample (it changes at the platoon's pace)
+        self.wheel_loop.voltage_limit = drive.supply(self.time, self._measured)
+        for row in setpoint:
+            if self._ticks % hold == 0:  # a sensor packet from the base: its encoders
+                counts = self._counts()
+                self._measured = counts_to_speed(counts - self._tick_counts, hold * period)
+                self._tick_counts = counts
+                drive.sense(self._measured)
+            self._ctrl[:, self._actuators] = drive.drive(self.wheel_loop(row, self._measured))
+            self.batch.step(nstep=self.config.substeps)
+            self._ticks += 1
+
     def _counts(self) -> np.ndarray:
+        if self._drive is not None:
+            return self._drive.counts(self._ticks, self._qpos[:, self._wheel_qpos], self._qvel[:, self._wheel_dof])
         return encoder_counts(self._qpos[:, self._wheel_qpos])
 
     def _measure(self) -> Measurement:
@@ -160,7 +244,8 @@ class Testbed:
         wheel_speed = counts_to_speed(counts - self._sample_counts, self.config.sim.sample_time)
         self._sample_counts = counts
         v, yaw_rate = body_speeds(self.geometry, wheel_speed)
-        return Measurement(time=self.time, v=v, yaw_rate=yaw_rate, pose=self.poses())
+        return Measurement(time=self.time, v=v, yaw_rate=yaw_rate, pose=self.poses(),
+                           true_yaw_rate=self._qvel[:, self._yaw_dof].copy())
 
     def poses(self) -> np.ndarray:
         """True planar poses (x, y, heading), shape (runs, robots, 3)."""

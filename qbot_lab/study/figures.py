@@ -20,7 +20,7 @@ from qbot_lab.figures import pyplot, save_png
 from qbot_lab.runs import Run
 from qbot_lab.study.table2 import NAMES, PAPER, PAPER_CLASSES, ROWS
 
-__all__ = ["plot_estimates", "plot_mean_norms", "plot_per_class", "plot_confusions"]
+__all__ = ["plot_estimates", "plot_mean_norms", "plot_per_class", "plot_confusions", "plot_transfer"]
 
 
 def plot_estimates(novice: Novice, runs: Sequence[Run], path: Path, title: str) -> None:
@@ -111,5 +111,26 @@ def plot_confusions(methods: dict[str, dict[str, Any]], path: Path) -> None:
         ax.set_xticks(ticks, s["classes"], fontsize=7)
         ax.set_yticks(ticks, s["classes"], fontsize=7)
         ax.set_title(f"{NAMES[key].split(' (')[0]}\n{100 * s['accuracy']:.1f} %", fontsize=8)
+    fig.tight_layout()
+    save_png(fig, path)
+
+
+def plot_transfer(protocols: dict[str, dict[str, Any]], path: Path) -> None:
+    """What the transfer costs: each method's accuracy under each protocol (``same``: scored on the design tier
+    it was trained on; ``paper``: on the lab tier), with the paper's figure where it has one."""
+    plt = pyplot()
+    keys = [k for k in ROWS if all(k in methods for methods in protocols.values())]
+    fig, ax = plt.subplots(figsize=(10, 4))
+    names = sorted(protocols, key=lambda n: n != "same")
+    width = 0.8 / (len(names) + 1)
+    x = np.arange(len(keys))
+    for j, name in enumerate(names):
+        ax.bar(x + (j - len(names) / 2) * width, [100 * protocols[name][k]["accuracy"] for k in keys], width,
+               label=f"{name} protocol")
+    paper = [PAPER[k][1] if k in PAPER else np.nan for k in keys]
+    ax.bar(x + (len(names) - len(names) / 2) * width, paper, width, color="0.6", label="paper (real robots)")
+    ax.set_xticks(x, [NAMES[k].split(" (")[0] for k in keys], rotation=35, ha="right", fontsize=8)
+    ax.set(ylabel="held-out runs correct (%)", ylim=(0, 118), title="Table 2 under both protocols")
+    ax.legend(fontsize=8, loc="upper center", ncol=len(names) + 1)
     fig.tight_layout()
     save_png(fig, path)

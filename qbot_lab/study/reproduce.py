@@ -1,18 +1,32 @@
 """The paper's experimental result (Section 9, Table 2, Figs. 8-12) reproduced on the simulated testbed.
 
+The paper trained every classifier on its simulation and scored them on runs recorded from the real robots.
+Here the design tier plays the simulation and the lab tier (``presets/lab.toml``) the robots: every fit (D0,
+the validation runs, DAgger's rollouts, the experts' and the baselines' fits) comes from the design tier, and
+two sets of held-out runs, from seeds of their own, score the same classifiers under two protocols:
+
+- ``paper``: 40 lab-tier runs per class (the paper's protocol, and the default table);
+- ``same``: 40 design-tier runs per class (trained and scored on one simulator).
+
+A second model, trained the same way but with DAgger's rollouts from the lab tier (``rollout_tier = "lab"``:
+the expert labels them from their measured outputs alone), shows what DAgger does where it has something to
+correct; its novices before and after DAgger are scored under both protocols too.
+
 One call runs every stage in turn, each reading the previous stages' files, and records each stage as it
 finishes, so an interrupted reproduction resumes from the first unfinished stage (and the dataset and training
 stages resume inside themselves)::
 
-    DIR/stages.json          what was asked (scale, seed) and the stages finished, with their wall times
-    DIR/data/train, data/test  training runs (D0) and the held-out runs, from disjoint seeds
+    DIR/stages.json          what was asked (scale, seed, protocol) and the stages finished, with their wall times
+    DIR/data/train           training runs (D0), design tier
+    DIR/data/test, data/lab  held-out runs of the design and of the lab tier, from seeds disjoint from D0's
     DIR/model/               experts, novice before and after DAgger, DAgger log and plot (qbot-lab train)
-    DIR/evaluation.json      every method's per-class k/n, confusion, per-run decisions and residual norms
+    DIR/model_lab/           the same with DAgger's rollouts from the lab tier
+    DIR/evaluation.json      per protocol: every method's per-class k/n, confusion, per-run decisions and norms
     DIR/switching/           the switching-fault run, its online decisions and Fig. 10
-    DIR/figures/             Figs. 8, 9, 11, 12, confusion matrices, DAgger progress
+    DIR/figures/             Figs. 8, 9, 11, 12, confusion matrices, DAgger progress, the transfer's cost
     DIR/results.json, table2.md
 
-The same scale and seed give the same table, whatever the number of workers.
+The same scale and seed give the same tables, whatever the number of workers.
 """
 
 from __future__ import annotations
@@ -31,12 +45,14 @@ from qbot_lab.config import to_mapping
 from qbot_lab.diagnosis.training import TrainingConfig, load_training_config
 from qbot_lab.errors import QbotLabError
 from qbot_lab.runs import write_bytes
-from qbot_lab.sim.config import ExperimentConfig
+from qbot_lab.sim.config import ExperimentConfig, lab_tier
 
-__all__ = ["Scale", "scale", "SCALES", "STAGES", "reproduce", "ReproductionError"]
+__all__ = ["Scale", "scale", "SCALES", "STAGES", "PROTOCOLS", "reproduce", "ReproductionError"]
 
-STAGES = ("train_data", "test_data", "model", "evaluation", "switching", "report")
+STAGES = ("train_data", "test_data", "lab_data", "model", "model_lab", "evaluation", "switching", "report")
 SCALES = ("quick", "paper")
+#: Where each protocol's held-out runs come from (the dataset folder under ``DIR/data``).
+PROTOCOLS = {"paper": "lab", "same": "test"}
 _STATE = "stages.json"
 
 
@@ -118,19 +134,24 @@ def _versions() -> dict[str, str]:
 
 def reproduce(out: Path, scale: Scale, seed: int = 0, workers: int = 1,
               say: Callable[[str], None] | None = None,
-              progress: Callable[[str, int, int], None] | None = None) -> dict[str, Any]:
+              progress: Callable[[str, int, int], None] | None = None, protocol: str = "paper") -> dict[str, Any]:
     """Run (or finish) the reproduction of ``scale`` with ``seed`` in folder ``out``; returns ``results.json``'s
-    content. ``say`` gets one line per step; ``progress(stage, done, total)`` follows the dataset stages."""
+    content, whose top-level table is ``protocol``'s (``paper``: scored on the lab tier; ``same``: on the design
+    tier). ``say`` gets one line per step; ``progress(stage, done, total)`` follows the dataset stages."""
     from qbot_lab.data.dataset import DatasetSpec
 
+    if protocol not in PROTOCOLS:
+        raise ReproductionError(f"unknown protocol {protocol!r}; known: {', '.join(PROTOCOLS)}")
     out, say = Path(out), say or (lambda text: None)
     settings = replace(scale.training, seed=seed)
     config = ExperimentConfig()
-    seeds = {"train": seed, "test": seed + 1, "switching": seed, "training": seed}
+    lab = lab_tier(config)
+    seeds = {"train": seed, "test": seed + 1, "lab": seed + 2, "switching": seed, "training": seed}
     specs = {"train": DatasetSpec(config, per_class=scale.train_per_class, seed=seeds["train"]),
-             "test": DatasetSpec(config, per_class=scale.test_per_class, seed=seeds["test"])}
-    asked = {"scale": {**asdict(scale), "training": asdict(settings)}, "seed": seed,
-             "experiment": to_mapping(config)}
+             "test": DatasetSpec(config, per_class=scale.test_per_class, seed=seeds["test"]),
+             "lab": DatasetSpec(lab, per_class=scale.test_per_class, seed=seeds["lab"])}
+    asked = {"scale": {**asdict(scale), "training": asdict(settings)}, "seed": seed, "protocol": protocol,
+             "experiment": to_mapping(config), "lab": to_mapping(lab)}
     stages = _Stages(out, json.loads(json.dumps(asked)))
     data = {name: out / "data" / name for name in specs}
 
@@ -148,28 +169,18 @@ def reproduce(out: Path, scale: Scale, seed: int = 0, workers: int = 1,
 
         return list(Dataset(data[name]))
 
-    def model() -> None:
-        from qbot_lab.diagnosis.dagger import train
+    def model(folder: str, tier: str) -> Callable[[], None]:
+        def work() -> None:
+            from qbot_lab.diagnosis.dagger import train
 
-        train(runs("train"), config, out / "model", settings, progress=lambda text: say(f"  {text}"))
+            train(runs("train"), config, out / folder, replace(settings, rollout_tier=tier),
+                  progress=lambda text: say(f"  {text}"))
+        return work
 
     def evaluation() -> None:
-        from qbot_lab.diagnosis.baselines import evaluate_baselines
-        from qbot_lab.diagnosis.models import evaluate_model
-
-        train_runs, test_runs = runs("train"), runs("test")
-        shared = {r.meta["seed"] for r in train_runs} & {r.meta["seed"] for r in test_runs}
-        if shared:
-            raise ReproductionError(f"{len(shared)} held-out run seed(s) are also training seeds")
-        ours = evaluate_model(out / "model", test_runs)
-        base = evaluate_baselines(train_runs, test_runs, ours["classes"], seed=seed)
-        result = {"classes": ours["classes"], "methods": {**ours["methods"], **base["methods"]},
-                  "truth": [r.label for r in test_runs], "locations": [r.meta["fault"]["location"]
-                                                                         for r in test_runs],
-                  "run_scores": ours["run_scores"], "baseline_predicted": base["predicted"],
-                  "classify_s": {**ours["classify_s"], "baselines": base["classify_s"]},
-                  "baseline_fit_s": base["fit_s"]}
-        write_bytes(out / "evaluation.json", json.dumps(result).encode())
+        train_runs = runs("train")
+        result = {name: _evaluate(out, train_runs, runs(folder), seed) for name, folder in PROTOCOLS.items()}
+        write_bytes(out / "evaluation.json", json.dumps({"protocols": result}).encode())
 
     def switching() -> None:
         from qbot_lab.study.switching import switching_experiment
@@ -179,10 +190,35 @@ def reproduce(out: Path, scale: Scale, seed: int = 0, workers: int = 1,
     def report() -> None:
         _report(out, seeds, asked, stages.done)
 
-    for name, work in (("train_data", dataset("train")), ("test_data", dataset("test")), ("model", model),
+    for name, work in (("train_data", dataset("train")), ("test_data", dataset("test")), ("lab_data", dataset("lab")),
+                       ("model", model("model", "design")), ("model_lab", model("model_lab", "lab")),
                        ("evaluation", evaluation), ("switching", switching), ("report", report)):
         stages.run(name, work, say)
     return json.loads((out / "results.json").read_text(encoding="utf-8"))
+
+
+def _evaluate(out: Path, train_runs: list, test_runs: list, seed: int) -> dict[str, Any]:
+    """Every method on one protocol's held-out runs: the model's four, the eight baselines fitted on D0, and the
+    lab-rollout model's novices (``dagger_lab``)."""
+    from qbot_lab.diagnosis.baselines import evaluate_baselines
+    from qbot_lab.diagnosis.models import evaluate_model
+
+    shared = {r.meta["seed"] for r in train_runs} & {r.meta["seed"] for r in test_runs}
+    if shared:
+        raise ReproductionError(f"{len(shared)} held-out run seed(s) are also training seeds")
+    ours = evaluate_model(out / "model", test_runs)
+    lab_rollouts = evaluate_model(out / "model_lab", test_runs)
+    base = evaluate_baselines(train_runs, test_runs, ours["classes"], seed=seed)
+    return {"classes": ours["classes"], "methods": {**ours["methods"], **base["methods"]},
+            "dagger_lab": {key: lab_rollouts["methods"][key] for key in ("novice_d0", "transmissibility_dagger")},
+            "truth": [r.label for r in test_runs], "locations": [r.meta["fault"]["location"] for r in test_runs],
+            "run_scores": ours["run_scores"], "baseline_predicted": base["predicted"],
+            "classify_s": {**ours["classify_s"], "baselines": base["classify_s"]}, "baseline_fit_s": base["fit_s"]}
+
+
+def _summary(methods: dict[str, Any]) -> dict[str, Any]:
+    return {key: {"per_class": m["per_class"], "accuracy": m["accuracy"], "correct": m["correct"],
+                  "total": m["total"], "confusion": m["confusion"]} for key, m in methods.items()}
 
 
 def _report(out: Path, seeds: dict[str, int], asked: dict[str, Any],
@@ -190,18 +226,27 @@ def _report(out: Path, seeds: dict[str, int], asked: dict[str, Any],
     """results.json, table2.md and every figure, from the stages' files."""
     from qbot_lab.data.dataset import Dataset
     from qbot_lab.diagnosis.novice import Novice
-    from qbot_lab.study.figures import plot_confusions, plot_estimates, plot_mean_norms, plot_per_class
+    from qbot_lab.study.figures import (
+        plot_confusions,
+        plot_estimates,
+        plot_mean_norms,
+        plot_per_class,
+        plot_transfer,
+    )
     from qbot_lab.study.switching import plot_switching
-    from qbot_lab.study.table2 import format_table2, markdown_table2
+    from qbot_lab.study.table2 import format_dagger_lab, format_table2, markdown_table2
 
-    evaluation = json.loads((out / "evaluation.json").read_text(encoding="utf-8"))
+    protocols = json.loads((out / "evaluation.json").read_text(encoding="utf-8"))["protocols"]
+    protocol = asked["protocol"]
+    evaluation = protocols[protocol]
     switching = json.loads((out / "switching" / "switching.json").read_text(encoding="utf-8"))
     log = json.loads((out / "model" / "log.json").read_text(encoding="utf-8"))
+    log_lab = json.loads((out / "model_lab" / "log.json").read_text(encoding="utf-8"))
     figures = out / "figures"
     figures.mkdir(exist_ok=True)
     methods, classes = evaluation["methods"], evaluation["classes"]
 
-    test = Dataset(out / "data" / "test")
+    test = Dataset(out / "data" / PROTOCOLS[protocol])
     examples = [test.run(test.labels.index(c)) for c in classes]
     for name, checkpoint, title in (("fig8_estimates_d0.png", "novice_d0", "online estimates before DAgger (D0)"),
                                     ("fig9_estimates_dagger.png", "novice", "online estimates after DAgger")):
@@ -211,22 +256,38 @@ def _report(out: Path, seeds: dict[str, int], asked: dict[str, Any],
     plot_mean_norms(classes, evaluation["truth"], evaluation["run_scores"], figures / "fig11_mean_norms.png")
     plot_per_class(methods, figures / "fig12_per_class.png")
     plot_confusions(methods, figures / "confusions.png")
+    plot_transfer({name: p["methods"] for name, p in protocols.items()}, figures / "transfer.png")
     shutil.copyfile(out / "model" / "dagger.png", figures / "dagger.png")
+    shutil.copyfile(out / "model_lab" / "dagger.png", figures / "dagger_lab_rollouts.png")
 
-    table = markdown_table2(methods)
-    write_bytes(out / "table2.md", (f"# Table 2, reproduced ({asked['scale']['name']} scale, seed {asked['seed']})"
-                                    f"\n\n{table}\n").encode())
+    title = f"{asked['scale']['name']} scale, seed {asked['seed']}"
+    sections = [f"# Table 2, reproduced ({title})"]
+    for name in sorted(protocols, key=lambda n: n != protocol):
+        sections += [f"## Protocol `{name}`: {_DESCRIBE[name]}", markdown_table2(protocols[name]["methods"]),
+                     format_dagger_lab(protocols[name]["dagger_lab"], markdown=True)]
+    write_bytes(out / "table2.md", ("\n\n".join(sections) + "\n").encode())
+
+    def dagger_log(entries: list) -> list:
+        return [{k: e[k] for k in ("epoch", "samples_aggregated", "disagreement_rate", "validation")}
+                for e in entries]
+
+    entries = {name: {"methods": _summary(p["methods"]), "dagger_lab": _summary(p["dagger_lab"]),
+                      "held_out": PROTOCOLS[name], "table2": format_table2(p["methods"]),
+                      "dagger_lab_table": format_dagger_lab(p["dagger_lab"])} for name, p in protocols.items()}
     results = {
-        "schema_version": 1, "kind": "qbot_lab.reproduction", "classes": classes,
-        "methods": {key: {"per_class": m["per_class"], "accuracy": m["accuracy"], "correct": m["correct"],
-                          "total": m["total"], "confusion": m["confusion"]} for key, m in methods.items()},
+        "schema_version": 1, "kind": "qbot_lab.reproduction", "protocol": protocol, "classes": classes,
+        "methods": entries[protocol]["methods"],
         "switching": switching["segments"],
-        "dagger": [{k: e[k] for k in ("epoch", "samples_aggregated", "disagreement_rate", "validation")}
-                   for e in log["epochs"]],
+        "dagger": dagger_log(log["epochs"]), "dagger_lab_rollouts": dagger_log(log_lab["epochs"]),
         "configuration": asked, "seeds": seeds,
         "timings": {"stages_s": dict(done), "classify_s": evaluation["classify_s"],
                     "baseline_fit_s": evaluation["baseline_fit_s"]},
         "versions": _versions(),
-        "table2": format_table2(methods),
+        "table2": entries[protocol]["table2"],
+        "protocols": entries,
     }
     write_bytes(out / "results.json", json.dumps(results, indent=1).encode())
+
+
+_DESCRIBE = {"paper": "trained on the design tier, scored on 40 lab-tier runs per class (as the paper did)",
+             "same": "trained and scored on the design tier"}

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from typing import Any
 
-__all__ = ["ROWS", "NAMES", "PAPER", "format_table2", "markdown_table2"]
+__all__ = ["ROWS", "NAMES", "PAPER", "format_table2", "markdown_table2", "format_dagger_lab"]
 
 #: Table 2 method keys, in the order we print them, and their names in the paper (or ours, for rows it lacks).
 NAMES = {
@@ -75,3 +75,19 @@ def markdown_table2(methods: dict[str, dict[str, Any]]) -> str:
     out = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     out += ["| " + " | ".join(r) + " |" for r in rows]
     return "\n".join(out)
+
+
+def format_dagger_lab(methods: dict[str, dict[str, Any]], markdown: bool = False) -> str:
+    """The novices of the model whose DAgger rollouts came from the lab tier: before and after DAgger."""
+    names = {"novice_d0": "Novice, D0 only (lab-rollout model)",
+             "transmissibility_dagger": "DAgger novice, rollouts from the lab"}
+    classes = next(iter(methods.values()))["classes"]
+    head = ["method", *classes, "successes", "accuracy"]
+    rows = [[names[key], *(f"{m['per_class'][c]['correct']}/{m['per_class'][c]['total']}" for c in classes),
+             f"{m['correct']}/{m['total']}", f"{100 * m['accuracy']:.1f} %"] for key, m in methods.items()]
+    if markdown:
+        return "\n".join(["| " + " | ".join(head) + " |", "|" + "---|" * len(head),
+                          *("| " + " | ".join(r) + " |" for r in rows)])
+    widths = [max(len(r[i]) for r in [head, *rows]) for i in range(len(head))]
+    return "\n".join("  ".join(c.ljust(widths[0]) if i == 0 else c.rjust(widths[i]) for i, c in enumerate(r))
+                     for r in [head, *rows])

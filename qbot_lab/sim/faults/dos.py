@@ -4,9 +4,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-import numpy as np
-
 from qbot_lab.config import check_choices, check_range
+from qbot_lab.signals import burst_states
 from qbot_lab.sim.faults.base import Fault, FaultEffects, FaultRealization, check_links, link_name, register
 
 
@@ -50,12 +49,7 @@ class DosFault(Fault):
         burst, gap = float(rng.uniform(*settings.burst)), float(rng.uniform(*settings.gap))
         period = config.sim.sample_time
         leave_burst, enter_burst = min(1.0, period / burst), min(1.0, period / gap)
-        draws = rng.random(len(grid.samples))
-        dropped = np.zeros(len(grid.samples), dtype=bool)
-        state = False
-        for k, u in enumerate(draws):
-            state = (u >= leave_burst) if state else (u < enter_burst)
-            dropped[k] = state
+        dropped = burst_states(rng.random(len(grid.samples)), enter_burst, leave_burst)
         effects = FaultEffects.none(grid)
         effects.link_drop[link - 1] = dropped
         params = {"location": link_name(link), "link": link, "mean_burst": burst, "mean_gap": gap,
