@@ -210,3 +210,26 @@ def test_presets_by_name_on_the_command_line(tmp_path, capsys):
 def test_lab_config_refuses_a_dead_zone_above_the_battery():
     with pytest.raises(ConfigError, match="lab.dead_zone"):
         LabConfig(battery=(12.0, 14.0), dead_zone=12.5)
+
+
+def test_a_dataset_with_a_dead_zone_above_the_supply_is_refused_before_anything_is_written(tmp_path, capsys):
+    path = tmp_path / "bad.toml"
+    path.write_text("[lab]\ndead_zone = 20.0\n")  # no battery: the supply is the actuators' 14.8 V
+    out = tmp_path / "data"
+    assert main(["dataset", "--config", str(path), "--per-class", "1", "--duration", "10", "--out", str(out)]) == 2
+    assert "lab.dead_zone" in capsys.readouterr().err
+    assert not out.exists()
+
+
+def test_training_takes_its_rollouts_from_the_tier_it_is_told():
+    from qbot_lab.diagnosis.training import TrainingConfig, load_training_config, rollout_config
+    from qbot_lab.errors import QbotLabError
+
+    lab = load_training_config("lab")  # the packaged preset, by name
+    assert lab.rollout_tier == "lab" and load_training_config("quick").rollout_tier == "design"
+    config = ExperimentConfig().replace(sim={"duration": 20.0})
+    assert rollout_config(config, load_training_config("quick")) is config
+    moved = rollout_config(config, lab)
+    assert moved.lab.enabled and moved.sim.duration == 20.0
+    with pytest.raises(QbotLabError, match="rollout_tier"):
+        TrainingConfig(rollout_tier="moon")

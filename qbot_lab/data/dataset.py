@@ -25,7 +25,7 @@ import numpy as np
 
 from qbot_lab import __version__
 from qbot_lab.config import to_mapping
-from qbot_lab.data.platforms import config_from_mapping, fault_classes, platform_of, simulator
+from qbot_lab.data.platforms import config_from_mapping, fault_classes, get_platform, platform_of, simulator
 from qbot_lab.errors import ConfigError, QbotLabError, RunFileError
 from qbot_lab.runs import Run, load_run, write_bytes
 from qbot_lab.sim.config import ExperimentConfig
@@ -82,6 +82,7 @@ class DatasetSpec:
             if label not in known:
                 raise ConfigError(f"unknown fault {label!r}; known: {', '.join(known)}")
             self.config_for(label)  # every class's configuration must be valid before any work starts
+        get_platform(self.platform).check(self.config)
 
     @property
     def platform(self) -> str:

@@ -41,6 +41,9 @@ class Platform:
         them a lag-aware operator).
     switching : callable
         ``switching(config, sequence, segment) -> config``: a run of ``segment`` s of each class in ``sequence``.
+    check : callable
+        ``check(config)``: raise :class:`~qbot_lab.errors.ConfigError` where the configuration does not fit the
+        simulator's model (what the configuration alone cannot know), before any work starts.
     """
 
     name: str
@@ -52,6 +55,7 @@ class Platform:
     yaw: bool
     holding: Callable[[], tuple[str, ...]]
     switching: Callable[[Any, Sequence[str], float], Any]
+    check: Callable[[Any], None] = lambda config: None
 
     def member_name(self, index: int) -> str:
         """Name of member ``index`` (1-based)."""
@@ -62,6 +66,7 @@ def _qbot() -> Platform:
     from qbot_lab.sim.config import ExperimentConfig
     from qbot_lab.sim.experiment import simulate
     from qbot_lab.sim.faults import fault_names, get_fault
+    from qbot_lab.sim.testbed import Testbed
 
     def switching(config, sequence, segment):
         return config.replace(sim={"duration": segment * len(sequence)},
@@ -74,7 +79,7 @@ def _qbot() -> Platform:
         faults=fault_names, member="qbot",
         order_grid=tuple((d, r) for d in (0, 2, 5, 10, 20) for r in (5, 10, 20)), yaw=True,
         holding=lambda: tuple(name for name in fault_names() if get_fault(name).holds_messages),
-        switching=switching)
+        switching=switching, check=lambda config: Testbed(config).check_supply())
 
 
 def _cav() -> Platform:

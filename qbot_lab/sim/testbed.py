@@ -111,6 +111,7 @@ class Testbed:
         self._ctrl = self.batch.bind("ctrl")
         self._drive: DriveTrain | None = None
         self._sensor_ticks = max(1, int(round(self.lab.sensor_period / config.controller.period))) if self.lab else 1
+        self.check_supply()
         shape = (runs, self.robots, 2)
         self.wheel_loop = WheelSpeedPI(
             config.controller.kp, config.controller.ki, config.controller.period, voltage_limit, shape
@@ -151,6 +152,16 @@ class Testbed:
             fields["actuator_gainprm"][:, self._actuators[i], 1] *= motor_constant[:, i]
         self.batch.set_const()
 
+    def check_supply(self) -> None:
+        """Refuse a lab dead band at or above the lowest supply a run can have (the battery's low end, or the
+        actuators' control range without one): no command could ever move a wheel."""
+        if self.lab is None:
+            return
+        supply = self.lab.battery[0] if self.lab.battery else float(self.model.actuator_ctrlrange[self._actuators,
+                                                                                                  1].min())
+        if self.lab.dead_zone >= supply:
+            raise ConfigError(f"lab.dead_zone ({self.lab.dead_zone} V) must lie below the supply ({supply:.2f} V)")
+
     def set_lab(self, states: list[LabState]) -> None:
         """Give every run its lab state (one per run): floor and caster friction, battery, loop jitter. Call
         after :meth:`set_tolerances` and before :meth:`reset`; only for a configuration with the lab on."""
@@ -167,9 +178,6 @@ class Testbed:
             supply = np.broadcast_to(battery[:, None, None], supply.shape)
             ctrlrange = self.batch.expand("actuator_ctrlrange")
             ctrlrange[:, self._actuators.ravel()] = battery[:, None, None] * np.array([-1.0, 1.0])
-        if self.lab.dead_zone >= supply.min():
-            raise ConfigError(f"lab.dead_zone ({self.lab.dead_zone} V) must lie below the supply "
-                              f"({supply.min():.2f} V)")
         jitter = np.stack([s.jitter for s in states], axis=1)  # (ticks, runs, robots)
         first = self._actuators[0, 0]  # the dcmotor's gainprm holds (resistance in ohm, motor constant K)
         resistance, constant = self.model.actuator_gainprm[first, :2]
