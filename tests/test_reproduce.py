@@ -17,7 +17,7 @@ from qbot_lab.diagnosis.baselines import BASELINES
 from qbot_lab.diagnosis.training import TrainingConfig
 from qbot_lab.study.reproduce import ReproductionError, Scale, reproduce, scale
 
-REDUCED = Scale("reduced", train_per_class=100, test_per_class=10, switching_segment=40.0,
+REDUCED = Scale("reduced", train_per_class=100, test_per_class=10, switching_segment=40.0, ladder_per_class=2,
                 training=TrainingConfig(hidden=(128,) * 4, d0_epochs=4, dagger_epochs=1, rollouts=6,
                                         retrain_epochs=1, validation_per_class=2, stride=3))
 TINY = Scale("tiny", train_per_class=30, test_per_class=2, switching_segment=15.0,
@@ -117,6 +117,20 @@ def test_interrupted_reproduction_resumes_with_the_same_table_on_two_workers(tmp
     assert {p: p.stat().st_mtime_ns for p in kept} == kept  # finished stages were not redone
     assert (out / "table2.md").read_text() == (tmp_path / "whole" / "table2.md").read_text()
     assert again["protocols"] == whole["protocols"] and again["switching"] == whole["switching"]
+
+
+def test_a_ladder_is_added_to_a_finished_reproduction(replica, monkeypatch):
+    out, results = replica
+    monkeypatch.setattr("qbot_lab.study.sweep.LADDER", {"channel.loss": (0.0, 0.3)})
+    kept = (out / "evaluation.json").stat().st_mtime_ns
+    again = reproduce(out, REDUCED, seed=0, workers=1, ladder=True)
+    assert (out / "evaluation.json").stat().st_mtime_ns == kept  # only the ladder and the report ran
+    assert again["protocols"] == results["protocols"]
+    sweep = again["ladder"]["axes"]["channel.loss"]
+    assert sweep["values"] == [0.0, 0.3] and sweep["complete"] and sweep["question"] == "fixed"
+    assert all(len(m["accuracy"]) == 2 for m in sweep["methods"].values())
+    assert (out / "figures" / "ladder_channel.loss.png").is_file()
+    assert again["ladder"]["wall_s"] > 0
 
 
 def test_a_folder_of_another_reproduction_is_refused(replica, tmp_path):

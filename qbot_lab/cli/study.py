@@ -1,4 +1,5 @@
-"""``qbot-lab switching`` and ``qbot-lab reproduce``: the paper's experiments."""
+"""``qbot-lab switching``, ``qbot-lab reproduce`` and ``qbot-lab sweep``: the paper's experiments and where each
+method breaks."""
 
 from __future__ import annotations
 
@@ -33,6 +34,33 @@ def register(commands) -> None:
                             "tier); both are computed (default paper)")
     repro.add_argument("--workers", type=int, default=os.cpu_count() or 1,
                        help="parallel simulation workers (default: all cores); results do not depend on it")
+    repro.add_argument("--ladder", action="store_true",
+                       help="add the standard difficulty ladder (four axes, five values, 20 runs per class each) "
+                            "with its figures; may be added to a finished reproduction")
+
+    sweep = commands.add_parser("sweep", help="every method of Table 2 along one difficulty axis (resumable)")
+    sweep.add_argument("--model", type=Path, required=True, help="trained model folder (qbot-lab train)")
+    sweep.add_argument("--train", type=Path, required=True,
+                       help="the dataset the baselines are fitted on (the model's D0)")
+    sweep.add_argument("--axis", required=True,
+                       help="a dotted configuration key (fault.motor.amplitude, fault.delay.delay, channel.loss, "
+                            "channel.latency, reference.period, ...) or fault.amplitude, tolerance.scale, lab.scale")
+    sweep.add_argument("--values", required=True, help="comma-separated numbers or LOW-HIGH ranges (1-3,3-6)")
+    sweep.add_argument("--per-class", type=int, default=20, help="held-out runs per class and value (default 20)")
+    sweep.add_argument("--seed", type=seed, default=0, help="sweep seed (default 0); dataset seeds derive from it")
+    sweep.add_argument("--workers", type=int, default=os.cpu_count() or 1, help="parallel workers (default: all)")
+    sweep.add_argument("--config", help="experiment preset (design, lab) or TOML the axis moves "
+                                        "(default: the model's D0 configuration)")
+    sweep.add_argument("--executor", choices=("process", "dask"), default="process",
+                       help="local process pool (default) or a Dask cluster")
+    sweep.add_argument("--scheduler", help="Dask scheduler address (default: a local cluster on 127.0.0.1)")
+    sweep.add_argument("--retrain", action="store_true",
+                       help="train a model and the baselines afresh at each value instead of keeping them fixed")
+    sweep.add_argument("--train-per-class", type=int, default=100,
+                       help="with --retrain: training runs per class and value (default 100)")
+    sweep.add_argument("--training", default="quick", help="with --retrain: training preset or TOML (default quick)")
+    sweep.add_argument("--out", type=Path, required=True, help="folder for sweep.json, sweep.png and the data")
+    sweep.set_defaults(handler=sweep_command)
     repro.set_defaults(handler=reproduce_command)
 
 
@@ -51,6 +79,7 @@ def reproduce_command(args: argparse.Namespace) -> None:
 
     from qbot_lab.errors import ConfigError
     from qbot_lab.study.reproduce import reproduce, scale
+    from qbot_lab.study.sweep import describe_ladder
     from qbot_lab.study.switching import describe_segments
 
     if args.workers < 1:
@@ -65,7 +94,8 @@ def reproduce_command(args: argparse.Namespace) -> None:
     start = time.perf_counter()
     try:
         results = reproduce(args.out, scale(args.scale), args.seed, args.workers,
-                            say=lambda text: print(text, flush=True), progress=progress, protocol=args.protocol)
+                            say=lambda text: print(text, flush=True), progress=progress, protocol=args.protocol,
+                            ladder=args.ladder)
     finally:
         for bar in bars.values():
             bar.close()
@@ -83,3 +113,51 @@ def reproduce_command(args: argparse.Namespace) -> None:
           f"this call {time.perf_counter() - start:.0f} s")
     figures = ", ".join(sorted(p.name for p in (args.out / "figures").glob("*.png")))
     print(f"wrote {args.out}/results.json, table2.md, figures/ ({figures})")
+    if "ladder" in results:
+        print("\ndifficulty ladder (fixed model, 20 runs per class and value):")
+        print("\n".join(describe_ladder(results["ladder"])))
+
+
+def sweep_command(args: argparse.Namespace) -> None:
+    import signal
+
+    from tqdm import tqdm
+
+    from qbot_lab.cli.args import load_datasets
+    from qbot_lab.data.executors import make_executor
+    from qbot_lab.diagnosis.training import load_training_config
+    from qbot_lab.errors import ConfigError
+    from qbot_lab.sim.config import load_config
+    from qbot_lab.study.axes import parse_values
+    from qbot_lab.study.sweep import describe_sweep, sweep
+
+    for name in ("per_class", "workers", "train_per_class"):
+        if getattr(args, name) < 1:
+            raise ConfigError(f"--{name.replace('_', '-')} must be at least 1, got {getattr(args, name)}")
+    make_executor(args.executor, args.workers, args.scheduler)  # a bad executor choice fails before any work
+    values = parse_values(args.values)
+    config = load_config(args.config) if args.config else None
+    training = load_training_config(args.training) if args.retrain else None
+    train_runs, _ = load_datasets([args.train])
+    signal.signal(signal.SIGTERM, signal.default_int_handler)
+    bars: dict[str, tqdm] = {}
+
+    def progress(stage: str, done: int, total: int) -> None:
+        bar = bars.setdefault(stage, tqdm(total=total, unit="run", desc=stage, disable=None, leave=False))
+        bar.update(done - bar.n)
+
+    start = time.perf_counter()
+    try:
+        result = sweep(args.out, args.model, train_runs, args.axis, values, args.per_class, args.seed,
+                       lambda: make_executor(args.executor, args.workers, args.scheduler), config=config,
+                       retrain=args.retrain, training=training, train_per_class=args.train_per_class,
+                       say=lambda text: print(text, flush=True), progress=progress)
+    finally:
+        for bar in bars.values():
+            bar.close()
+    print()
+    print(describe_sweep(result))
+    if args.retrain:
+        print(f"training cost: {sum(r['train_s'] + r['baseline_fit_s'] for r in result['runs']):.0f} s "
+              f"over {len(result['runs'])} values")
+    print(f"this call {time.perf_counter() - start:.0f} s; wrote {args.out}/sweep.json, sweep.png")

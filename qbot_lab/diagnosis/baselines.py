@@ -25,7 +25,7 @@ from qbot_lab.data.metrics import best_lag
 from qbot_lab.errors import QbotLabError
 from qbot_lab.runs import Run
 
-__all__ = ["BASELINES", "run_features", "make_baseline", "fit_baselines", "evaluate_baselines"]
+__all__ = ["BASELINES", "run_features", "make_baseline", "fit_baselines", "score_baselines", "evaluate_baselines"]
 
 #: Table 2 keys and the paper's names.
 BASELINES = {"q_svm": "Q-SVM", "c_svm": "C-SVM", "qd": "QD", "g_nb": "G-NB", "ce_knn": "CE-KNN", "c_knn": "C-KNN",
@@ -99,22 +99,28 @@ def fit_baselines(train: Sequence[Run], seed: int = 0) -> dict[str, object]:
     return fitted
 
 
-def evaluate_baselines(train: Sequence[Run], test: Sequence[Run], classes: Sequence[str],
-                       seed: int = 0) -> dict[str, Any]:
-    """Fit the eight on ``train`` and score them on ``test``: ``methods`` (per-class k/n, accuracy, confusion),
-    each run's decision (``predicted``) and the fit and classify times (s)."""
-    import time
-
+def score_baselines(fitted: dict[str, object], test: Sequence[Run], classes: Sequence[str]) -> dict[str, Any]:
+    """Fitted baselines scored on ``test``: ``methods`` (per-class k/n, accuracy, confusion) and each run's
+    decision (``predicted``)."""
     from qbot_lab.diagnosis.scoring import score
 
-    start = time.perf_counter()
-    fitted = fit_baselines(train, seed)
-    fit_s = time.perf_counter() - start
     x = np.stack([run_features(run) for run in test])
     truth = [run.label for run in test]
     methods, predicted = {}, {}
     for key, model in fitted.items():
         predicted[key] = [str(label) for label in model.predict(x)]
         methods[key] = score(truth, predicted[key], classes)
-    return {"methods": methods, "predicted": predicted, "fit_s": fit_s,
-            "classify_s": time.perf_counter() - start - fit_s}
+    return {"methods": methods, "predicted": predicted}
+
+
+def evaluate_baselines(train: Sequence[Run], test: Sequence[Run], classes: Sequence[str],
+                       seed: int = 0) -> dict[str, Any]:
+    """Fit the eight on ``train`` and score them on ``test``: ``methods`` (per-class k/n, accuracy, confusion),
+    each run's decision (``predicted``) and the fit and classify times (s)."""
+    import time
+
+    start = time.perf_counter()
+    fitted = fit_baselines(train, seed)
+    fit_s = time.perf_counter() - start
+    scored = score_baselines(fitted, test, classes)
+    return {**scored, "fit_s": fit_s, "classify_s": time.perf_counter() - start - fit_s}

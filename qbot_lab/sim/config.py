@@ -282,9 +282,16 @@ def load_config(path) -> ExperimentConfig:
     return from_mapping(read_toml(config_path(path)), ExperimentConfig)
 
 
-def lab_tier(config: ExperimentConfig) -> ExperimentConfig:
+def lab_tier(config: ExperimentConfig, scale: float = 1.0) -> ExperimentConfig:
     """``config`` moved to the lab tier: the packaged ``lab`` preset's departures applied over it (its run
-    length, reference and faults kept)."""
+    length, reference and faults kept), each multiplied by ``scale`` (0: ``config`` itself; 1: the preset's;
+    see :func:`qbot_lab.sim.lab.scale_departures`)."""
     from qbot_lab.paths import experiment_preset
+    from qbot_lab.sim.lab import scale_departures
 
-    return from_mapping(merge(to_mapping(config), read_toml(experiment_preset("lab"))), ExperimentConfig)
+    check_non_negative("lab.scale", scale)
+    if scale == 0:
+        return config
+    design = to_mapping(config)
+    moved = scale_departures(design, read_toml(experiment_preset("lab")), scale)
+    return from_mapping(merge(design, moved), ExperimentConfig)

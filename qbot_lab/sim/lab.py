@@ -18,10 +18,16 @@ import numpy as np
 from qbot_lab.config import check_non_negative, check_range
 from qbot_lab.errors import ConfigError
 
-__all__ = ["LabConfig", "LabState", "draw_lab", "gyro_reading", "GYRO_RANGE"]
+__all__ = ["LabConfig", "LabState", "draw_lab", "gyro_reading", "scale_departures", "GYRO_RANGE"]
 
 #: Full scale of the L3G4200D gyro as the Kobuki sets it, deg/s (kobuki anatomy.rst).
 GYRO_RANGE = 250.0
+
+#: What an empty range means in the design tier, as a point a departure starts from: the MJCF's tyre friction
+#: (``qbot2e.xml``) and its supply, the actuators' control range. Other empty ranges start from 0.
+DESIGN_POINTS = {("lab", "wheel_friction"): 1.0, ("lab", "battery"): 14.8}
+#: Keys that are on or off rather than a magnitude: any positive scale takes the lab's value.
+SWITCHES = {("lab", "sensor_period"), ("channel", "reference_link")}
 
 
 def _check_optional_range(name: str, value: tuple[float, ...], strict: bool = False) -> None:
@@ -189,3 +195,28 @@ def gyro_reading(true_rate: np.ndarray, bias: np.ndarray, scale: np.ndarray, noi
         rate = np.round(rate / quantum) * quantum
     limit = np.radians(GYRO_RANGE)
     return np.clip(rate, -limit, limit)
+
+
+def scale_departures(design: dict, lab: dict, scale: float) -> dict:
+    """The tables of ``lab`` (a preset's, e.g. ``presets/lab.toml``) moved ``scale`` of the way from ``design``
+    (a configuration mapping): each number ``d + scale * (l - d)``, each range element-wise from the design's
+    point, each switch on for any positive scale. 0 gives the design's values, 1 the lab's, 2 twice the lab's
+    departures; the configuration refuses a result outside its physical range."""
+    if not scale > 0:
+        return {}
+    if scale == 1:
+        return lab
+    moved: dict[str, dict] = {}
+    for section, table in lab.items():
+        for key, value in table.items():
+            start = design.get(section, {}).get(key)
+            if (section, key) in SWITCHES or isinstance(value, bool):
+                new = value
+            elif isinstance(value, list):
+                point = DESIGN_POINTS.get((section, key), 0.0)
+                origin = start if start else [point] * len(value)
+                new = [o + scale * (v - o) for o, v in zip(origin, value)]
+            else:
+                new = start + scale * (value - start)
+            moved.setdefault(section, {})[key] = new
+    return moved

@@ -49,7 +49,8 @@ from qbot_lab.sim.config import ExperimentConfig, lab_tier
 
 __all__ = ["Scale", "scale", "SCALES", "STAGES", "PROTOCOLS", "reproduce", "ReproductionError"]
 
-STAGES = ("train_data", "test_data", "lab_data", "model", "model_lab", "evaluation", "switching", "report")
+#: The stages in order (``ladder`` only when asked for).
+STAGES = ("train_data", "test_data", "lab_data", "model", "model_lab", "evaluation", "switching", "ladder", "report")
 SCALES = ("quick", "paper")
 #: Where each protocol's held-out runs come from (the dataset folder under ``DIR/data``).
 PROTOCOLS = {"paper": "lab", "same": "test"}
@@ -62,13 +63,15 @@ class ReproductionError(QbotLabError):
 
 @dataclass(frozen=True)
 class Scale:
-    """How big a reproduction is: D0 runs per class, held-out runs per class, training, switching segment (s)."""
+    """How big a reproduction is: D0 runs per class, held-out runs per class, training, switching segment (s),
+    and the held-out runs per class of each value of the difficulty ladder (``--ladder``)."""
 
     name: str
     train_per_class: int
     test_per_class: int = 40
     training: TrainingConfig = field(default_factory=TrainingConfig)
     switching_segment: float = 90.0
+    ladder_per_class: int = 20
 
 
 def scale(name: str) -> Scale:
@@ -134,10 +137,13 @@ def _versions() -> dict[str, str]:
 
 def reproduce(out: Path, scale: Scale, seed: int = 0, workers: int = 1,
               say: Callable[[str], None] | None = None,
-              progress: Callable[[str, int, int], None] | None = None, protocol: str = "paper") -> dict[str, Any]:
+              progress: Callable[[str, int, int], None] | None = None, protocol: str = "paper",
+              ladder: bool = False) -> dict[str, Any]:
     """Run (or finish) the reproduction of ``scale`` with ``seed`` in folder ``out``; returns ``results.json``'s
     content, whose top-level table is ``protocol``'s (``paper``: scored on the lab tier; ``same``: on the design
-    tier). ``say`` gets one line per step; ``progress(stage, done, total)`` follows the dataset stages."""
+    tier). ``ladder`` adds the standard difficulty ladder (:data:`qbot_lab.study.sweep.LADDER`) with the fixed
+    model, also to a finished reproduction. ``say`` gets one line per step; ``progress(stage, done, total)``
+    follows the dataset stages."""
     from qbot_lab.data.dataset import DatasetSpec
 
     if protocol not in PROTOCOLS:
@@ -187,13 +193,27 @@ def reproduce(out: Path, scale: Scale, seed: int = 0, workers: int = 1,
 
         switching_experiment(out / "model", seeds["switching"], out / "switching", segment=scale.switching_segment)
 
+    def difficulty_ladder() -> None:
+        from qbot_lab.data.executors import make_executor
+        from qbot_lab.study.sweep import ladder as run_ladder
+
+        result = run_ladder(out / "ladder", out / "model", runs("train"), seed,
+                            lambda: make_executor("process", workers), per_class=scale.ladder_per_class,
+                            say=lambda text: say(f"  {text}"), progress=progress)
+        write_bytes(out / "ladder" / "ladder.json", json.dumps(result).encode())
+
     def report() -> None:
         _report(out, seeds, asked, stages.done)
 
-    for name, work in (("train_data", dataset("train")), ("test_data", dataset("test")), ("lab_data", dataset("lab")),
-                       ("model", model("model", "design")), ("model_lab", model("model_lab", "lab")),
-                       ("evaluation", evaluation), ("switching", switching), ("report", report)):
-        stages.run(name, work, say)
+    work = [("train_data", dataset("train")), ("test_data", dataset("test")), ("lab_data", dataset("lab")),
+            ("model", model("model", "design")), ("model_lab", model("model_lab", "lab")),
+            ("evaluation", evaluation), ("switching", switching)]
+    if ladder:
+        work.append(("ladder", difficulty_ladder))
+        if "ladder" not in stages.done:
+            stages.done.pop("report", None)  # the report is written again, with the ladder
+    for name, stage in [*work, ("report", report)]:
+        stages.run(name, stage, say)
     return json.loads((out / "results.json").read_text(encoding="utf-8"))
 
 
@@ -259,6 +279,13 @@ def _report(out: Path, seeds: dict[str, int], asked: dict[str, Any],
     plot_transfer({name: p["methods"] for name, p in protocols.items()}, figures / "transfer.png")
     shutil.copyfile(out / "model" / "dagger.png", figures / "dagger.png")
     shutil.copyfile(out / "model_lab" / "dagger.png", figures / "dagger_lab_rollouts.png")
+    ladder = out / "ladder" / "ladder.json"
+    if ladder.exists():
+        ladder = json.loads(ladder.read_text(encoding="utf-8"))
+        for axis in ladder["axes"]:
+            shutil.copyfile(out / "ladder" / axis / "sweep.png", figures / f"ladder_{axis}.png")
+    else:
+        ladder = None
 
     title = f"{asked['scale']['name']} scale, seed {asked['seed']}"
     sections = [f"# Table 2, reproduced ({title})"]
@@ -286,6 +313,8 @@ def _report(out: Path, seeds: dict[str, int], asked: dict[str, Any],
         "table2": entries[protocol]["table2"],
         "protocols": entries,
     }
+    if ladder is not None:
+        results["ladder"] = ladder
     write_bytes(out / "results.json", json.dumps(results, indent=1).encode())
 
 

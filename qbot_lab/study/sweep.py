@@ -1,0 +1,279 @@
+"""Where each method breaks: every method of Table 2 scored along one difficulty axis (:mod:`qbot_lab.study.axes`).
+
+For each value of the axis, a held-out dataset of ``per_class`` runs per class (dataset seeds of their own,
+checked disjoint from the training runs' and from each other) is scored by the model's four methods and the
+eight baselines. Two questions can be asked, and ``sweep.json`` says which: ``fixed`` (the model and the
+baselines trained once, on ``train``: how far does what was learned carry?) or ``retrain`` (a model and the
+baselines trained afresh at each value: how hard is the problem itself?). The folder::
+
+    DIR/sweep.json      axis, values, question, per method accuracy and per-class accuracy per value, runs, times
+    DIR/sweep.png       accuracy against the value, one line per method (the paper's operator dashed)
+    DIR/data/NNN/       each value's held-out runs (and, with retrain, DIR/train/NNN and DIR/models/NNN)
+
+``sweep.json`` is rewritten after each value; run again, the same command keeps the finished values.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import asdict
+from pathlib import Path
+from typing import Any
+
+from qbot_lab.config import to_mapping
+from qbot_lab.errors import QbotLabError
+from qbot_lab.runs import write_bytes
+from qbot_lab.study.axes import Value, get_axis, value_label
+
+__all__ = ["SweepError", "sweep", "plot_sweep", "dataset_seed", "describe_sweep", "describe_ladder", "LADDER",
+           "ladder"]
+
+#: The standard ladder: four axes, five values each (the design tier's setting among them where it has one).
+LADDER = {
+    "fault.amplitude": (0.005, 0.01, 0.02, 0.05, 0.1),
+    "fault.delay.delay": ((0.1, 0.3), (0.3, 1.0), (1.0, 3.0), (3.0, 6.0), (6.0, 10.0)),
+    "channel.loss": (0.0, 0.1, 0.2, 0.4, 0.6),
+    "lab.scale": (0.0, 0.5, 1.0, 1.5, 2.0),
+}
+
+_FILE = "sweep.json"
+
+
+class SweepError(QbotLabError):
+    """A sweep folder or request that cannot be used as asked."""
+
+
+def dataset_seed(seed: int, index: int, training: bool = False) -> int:
+    """The dataset seed of value ``index``'s held-out runs (or, with ``training``, of its retraining runs)."""
+    return seed * 100_003 + 2 * index + 1 + int(training) + 50_000
+
+
+def _plain(value: Value) -> float | list[float]:
+    return list(value) if isinstance(value, tuple) else value
+
+
+def sweep(out: Path, model: Path, train_runs: Sequence, axis: str, values: Sequence[Value], per_class: int,
+          seed: int, make_executor: Callable[[], Any], config=None, retrain: bool = False, training=None,
+          train_per_class: int = 100, say: Callable[[str], None] | None = None,
+          progress: Callable[[str, int, int], None] | None = None) -> dict[str, Any]:
+    """Run (or finish) a sweep; returns ``sweep.json``'s content.
+
+    ``config`` is the configuration the axis moves (default: the model's D0 configuration); ``make_executor()``
+    gives a fresh executor for each dataset (as ``qbot-lab dataset`` makes them); ``training`` the settings of
+    each retraining (default: the quick preset).
+    """
+    from qbot_lab.data.dataset import DatasetSpec
+    from qbot_lab.diagnosis.models import load_model
+
+    out, say = Path(out), say or (lambda text: None)
+    chosen = get_axis(axis)
+    loaded = load_model(model)
+    classes = list(loaded["transmissibility_dagger"].classes_)
+    base = config if config is not None else _model_config(model)
+    configs = [chosen.apply(base, value) for value in values]  # every value checked before any work
+    specs = [DatasetSpec(c, classes=tuple(classes), per_class=per_class, seed=dataset_seed(seed, i))
+             for i, c in enumerate(configs)]
+    question = "retrain" if retrain else "fixed"
+    if retrain and training is None:
+        from qbot_lab.diagnosis.training import load_training_config
+
+        training = load_training_config("quick")
+    asked = {"axis": axis, "meaning": chosen.meaning, "values": [_plain(v) for v in values], "question": question,
+             "per_class": per_class, "seed": seed, "model": str(Path(model).resolve()),
+             "config": to_mapping(base), "train_runs": len(train_runs),
+             "train_per_class": train_per_class if retrain else None,
+             "training": asdict(training) if retrain else None}
+    state = _load(out, asked)
+    train_seeds = {r.meta["seed"] for r in train_runs}
+    _check_disjoint(specs, train_seeds)
+    fixed_baselines = None
+    for i, (value, spec) in enumerate(zip(values, specs)):
+        label = value_label(value)
+        if i < len(state["runs"]):
+            say(f"[{axis} = {label}] finished earlier: kept")
+            continue
+        start = time.perf_counter()
+        say(f"[{axis} = {label}] {per_class * len(classes)} held-out runs")
+        runs = _dataset(out / "data" / f"{i:03d}", spec, make_executor, progress, f"{label} data")
+        if retrain:
+            train_spec = DatasetSpec(configs[i], classes=tuple(classes), per_class=train_per_class,
+                                     seed=dataset_seed(seed, i, training=True))
+            value_train = _dataset(out / "train" / f"{i:03d}", train_spec, make_executor, progress,
+                                   f"{label} training data")
+            model_i, fit_s = _train(out / "models" / f"{i:03d}", value_train, configs[i], training, say)
+            baselines, base_s = _fit(value_train, seed)
+        else:
+            if fixed_baselines is None:
+                fixed_baselines = _fit(train_runs, seed)
+            model_i, fit_s = Path(model), 0.0
+            baselines, base_s = fixed_baselines[0], 0.0
+        scored = _score(model_i, baselines, runs, classes)
+        state["runs"].append({"value": _plain(value), "label": label, "dataset": f"data/{i:03d}",
+                              "runs": len(runs), "dataset_seed": spec.seed, "scores": scored,
+                              "train_s": fit_s, "baseline_fit_s": base_s,
+                              "wall_s": time.perf_counter() - start})
+        _save(out, state, classes)
+        say(f"[{axis} = {label}] " + ", ".join(f"{k} {100 * v['accuracy']:.0f} %" for k, v in scored.items()
+                                                 if k in ("transmissibility_extended", "transmissibility_dagger",
+                                                          "qd")))
+    result = _save(out, state, classes)
+    plot_sweep(result, out / "sweep.png")
+    return result
+
+
+def _model_config(model: Path):
+    from qbot_lab.data.platforms import config_from_mapping
+    from qbot_lab.diagnosis.models import read_expert_file
+
+    saved = read_expert_file(model)
+    if saved.get("platform", "qbot") != "qbot":
+        raise SweepError(f"{model} is a {saved['platform']} model; sweeps move the QBot testbed's configuration")
+    return config_from_mapping(saved["experiment"], "qbot")
+
+
+def _check_disjoint(specs, train_seeds: set[int]) -> None:
+    seen: set[int] = set()
+    for i, spec in enumerate(specs):
+        seeds = {p.seed for p in spec.plan()}
+        if seeds & train_seeds:
+            raise SweepError(f"value {i}'s held-out runs share {len(seeds & train_seeds)} seed(s) with the "
+                             "training runs; choose another --seed")
+        if seeds & seen:
+            raise SweepError(f"value {i}'s held-out runs share seeds with another value's; choose another --seed")
+        seen |= seeds
+
+
+def _dataset(folder: Path, spec, make_executor, progress, stage: str) -> list:
+    from qbot_lab.data.dataset import Dataset, generate
+
+    generate(folder, spec, make_executor(),
+             progress=(lambda done, total: progress(stage, done, total)) if progress else None)
+    return list(Dataset(folder))
+
+
+def _train(folder: Path, runs, config, training, say) -> tuple[Path, float]:
+    from qbot_lab.diagnosis.dagger import train
+
+    start = time.perf_counter()
+    train(runs, config, folder, training, progress=lambda text: say(f"  {text}"))
+    return folder, time.perf_counter() - start
+
+
+def _fit(runs, seed: int) -> tuple[dict, float]:
+    from qbot_lab.diagnosis.baselines import fit_baselines
+
+    start = time.perf_counter()
+    fitted = fit_baselines(runs, seed)
+    return fitted, time.perf_counter() - start
+
+
+def _score(model: Path, baselines: dict, runs, classes) -> dict[str, Any]:
+    from qbot_lab.diagnosis.baselines import score_baselines
+    from qbot_lab.diagnosis.models import evaluate_model
+
+    ours = evaluate_model(model, runs)["methods"]
+    return {**ours, **score_baselines(baselines, runs, classes)["methods"]}
+
+
+def _load(out: Path, asked: dict[str, Any]) -> dict[str, Any]:
+    path = out / _FILE
+    if path.exists():
+        try:
+            saved = json.loads(path.read_text(encoding="utf-8"))
+            old, runs = saved["asked"], saved["runs"]
+        except (OSError, UnicodeDecodeError, json.JSONDecodeError, KeyError, TypeError) as exc:
+            raise SweepError(f"{path} is unreadable ({exc}); choose another --out") from None
+        if json.loads(json.dumps(asked)) != old:
+            raise SweepError(f"{out} holds a sweep asked otherwise (axis {old.get('axis')!r}, values "
+                             f"{old.get('values')}, {old.get('question')}); choose another --out")
+        return {"asked": old, "runs": runs}
+    if out.exists() and any(out.iterdir()):
+        raise SweepError(f"{out} is not empty and holds no sweep; choose another --out")
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise SweepError(f"cannot create {out}: {exc.strerror or exc}") from None
+    return {"asked": json.loads(json.dumps(asked)), "runs": []}
+
+
+def _save(out: Path, state: dict[str, Any], classes: Sequence[str]) -> dict[str, Any]:
+    """``sweep.json`` from the values finished so far (``complete`` once all are)."""
+    asked, runs = state["asked"], state["runs"]
+    keys = list(runs[0]["scores"]) if runs else []
+    methods = {key: {"accuracy": [r["scores"][key]["accuracy"] for r in runs],
+                     "per_class": [{c: r["scores"][key]["per_class"][c]["correct"]
+                                    / max(r["scores"][key]["per_class"][c]["total"], 1) for c in classes}
+                                   for r in runs]} for key in keys}
+    result = {"schema_version": 1, "kind": "qbot_lab.sweep", "axis": asked["axis"], "meaning": asked["meaning"],
+              "values": asked["values"][: len(runs)], "question": asked["question"], "classes": list(classes),
+              "complete": len(runs) == len(asked["values"]), "methods": methods, "runs": runs, "asked": asked}
+    write_bytes(out / _FILE, json.dumps(result, indent=1).encode())
+    return result
+
+
+def plot_sweep(result: dict[str, Any], path: Path) -> None:
+    """Accuracy against the axis' value, one line per method; the paper's operator dashed."""
+    import numpy as np
+
+    from qbot_lab.figures import pyplot, save_png
+    from qbot_lab.study.table2 import NAMES
+
+    plt = pyplot()
+    values = result["values"]
+    ranges = any(isinstance(v, list) for v in values)
+    x = np.arange(len(values)) if ranges else np.array(values, dtype=float)
+    fig, ax = plt.subplots(figsize=(8, 4.5))
+    ours = ("transmissibility_extended", "novice_d0", "transmissibility_dagger")
+    colours = plt.get_cmap("tab20").colors
+    for i, (key, method) in enumerate(result["methods"].items()):
+        if key == "transmissibility":
+            style = {"ls": "--", "color": "k", "marker": "o"}
+        elif key in ours:
+            style = {"lw": 2.4, "marker": "o", "color": colours[2 * i % 20]}
+        else:
+            style = {"lw": 1.0, "marker": "s", "ms": 4, "color": colours[(2 * i + 1) % 20]}
+        ax.plot(x, [100 * a for a in method["accuracy"]], label=NAMES.get(key, key).split(" (")[0], **style)
+    if ranges:
+        ax.set_xticks(x, [value_label(tuple(v)) if isinstance(v, list) else f"{v:g}" for v in values])
+    named = not result["meaning"].startswith("the configuration key")
+    ax.set(xlabel=f"{result['axis']}: {result['meaning']}" if named else result["axis"],
+           ylabel="held-out runs correct (%)", ylim=(0, 103),
+           title=f"accuracy along {result['axis']} ({result['question']} models)")
+    ax.legend(fontsize=7, ncol=3, loc="lower left")
+    fig.tight_layout()
+    save_png(fig, path)
+
+
+def describe_sweep(result: dict[str, Any]) -> str:
+    """The sweep as a table: one row per method, one column per value (accuracy in %)."""
+    from qbot_lab.study.table2 import NAMES
+
+    labels = [value_label(tuple(v)) if isinstance(v, list) else f"{v:g}" for v in result["values"]]
+    width = max(len(NAMES.get(k, k).split(" (")[0]) for k in result["methods"])
+    head = f"{result['axis']:<{width}}" + "".join(f"{label:>10}" for label in labels)
+    rows = [f"{NAMES.get(k, k).split(' (')[0]:<{width}}" + "".join(f"{100 * a:>9.1f}%" for a in m["accuracy"])
+            for k, m in result["methods"].items()]
+    return "\n".join([head, "-" * len(head), *rows])
+
+
+def describe_ladder(ladder: dict[str, Any]) -> list[str]:
+    """One table per axis of a ladder, and its wall time."""
+    lines = []
+    for result in ladder["axes"].values():
+        lines += ["", describe_sweep(result)]
+    lines.append(f"\nladder wall time {ladder['wall_s']:.0f} s")
+    return lines
+
+
+def ladder(out: Path, model: Path, train_runs: Sequence, seed: int, make_executor: Callable[[], Any],
+           per_class: int = 20, say: Callable[[str], None] | None = None,
+           progress: Callable[[str, int, int], None] | None = None) -> dict[str, Any]:
+    """The standard ladder (:data:`LADDER`) with a fixed model: one sweep per axis in ``out/<axis>/``."""
+    start = time.perf_counter()
+    axes = {}
+    for i, (axis, values) in enumerate(LADDER.items()):
+        axes[axis] = sweep(Path(out) / axis, model, train_runs, axis, values, per_class, seed * 10 + i + 1,
+                           make_executor, say=say, progress=progress)
+    return {"axes": axes, "wall_s": time.perf_counter() - start, "per_class": per_class}

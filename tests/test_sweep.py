@@ -1,0 +1,104 @@
+"""A sweep at tiny scale: two values of one axis, the JSON's shape, disjoint seeds, resuming an interrupted sweep."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from qbot_lab.cli import main
+from qbot_lab.data.dataset import Dataset, DatasetSpec, generate
+from qbot_lab.data.executors import make_executor
+from qbot_lab.diagnosis.baselines import BASELINES
+from qbot_lab.diagnosis.dagger import train
+from qbot_lab.diagnosis.training import TrainingConfig
+from qbot_lab.errors import ConfigError
+from qbot_lab.sim.config import ExperimentConfig
+from qbot_lab.study import sweep as sweep_module
+from qbot_lab.study.axes import get_axis, parse_values
+from qbot_lab.study.sweep import SweepError, sweep
+
+METHODS = {"transmissibility", "transmissibility_extended", "novice_d0", "transmissibility_dagger", *BASELINES}
+VALUES = [0.02, 0.05]
+
+
+@pytest.fixture(scope="module")
+def trained(tmp_path_factory):
+    """A tiny model and its D0 (30 runs per class: the baselines need more runs than features)."""
+    root = tmp_path_factory.mktemp("sweep")
+    generate(root / "d0", DatasetSpec(ExperimentConfig(), per_class=30, seed=0), make_executor("process", 2))
+    runs = list(Dataset(root / "d0"))
+    settings = TrainingConfig(hidden=(16, 16), d0_epochs=1, dagger_epochs=0, validation_per_class=1, stride=5)
+    train(runs, ExperimentConfig(), root / "model", settings)
+    return root, runs
+
+
+def _sweep(out, trained, **kwargs):
+    root, runs = trained
+    return sweep(out, root / "model", runs, "fault.amplitude", VALUES, 2, 5, lambda: make_executor("process", 2),
+                 **kwargs)
+
+
+def test_a_sweep_scores_every_method_at_every_value_on_runs_of_its_own(trained, tmp_path):
+    _, train_runs = trained
+    result = _sweep(tmp_path / "s", trained)
+    assert result["axis"] == "fault.amplitude" and result["values"] == VALUES and result["question"] == "fixed"
+    assert result["complete"] and set(result["methods"]) == METHODS
+    for method in result["methods"].values():
+        assert len(method["accuracy"]) == 2 and all(0.0 <= a <= 1.0 for a in method["accuracy"])
+        assert [set(p) for p in method["per_class"]] == [{"motor", "fdi", "delay"}] * 2
+    assert [r["runs"] for r in result["runs"]] == [6, 6]
+    seeds = [{run.meta["seed"] for run in Dataset(tmp_path / "s" / r["dataset"])} for r in result["runs"]]
+    assert not seeds[0] & seeds[1]
+    assert not (seeds[0] | seeds[1]) & {run.meta["seed"] for run in train_runs}
+    # each value's runs have that value
+    for value, r in zip(VALUES, result["runs"]):
+        run = Dataset(tmp_path / "s" / r["dataset"]).run(0)
+        assert run.meta["config"]["fault"]["motor"]["amplitude"] == value
+        assert run.meta["config"]["fault"]["fdi"]["amplitude"] == value
+    assert (tmp_path / "s" / "sweep.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert json.loads((tmp_path / "s" / "sweep.json").read_text())["methods"] == result["methods"]
+
+
+def test_an_interrupted_sweep_resumes_keeping_the_finished_value(trained, tmp_path, monkeypatch):
+    whole = _sweep(tmp_path / "whole", trained)
+    calls = []
+    score = sweep_module._score
+
+    def interrupted(*args, **kwargs):
+        calls.append(1)
+        if len(calls) == 2:
+            raise KeyboardInterrupt
+        return score(*args, **kwargs)
+
+    monkeypatch.setattr(sweep_module, "_score", interrupted)
+    out = tmp_path / "again"
+    with pytest.raises(KeyboardInterrupt):
+        _sweep(out, trained)
+    partial = json.loads((out / "sweep.json").read_text())
+    assert not partial["complete"] and partial["values"] == VALUES[:1]
+    kept = (out / "data" / "000" / "manifest.json").stat().st_mtime_ns
+    monkeypatch.undo()
+    again = _sweep(out, trained)
+    assert (out / "data" / "000" / "manifest.json").stat().st_mtime_ns == kept
+    assert again["methods"] == whole["methods"] and again["complete"]
+    with pytest.raises(SweepError, match="asked otherwise"):
+        sweep(out, trained[0] / "model", trained[1], "channel.loss", [0.1], 2, 5, lambda: make_executor("process", 1))
+
+
+def test_axes_and_values_are_checked_before_any_work(trained, tmp_path, capsys):
+    root, _ = trained
+    with pytest.raises(ConfigError, match="unknown axis"):
+        get_axis("channel.nothing").apply(ExperimentConfig(), 1.0)
+    assert parse_values("0.2-0.6,1-3,5") == [(0.2, 0.6), (1.0, 3.0), 5.0]
+    assert get_axis("lab.scale").apply(ExperimentConfig(), 0.0) == ExperimentConfig()
+    assert get_axis("tolerance.scale").apply(ExperimentConfig(), 2.0).tolerance.mass == pytest.approx(0.1)
+    out = tmp_path / "bad"
+    for args, message in ((["--axis", "channel.loss", "--values", "0.5,1.5"], "channel.loss"),
+                          (["--axis", "moon", "--values", "1"], "unknown axis"),
+                          (["--axis", "channel.loss", "--values", "x"], "--values")):
+        code = main(["sweep", "--model", str(root / "model"), "--train", str(root / "d0"), "--out", str(out),
+                     "--per-class", "1", *args])
+        err = capsys.readouterr().err.strip()
+        assert code == 2 and message in err and len(err.splitlines()) == 1, err
+        assert not out.exists()
