@@ -4,12 +4,13 @@ generating a dataset with a progress bar."""
 from __future__ import annotations
 
 import argparse
+import contextlib
 import math
 import time
 from pathlib import Path
 
 __all__ = ["Parser", "duration", "seed", "class_list", "experiment_config", "cav_config", "load_datasets",
-           "generate_dataset"]
+           "generate_dataset", "stage_bars"]
 
 
 class Parser(argparse.ArgumentParser):
@@ -99,3 +100,25 @@ def cav_config(path: Path | None):
     from qbot_lab.data.platforms import config_from_mapping
 
     return config_from_mapping(read_toml(path) if path else {}, "cav")
+
+
+@contextlib.contextmanager
+def stage_bars():
+    """A ``progress(stage, done, total)`` callback with one progress bar per stage, closed on leaving; SIGTERM
+    stops the work like Ctrl-C (finished stages are kept)."""
+    import signal
+
+    from tqdm import tqdm
+
+    signal.signal(signal.SIGTERM, signal.default_int_handler)
+    bars: dict = {}
+
+    def progress(stage: str, done: int, total: int) -> None:
+        bar = bars.setdefault(stage, tqdm(total=total, unit="run", desc=stage, disable=None, leave=False))
+        bar.update(done - bar.n)
+
+    try:
+        yield progress
+    finally:
+        for bar in bars.values():
+            bar.close()

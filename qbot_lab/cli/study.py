@@ -8,7 +8,7 @@ import os
 import time
 from pathlib import Path
 
-from qbot_lab.cli.args import duration, seed
+from qbot_lab.cli.args import duration, seed, stage_bars
 
 
 def register(commands) -> None:
@@ -73,10 +73,6 @@ def switching_command(args: argparse.Namespace) -> None:
 
 
 def reproduce_command(args: argparse.Namespace) -> None:
-    import signal
-
-    from tqdm import tqdm
-
     from qbot_lab.errors import ConfigError
     from qbot_lab.study.reproduce import reproduce, scale
     from qbot_lab.study.sweep import describe_ladder
@@ -84,21 +80,11 @@ def reproduce_command(args: argparse.Namespace) -> None:
 
     if args.workers < 1:
         raise ConfigError(f"--workers must be at least 1, got {args.workers}")
-    signal.signal(signal.SIGTERM, signal.default_int_handler)  # SIGTERM stops cleanly, like Ctrl-C
-    bars: dict[str, tqdm] = {}
-
-    def progress(stage: str, done: int, total: int) -> None:
-        bar = bars.setdefault(stage, tqdm(total=total, unit="run", desc=stage, disable=None, leave=False))
-        bar.update(done - bar.n)
-
     start = time.perf_counter()
-    try:
+    with stage_bars() as progress:
         results = reproduce(args.out, scale(args.scale), args.seed, args.workers,
                             say=lambda text: print(text, flush=True), progress=progress, protocol=args.protocol,
                             ladder=args.ladder)
-    finally:
-        for bar in bars.values():
-            bar.close()
     for name in sorted(results["protocols"], key=lambda n: n != args.protocol):
         entry = results["protocols"][name]
         tier = {"lab": "lab-tier", "test": "design-tier"}[entry["held_out"]]
@@ -119,10 +105,6 @@ def reproduce_command(args: argparse.Namespace) -> None:
 
 
 def sweep_command(args: argparse.Namespace) -> None:
-    import signal
-
-    from tqdm import tqdm
-
     from qbot_lab.cli.args import load_datasets
     from qbot_lab.data.executors import make_executor
     from qbot_lab.diagnosis.training import load_training_config
@@ -139,22 +121,12 @@ def sweep_command(args: argparse.Namespace) -> None:
     config = load_config(args.config) if args.config else None
     training = load_training_config(args.training) if args.retrain else None
     train_runs, _ = load_datasets([args.train])
-    signal.signal(signal.SIGTERM, signal.default_int_handler)
-    bars: dict[str, tqdm] = {}
-
-    def progress(stage: str, done: int, total: int) -> None:
-        bar = bars.setdefault(stage, tqdm(total=total, unit="run", desc=stage, disable=None, leave=False))
-        bar.update(done - bar.n)
-
     start = time.perf_counter()
-    try:
+    with stage_bars() as progress:
         result = sweep(args.out, args.model, train_runs, args.axis, values, args.per_class, args.seed,
                        lambda: make_executor(args.executor, args.workers, args.scheduler), config=config,
                        retrain=args.retrain, training=training, train_per_class=args.train_per_class,
                        say=lambda text: print(text, flush=True), progress=progress)
-    finally:
-        for bar in bars.values():
-            bar.close()
     print()
     print(describe_sweep(result))
     if args.retrain:
