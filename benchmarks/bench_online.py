@@ -3,7 +3,10 @@
     python benchmarks/bench_online.py --model MODEL_DIR [--seconds 600] [--repeats 5]
 
 Feeds a simulated run (default 600 s, 6001 samples) to :class:`qbot_lab.diagnosis.online.OnlineClassifier` one sample at
-a time and prints the median and 99th-percentile step latency, medians over repeats. Target: under 1 ms.
+a time and prints the median and 99th-percentile step latency, medians over repeats (target: median at most
+0.25 ms on one core), the bytes a step allocates beyond its buffers (tracemalloc), and the step's floor: the
+memory traffic of every weight once, measured here as the time to copy the same float32 weights (a read and a
+write of each: the read alone is about half).
 """
 
 from __future__ import annotations
@@ -12,6 +15,7 @@ import argparse
 import os
 import statistics
 import time
+import tracemalloc
 from pathlib import Path
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
@@ -44,9 +48,31 @@ def main() -> None:
         medians.append(np.median(times) * 1e3)
         tails.append(np.percentile(times, 99) * 1e3)
     print(f"{len(novice.specs)} networks of {novice.params.hidden}, history {novice.params.history}, "
-          f"{run.samples} steps x {args.repeats}")
-    print(f"per-step latency: median {statistics.median(medians):.3f} ms, p99 {statistics.median(tails):.3f} ms "
-          f"(target < 1 ms)")
+          f"{run.samples} steps x {args.repeats}, float32")
+    median = statistics.median(medians)
+    print(f"per-step latency: median {median:.3f} ms, p99 {statistics.median(tails):.3f} ms (target <= 0.25 ms)")
+    online = OnlineClassifier(novice, run.robots)
+    for k in range(50):
+        online.step(run.v[:, k], run.yaw_rate[:, k])
+    tracemalloc.start()
+    base, _ = tracemalloc.get_traced_memory()
+    for k in range(50, 550):
+        online.step(run.v[:, k], run.yaw_rate[:, k])
+    _, peak = tracemalloc.get_traced_memory()
+    tracemalloc.stop()
+    print(f"memory allocated above the buffers while stepping: peak {peak - base} bytes (the returned decision)")
+    weights = list(online._weights)
+    copies = [np.empty_like(w) for w in weights]
+    size = sum(w.nbytes for w in weights)
+    floors = []
+    for _ in range(200):
+        start = time.perf_counter()
+        for w, c in zip(weights, copies):
+            np.copyto(c, w)
+        floors.append(time.perf_counter() - start)
+    floor = statistics.median(floors) * 1e3
+    print(f"floor: the weights are {size / 1e6:.2f} MB; copying them once takes {floor:.3f} ms here (reading "
+          f"alone about {floor / 2:.3f} ms), so a step costs {median / floor:.1f} x the copy")
 
 
 if __name__ == "__main__":

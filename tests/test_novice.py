@@ -66,6 +66,27 @@ def test_online_classifier_streams_the_same_decisions(trained):
     assert streamed[-1].norms.shape == (3,) and streamed[-1].label in novice.classes_
 
 
+def test_an_online_step_allocates_no_array_of_its_own(trained):
+    import tracemalloc
+
+    root, d0, _ = trained
+    novice, _ = Novice.load(root / "model")
+    run = d0[3]
+    online = OnlineClassifier(novice, run.robots)
+    for k in range(10):
+        online.step(run.v[:, k], run.yaw_rate[:, k])
+    window = online._x.nbytes  # the networks' input windows, which the step gathers in place
+    tracemalloc.start()
+    try:
+        base, _ = tracemalloc.get_traced_memory()
+        for k in range(10, 60):
+            tracemalloc.reset_peak()
+            online.step(run.v[:, k], run.yaw_rate[:, k])
+            assert tracemalloc.get_traced_memory()[1] - base < window / 2
+    finally:
+        tracemalloc.stop()
+
+
 def test_resume_continues_from_the_last_epoch(trained, config):
     root, d0, _ = trained
     model = root / "model"

@@ -30,6 +30,12 @@ class OnlineDecision:
 class OnlineClassifier:
     """Streaming fault classification with a trained :class:`Novice`.
 
+    A step writes the new sample into a doubled ring buffer (so the last ``history`` samples are always one
+    contiguous slice), gathers every network's input window with one precomputed index table per ring phase,
+    runs the ensemble in float32 (the precision it was trained in) into preallocated layer buffers, and keeps
+    the last ``window + 1`` squared residuals in a ring: no array is allocated per step but the small decision
+    it returns.
+
     Parameters
     ----------
     novice : Novice
@@ -42,47 +48,79 @@ class OnlineClassifier:
         net = novice.net
         self.classes = novice.classes_
         self.history, self.window, self.robots = novice.params.history, novice.params.window, robots
-        self._weights = [w.detach().numpy().astype(np.float64) for w in net.weights]
-        self._biases = [b.detach().numpy().astype(np.float64) for b in net.biases]
-        self._x_mean, self._x_std = net.x_mean.numpy().astype(np.float64), net.x_std.numpy().astype(np.float64)
-        self._y_mean, self._y_std = net.y_mean.numpy()[:, 0, 0].astype(np.float64), net.y_std.numpy()[:, 0, 0]
+        f32 = np.float32
+        self._weights = [w.detach().numpy().astype(f32) for w in net.weights]
+        self._biases = [b.detach().numpy().astype(f32) for b in net.biases]
+        self._x_mean, self._x_std = net.x_mean.numpy().astype(f32), net.x_std.numpy().astype(f32)
+        self._y_mean = net.y_mean.numpy()[:, 0, 0].astype(np.float64)
+        self._y_std = net.y_std.numpy()[:, 0, 0].astype(np.float64)
         index = {f"{kind}{i + 1}": k * robots + i for k, kind in enumerate("vw") for i in range(robots)}
-        self._inputs = np.array([[index[name] for name in spec.inputs] for spec in novice.specs])
+        inputs = np.array([[index[name] for name in spec.inputs] for spec in novice.specs])
         self._outputs = np.array([index[spec.output] for spec in novice.specs])
+        networks, history = len(self._outputs), self.history
+        # ring[c, p] and ring[c, p + history] both hold the sample written at phase p: the window that ends at
+        # phase p is ring[c, p + 1 : p + 1 + history], oldest first, as the networks were trained
+        base = (inputs[:, :, None] * (2 * history) + 1 + np.arange(history)).reshape(networks, -1)
+        self._gather = base[None] + np.arange(history)[:, None, None]  # (phases, networks, inputs * history)
+        self._x = np.zeros((networks, 1, base.shape[1]), dtype=f32)
+        self._layers = [np.zeros((networks, 1, w.shape[2]), dtype=f32) for w in self._weights]
+        self._estimate = np.zeros(networks)
+        self._residual = np.zeros(networks)
+        self._sums = np.zeros(networks)
         groups = list(dict.fromkeys(spec.site for spec in novice.specs))
-        self._group_of = np.zeros((len(groups), len(novice.specs)))
+        self._group_of = np.zeros((len(groups), networks))
         for g, spec in enumerate(novice.specs):
             self._group_of[groups.index(spec.site), g] = spec.weight
-        detectors = novice.detectors
+        self._norms = np.zeros(len(groups))
         self._targets = novice.detector_targets
-        self._detector_rows = [groups.index(d) for d in detectors]
-        self._levels = np.asarray(novice.detector_levels_)
+        self._detector_rows = np.array([groups.index(d) for d in novice.detectors])
+        self._levels = np.asarray(novice.detector_levels_, dtype=float)
+        self._anomaly = np.zeros(len(self._detector_rows))
         self._class_rows = np.array([[groups.index(Site(c, t)) for t in self._targets] for c in self.classes])
+        self._ring = np.zeros((2 * robots, 2 * history), dtype=f32)
+        self._ring_flat = self._ring.reshape(-1)
+        self._latest = np.zeros(2 * robots)
+        self._squares = np.zeros((networks, self.window + 1))
         self.reset()
 
     def reset(self) -> None:
         """Forget everything: the platoon starts at rest."""
-        self._signals = np.zeros((2 * self.robots, self.history))
-        self._squares = np.zeros((len(self._outputs), self.window + 1))
+        self._ring[...] = 0.0
+        self._squares[...] = 0.0
         self._k = 0
 
     def step(self, v: np.ndarray, yaw_rate: np.ndarray) -> OnlineDecision:
         """Take one sample (forward speeds in m/s, yaw rates in rad/s, one per robot) and decide."""
-        self._signals = np.roll(self._signals, -1, axis=1)
-        self._signals[:, -1] = np.concatenate([v, yaw_rate])
-        x = self._signals[self._inputs].reshape(len(self._outputs), 1, -1)  # (G, 1, inputs * history)
-        h = (x - self._x_mean) / self._x_std
+        robots, history = self.robots, self.history
+        phase = self._k % history
+        latest = self._latest
+        latest[:robots], latest[robots:] = v, yaw_rate
+        self._ring[:, phase] = latest
+        self._ring[:, phase + history] = latest
+        h = self._x
+        np.take(self._ring_flat, self._gather[phase], out=h[:, 0], mode="clip")  # "raise" would buffer
+        np.subtract(h, self._x_mean, out=h)
+        np.divide(h, self._x_std, out=h)
         last = len(self._weights) - 1
-        for i, (w, b) in enumerate(zip(self._weights, self._biases)):
-            h = h @ w + b
+        for i, (w, b, out) in enumerate(zip(self._weights, self._biases, self._layers)):
+            np.matmul(h, w, out=out)
+            np.add(out, b, out=out)
             if i < last:
-                h = np.tanh(h)
-        estimate = h[:, 0, 0] * self._y_std + self._y_mean
-        residual = self._signals[self._outputs, -1] - estimate
-        self._squares[:, self._k % (self.window + 1)] = residual**2
+                np.tanh(out, out=out)
+            h = out
+        estimate, residual = self._estimate, self._residual
+        np.multiply(h[:, 0, 0], self._y_std, out=estimate)
+        np.add(estimate, self._y_mean, out=estimate)
+        np.take(latest, self._outputs, out=residual, mode="clip")
+        np.subtract(residual, estimate, out=residual)
+        np.square(residual, out=self._squares[:, self._k % (self.window + 1)])
         self._k += 1
-        norms = self._group_of @ np.sqrt(self._squares.sum(axis=1))
-        located = int(np.argmax(norms[self._detector_rows] / self._levels))
-        class_norms = norms[self._class_rows[:, located]]
+        np.sum(self._squares, axis=1, out=self._sums)
+        np.sqrt(self._sums, out=self._sums)
+        np.matmul(self._group_of, self._sums, out=self._norms)
+        np.take(self._norms, self._detector_rows, out=self._anomaly, mode="clip")
+        np.divide(self._anomaly, self._levels, out=self._anomaly)
+        located = int(np.argmax(self._anomaly))
+        class_norms = self._norms[self._class_rows[:, located]]
         index = int(np.argmin(class_norms))
         return OnlineDecision(self.classes[index], index, class_norms, self._targets[located])
