@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -30,7 +30,7 @@ from qbot_lab.diagnosis.novice import Novice, NoviceParams, operator_specs
 from qbot_lab.diagnosis.offline import fit_experts
 from qbot_lab.diagnosis.rollouts import disagreement, record_aggregate, replay_aggregate, rollouts, training_samples
 from qbot_lab.diagnosis.scoring import score
-from qbot_lab.diagnosis.training import BetaSchedule, TrainingConfig, rollout_config
+from qbot_lab.diagnosis.training import BetaSchedule, Stopwatch, TrainingConfig, rollout_config
 from qbot_lab.runs import Run
 
 __all__ = ["train", "DaggerRun", "dagger_epochs", "validate", "plot_log"]
@@ -60,6 +60,7 @@ class DaggerRun:
     log: TrainingLog
     header: dict[str, Any]
     say: Callable[[str], None]
+    watch: Stopwatch = field(default_factory=Stopwatch)
 
 
 def validate(expert: TransmissibilityExpert, novice: Novice, runs: Sequence[Run]) -> dict[str, Any]:
@@ -82,17 +83,21 @@ def train(d0: Sequence[Run], config: Any, out: Path, settings: TrainingConfig = 
     say = progress or (lambda text: None)
     classes = list(dict.fromkeys(run.label for run in d0))
     started = time.perf_counter()
+    watch = Stopwatch()
     say("choosing the experts' FIR orders by validation on D0")
-    fitted = fit_experts(d0, classes, settings.window, np.random.default_rng([settings.seed, 3]))
+    with watch("expert_fit"):
+        fitted = fit_experts(d0, classes, settings.window, np.random.default_rng([settings.seed, 3]))
     expert, paper = fitted["experts"]["transmissibility_extended"], fitted["experts"]["transmissibility"]
     header = {"settings": asdict(settings), "classes": classes, "d0_runs": len(d0), "expert_orders": fitted["orders"]}
     write_expert_file(out, expert, paper, to_mapping(config), platform_of(config))
     log = TrainingLog(out / "log.json")
     params = NoviceParams(settings.history, tuple(settings.hidden), settings.window)
-    validation = rollouts(config, classes, settings.validation_per_class * len(classes), settings.seed, 999)
+    with watch("validation_runs"):
+        validation = rollouts(config, classes, settings.validation_per_class * len(classes), settings.seed, 999)
     done = [e["epoch"] for e in log.entries]
     novice = Novice(operator_specs(expert), classes, params)
-    x0, y0 = training_samples(d0, expert, novice, stride=settings.stride)
+    with watch("d0_labelling"):
+        x0, y0 = training_samples(d0, expert, novice, stride=settings.stride)
     xa, ya = x0[:, :0], y0[:, :0]
     resuming = 0 in done and (out / "novice_d0.pt").exists()
     updates = 0
@@ -106,23 +111,36 @@ def train(d0: Sequence[Run], config: Any, out: Path, settings: TrainingConfig = 
     else:
         novice.net.set_scaling(x0, y0)
         t0 = time.perf_counter()
-        losses = novice.net.fit(x0, y0, epochs=settings.d0_epochs, batch=settings.batch, lr=settings.lr,
-                                seed=settings.seed, progress=lambda e, loss: say(f"D0 pass {e + 1}: loss {loss:.4f}"))
+        with watch("d0_passes"):
+            losses = novice.net.fit(x0, y0, epochs=settings.d0_epochs, batch=settings.batch, lr=settings.lr,
+                                    seed=settings.seed,
+                                    progress=lambda e, loss: say(f"D0 pass {e + 1}: loss {loss:.4f}"))
         updates += len(novice.specs) * x0.shape[1] * settings.d0_epochs
-        novice.calibrate(d0)
-        novice.save(out, "novice_d0")
+        with watch("calibration"):
+            novice.calibrate(d0)
+        with watch("io"):
+            novice.save(out, "novice_d0")
+        with watch("validation"):
+            scored = validate(expert, novice, validation)
+        train_s = time.perf_counter() - t0
+        parts = watch.split()
         log.add({"epoch": 0, "loss": losses[-1], "samples_aggregated": 0, "aggregate_size": int(x0.shape[1]),
-                 "disagreement_rate": None, "train_s": time.perf_counter() - t0,
-                 "validation": validate(expert, novice, validation)}, header)
+                 "disagreement_rate": None, "train_s": train_s, "validation": scored, "timings_s": parts}, header)
+        say(f"D0: {Stopwatch.describe(parts)}")
         last = 0
     state = DaggerRun(out, rollout_config(config, settings), classes, expert, novice, d0, x0, y0, xa, ya, settings,
-                      validation, log, header, say)
+                      validation, log, header, say, watch)
     updates += dagger_epochs(state, last)
     novice.save(out, "novice", extra={"epochs": settings.dagger_epochs})
     plot_log(log.entries, out / "dagger.png")
     wall = time.perf_counter() - started
-    say(f"trained in {wall:.0f} s")
-    return {**header, "epochs": log.entries, "wall_s": wall, "network_sample_updates": updates}
+    breakdown: dict[str, float] = {}
+    for entry in log.entries:
+        for part, seconds in entry.get("timings_s", {}).items():
+            breakdown[part] = breakdown.get(part, 0.0) + seconds
+    say(f"trained in {wall:.0f} s; where the time went (all epochs in the log): {Stopwatch.describe(breakdown)}")
+    return {**header, "epochs": log.entries, "wall_s": wall, "network_sample_updates": updates,
+            "breakdown_s": breakdown}
 
 
 def dagger_epochs(state: DaggerRun, last: int) -> int:
@@ -132,28 +150,37 @@ def dagger_epochs(state: DaggerRun, last: int) -> int:
     updates = 0
     beta = BetaSchedule(settings.beta, settings.beta_decay)
     rng = np.random.default_rng([settings.seed, 7])
+    watch = s.watch
     for epoch in range(last + 1, settings.dagger_epochs + 1):
         t0 = time.perf_counter()
-        runs = rollouts(s.config, s.classes, settings.rollouts, settings.seed, epoch)
+        with watch("rollouts"):
+            runs = rollouts(s.config, s.classes, settings.rollouts, settings.seed, epoch)
         masks, decided, differ = [], 0, 0
-        for run in runs:
-            both, wrong = disagreement(expert, novice, run)
-            take = wrong | (both & (rng.random(run.samples) < beta(epoch - 1)))
-            masks.append(take)
-            decided, differ = decided + int(both.sum()), differ + int(wrong.sum())
-        record_aggregate(s.out, epoch, runs, masks)
-        xn, yn = training_samples(runs, expert, novice, masks=masks)
-        s.xa, s.ya = np.concatenate([s.xa, xn], axis=1), np.concatenate([s.ya, yn], axis=1)
-        x, y = np.concatenate([s.x0, s.xa], axis=1), np.concatenate([s.y0, s.ya], axis=1)
-        losses = novice.net.fit(x, y, epochs=settings.retrain_epochs, batch=settings.batch, lr=settings.lr,
-                                seed=settings.seed + epoch)
+        with watch("labelling"):
+            for run in runs:
+                both, wrong = disagreement(expert, novice, run)
+                take = wrong | (both & (rng.random(run.samples) < beta(epoch - 1)))
+                masks.append(take)
+                decided, differ = decided + int(both.sum()), differ + int(wrong.sum())
+            xn, yn = training_samples(runs, expert, novice, masks=masks)
+        with watch("io"):
+            record_aggregate(s.out, epoch, runs, masks)
+        with watch("retrain"):
+            s.xa, s.ya = np.concatenate([s.xa, xn], axis=1), np.concatenate([s.ya, yn], axis=1)
+            x, y = np.concatenate([s.x0, s.xa], axis=1), np.concatenate([s.y0, s.ya], axis=1)
+            losses = novice.net.fit(x, y, epochs=settings.retrain_epochs, batch=settings.batch, lr=settings.lr,
+                                    seed=settings.seed + epoch)
         updates += len(novice.specs) * x.shape[1] * settings.retrain_epochs
-        novice.calibrate(s.calibration)
-        novice.save(s.out, f"round-{epoch:03d}")
+        with watch("calibration"):
+            novice.calibrate(s.calibration)
+        with watch("io"):
+            novice.save(s.out, f"round-{epoch:03d}")
+        with watch("validation"):
+            scored = validate(expert, novice, s.validation)
         entry = {"epoch": epoch, "loss": losses[-1] if losses else None, "samples_aggregated": int(xn.shape[1]),
                  "aggregate_size": int(x.shape[1]), "disagreement_rate": differ / max(decided, 1),
-                 "beta": beta(epoch - 1), "train_s": time.perf_counter() - t0,
-                 "validation": validate(expert, novice, s.validation)}
+                 "beta": beta(epoch - 1), "train_s": time.perf_counter() - t0, "validation": scored,
+                 "timings_s": watch.split()}
         s.log.add(entry, s.header)
         s.say(f"DAgger epoch {epoch}/{settings.dagger_epochs}: disagreement {100 * entry['disagreement_rate']:.1f} %, "
               f"+{entry['samples_aggregated']} samples, validation {100 * entry['validation']['accuracy']:.1f} %")

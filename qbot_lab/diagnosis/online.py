@@ -32,7 +32,8 @@ class OnlineClassifier:
 
     A step writes the new sample into a doubled ring buffer (so the last ``history`` samples are always one
     contiguous slice), gathers every network's input window with one precomputed index table per ring phase,
-    runs the ensemble in float32 (the precision it was trained in) into preallocated layer buffers, and keeps
+    runs the ensemble in float32 (the precision it was trained in; its input scaling folded into the first
+    layer) into preallocated layer buffers, and keeps
     the last ``window + 1`` squared residuals in a ring: no array is allocated per step but the small decision
     it returns.
 
@@ -49,9 +50,14 @@ class OnlineClassifier:
         self.classes = novice.classes_
         self.history, self.window, self.robots = novice.params.history, novice.params.window, robots
         f32 = np.float32
-        self._weights = [w.detach().numpy().astype(f32) for w in net.weights]
-        self._biases = [b.detach().numpy().astype(f32) for b in net.biases]
-        self._x_mean, self._x_std = net.x_mean.numpy().astype(f32), net.x_std.numpy().astype(f32)
+        weights = [w.detach().numpy().astype(np.float64) for w in net.weights]
+        biases = [b.detach().numpy().astype(np.float64) for b in net.biases]
+        # the input scaling folded into the first layer: ((x - m) / s) W + b = x (W / s) + (b - (m / s) W)
+        mean, std = net.x_mean.numpy().astype(np.float64), net.x_std.numpy().astype(np.float64)
+        biases[0] = biases[0] - (mean / std) @ weights[0]
+        weights[0] = weights[0] / std.transpose(0, 2, 1)
+        self._weights = [w.astype(f32) for w in weights]
+        self._biases = [b.astype(f32) for b in biases]
         self._y_mean = net.y_mean.numpy()[:, 0, 0].astype(np.float64)
         self._y_std = net.y_std.numpy()[:, 0, 0].astype(np.float64)
         index = {f"{kind}{i + 1}": k * robots + i for k, kind in enumerate("vw") for i in range(robots)}
@@ -99,8 +105,6 @@ class OnlineClassifier:
         self._ring[:, phase + history] = latest
         h = self._x
         np.take(self._ring_flat, self._gather[phase], out=h[:, 0], mode="clip")  # "raise" would buffer
-        np.subtract(h, self._x_mean, out=h)
-        np.divide(h, self._x_std, out=h)
         last = len(self._weights) - 1
         for i, (w, b, out) in enumerate(zip(self._weights, self._biases, self._layers)):
             np.matmul(h, w, out=out)

@@ -2,13 +2,15 @@
 
 from __future__ import annotations
 
+import contextlib
+import time
 from dataclasses import dataclass
 from pathlib import Path
 
 from qbot_lab.config import from_mapping, read_toml
 from qbot_lab.errors import QbotLabError
 
-__all__ = ["TrainingConfig", "ROLLOUT_TIERS", "load_training_config", "BetaSchedule", "rollout_config"]
+__all__ = ["TrainingConfig", "ROLLOUT_TIERS", "load_training_config", "BetaSchedule", "rollout_config", "Stopwatch"]
 
 #: Where DAgger's rollouts may come from.
 ROLLOUT_TIERS = ("design", "lab")
@@ -123,3 +125,34 @@ class BetaSchedule:
 
     def __call__(self, epoch: int) -> float:
         return self.beta * self.decay**epoch
+
+
+class Stopwatch:
+    """Wall time per named part of a training (s): ``with watch("rollouts"): ...`` adds to that part."""
+
+    #: The parts, in the order a training passes through them.
+    PARTS = ("expert_fit", "validation_runs", "d0_labelling", "d0_passes", "rollouts", "labelling", "retrain",
+             "calibration", "validation", "io")
+
+    def __init__(self):
+        self.parts: dict[str, float] = {}
+
+    @contextlib.contextmanager
+    def __call__(self, part: str):
+        start = time.perf_counter()
+        try:
+            yield
+        finally:
+            self.parts[part] = self.parts.get(part, 0.0) + time.perf_counter() - start
+
+    def split(self) -> dict[str, float]:
+        """The time per part since the last split (and reset)."""
+        parts, self.parts = self.parts, {}
+        return {part: parts[part] for part in self.PARTS if part in parts}
+
+    @staticmethod
+    def describe(parts: dict[str, float]) -> str:
+        """``rollouts 12.3 s (40 %), ...``, largest first."""
+        total = sum(parts.values()) or 1.0
+        return ", ".join(f"{k} {v:.1f} s ({100 * v / total:.0f} %)"
+                         for k, v in sorted(parts.items(), key=lambda kv: -kv[1]))
