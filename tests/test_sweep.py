@@ -102,3 +102,18 @@ def test_axes_and_values_are_checked_before_any_work(trained, tmp_path, capsys):
         err = capsys.readouterr().err.strip()
         assert code == 2 and message in err and len(err.splitlines()) == 1, err
         assert not out.exists()
+
+
+def test_retrain_trains_a_model_and_the_baselines_at_each_value(trained, tmp_path):
+    root, runs = trained
+    settings = TrainingConfig(hidden=(8,), d0_epochs=1, dagger_epochs=0, validation_per_class=1, stride=10)
+    result = sweep(tmp_path / "r", root / "model", runs, "channel.loss", [0.2], 2, 9,
+                   lambda: make_executor("process", 2), retrain=True, training=settings, train_per_class=30)
+    assert result["question"] == "retrain" and result["complete"]
+    (entry,) = result["runs"]
+    assert entry["train_s"] > 0 and entry["baseline_fit_s"] > 0
+    trained_at = json.loads((tmp_path / "r" / "models" / "000" / "expert.json").read_text())["experiment"]
+    assert trained_at["channel"]["loss"] == 0.2  # the model was trained at the value, not the fixed one
+    value_train = {r.meta["seed"] for r in Dataset(tmp_path / "r" / "train" / "000")}
+    held_out = {r.meta["seed"] for r in Dataset(tmp_path / "r" / entry["dataset"])}
+    assert not value_train & held_out
