@@ -84,6 +84,18 @@ def summary(run: Run) -> str:
         lines.append("V2V: " + "; ".join(
             f"qbot{i + 1}->qbot{i + 2} {c['sent']} sent, {c['lost']} lost, {c['duplicated']} duplicated, "
             f"{c['discarded_late']} discarded late" for i, c in enumerate(run.meta["channel"])))
+    if "reference_channel" in run.meta:
+        c = run.meta["reference_channel"]
+        lines.append(f"reference link (computer->qbot1): {c['sent']} sent, {c['lost']} lost, "
+                     f"{c['sent_in_burst']} in bad spells, latency mean {1e3 * (c['latency_mean_s'] or 0):.1f} ms, "
+                     f"p99 {1e3 * (c['latency_p99_s'] or 0):.1f} ms")
+    if "lab" in run.meta:
+        lab = run.meta["lab"]
+        friction = [f for wheels in lab["wheel_friction"] for f in wheels if f is not None]
+        battery = f"battery {lab['battery_v']:.2f} V" if lab["battery_v"] is not None else "fixed supply"
+        spread = f", tyre friction {min(friction):.2f}-{max(friction):.2f}" if friction else ""
+        lines.append(f"lab tier: {battery}{spread}, gyro bias up to "
+                     f"{max(abs(b) for b in lab['gyro_bias_deg_s']):.3f} deg/s")
     lines.append("closest approach (centre distance, m): " + ", ".join(
         f"qbot{i + 1}-qbot{i + 2} {g:.3f}" for i, g in enumerate(gaps)) + f"  (contact below {robot_diameter})")
     return "\n".join(lines)
