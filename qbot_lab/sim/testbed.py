@@ -6,8 +6,9 @@ references, messages or faults: it takes desired (v, omega) per robot and return
 logging sample at a time. The platoon logic lives in :mod:`qbot_lab.sim.experiment`.
 
 In the lab tier (:mod:`qbot_lab.sim.lab`) the same loop runs through a :class:`~qbot_lab.sim.drivetrain.DriveTrain`
-(backlash, loop jitter, battery supply, driver dead band), reads its encoders at the base's sensor rate, and the
-floor and casters take per-run friction; the design tier's path is the one it always was.
+(drive-train friction, backlash, loop jitter, battery supply, driver dead band), reads its encoders at the
+base's sensor rate, and the floor and casters take per-run friction; the design tier's path is the one it
+always was.
 """
 
 from __future__ import annotations
