@@ -43,7 +43,7 @@ def main() -> None:
         times = np.empty(run.samples)
         for k in range(run.samples):
             start = time.perf_counter()
-            online.step(run.v[:, k], run.yaw_rate[:, k])
+            online.step(run.v[:, k], run.yaw_rate[:, k], run.gyro[:, k])
             times[k] = time.perf_counter() - start
         medians.append(np.median(times) * 1e3)
         tails.append(np.percentile(times, 99) * 1e3)
@@ -53,11 +53,11 @@ def main() -> None:
     print(f"per-step latency: median {median:.3f} ms, p99 {statistics.median(tails):.3f} ms (target <= 0.25 ms)")
     online = OnlineClassifier(novice, run.robots)
     for k in range(50):
-        online.step(run.v[:, k], run.yaw_rate[:, k])
+        online.step(run.v[:, k], run.yaw_rate[:, k], run.gyro[:, k])
     tracemalloc.start()
     base, _ = tracemalloc.get_traced_memory()
     for k in range(50, 550):
-        online.step(run.v[:, k], run.yaw_rate[:, k])
+        online.step(run.v[:, k], run.yaw_rate[:, k], run.gyro[:, k])
     _, peak = tracemalloc.get_traced_memory()
     tracemalloc.stop()
     print(f"memory allocated above the buffers while stepping: peak {peak - base} bytes (the returned decision)")

@@ -233,3 +233,25 @@ def test_training_takes_its_rollouts_from_the_tier_it_is_told():
     assert moved.lab.enabled and moved.sim.duration == 20.0
     with pytest.raises(QbotLabError, match="rollout_tier"):
         TrainingConfig(rollout_tier="moon")
+
+
+def test_experts_can_read_the_gyro_instead_of_the_encoders_yaw_rate():
+    import dataclasses as dc
+
+    from qbot_lab.diagnosis.expert import extended_expert
+    from qbot_lab.diagnosis.training import TrainingConfig
+    from qbot_lab.diagnosis.transmissibility import signal
+    from qbot_lab.errors import QbotLabError
+
+    config = ExperimentConfig().replace(sim={"duration": 20.0})
+    runs = [run for fault in ("motor", "fdi", "delay") for run in
+            simulate(config.replace(fault={"name": fault}), list(range(8)))]
+    expert = extended_expert(["motor", "fdi", "delay"], yaw_signal="g").fit(runs)
+    inputs = {name for h in expert.hypotheses for op in h.operators for name in (op.output, *op.inputs)}
+    assert {"g2", "g3"} <= inputs and not any(name.startswith("w") for name in inputs)
+    assert np.array_equal(signal(runs[0], "g2"), runs[0].gyro[1])
+    with pytest.raises(QbotLabError, match="gyro"):
+        signal(dc.replace(runs[0], gyro=None), "g2")
+    assert TrainingConfig(yaw="gyro").yaw == "gyro"
+    with pytest.raises(QbotLabError, match="training.yaw"):
+        TrainingConfig(yaw="compass")

@@ -61,7 +61,7 @@ def test_online_classifier_streams_the_same_decisions(trained):
     novice, _ = Novice.load(root / "model")
     run = d0[7]
     online = OnlineClassifier(novice, run.robots)
-    streamed = [online.step(run.v[:, k], run.yaw_rate[:, k]) for k in range(run.samples)]
+    streamed = [online.step(run.v[:, k], run.yaw_rate[:, k], run.gyro[:, k]) for k in range(run.samples)]
     assert np.array_equal([s.index for s in streamed], novice.decisions(run))
     assert streamed[-1].norms.shape == (3,) and streamed[-1].label in novice.classes_
 
@@ -74,14 +74,14 @@ def test_an_online_step_allocates_no_array_of_its_own(trained):
     run = d0[3]
     online = OnlineClassifier(novice, run.robots)
     for k in range(10):
-        online.step(run.v[:, k], run.yaw_rate[:, k])
+        online.step(run.v[:, k], run.yaw_rate[:, k], run.gyro[:, k])
     window = online._x.nbytes  # the networks' input windows, which the step gathers in place
     tracemalloc.start()
     try:
         base, _ = tracemalloc.get_traced_memory()
         for k in range(10, 60):
             tracemalloc.reset_peak()
-            online.step(run.v[:, k], run.yaw_rate[:, k])
+            online.step(run.v[:, k], run.yaw_rate[:, k], run.gyro[:, k])
             assert tracemalloc.get_traced_memory()[1] - base < window / 2
     finally:
         tracemalloc.stop()

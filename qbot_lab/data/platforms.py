@@ -36,6 +36,7 @@ class Platform:
         The (d, r) FIR orders its experts try (noncausal, causal, in samples).
     yaw : bool
         Whether its runs have a yaw-rate channel (the CAV platoon drives straight).
+
     holding : callable
         ``holding() -> tuple[str, ...]``: the classes whose faults hold V2V messages back in time (an expert gives
         them a lag-aware operator).

@@ -53,8 +53,11 @@ def add_class(model: Path, new: Sequence[Run], old: Sequence[Run], config: Any, 
     template = expert.hypotheses[0].operators[0]
     platform = get_platform(saved.get("platform", "qbot"))  # its yaw channel; whether the class holds messages
     lag = label in platform.holding()
+    # the new class's operators read the yaw channel the model's do (models made before the gyro read "w")
+    turn = template.inputs[1][0] if len(template.inputs) > 1 else "w"
     added = [Hypothesis(label, target, _robot_operators(target, template.d, template.r, template.ridge, lag,
-                                                        platform.yaw, template.max_lag), expert.hypotheses[0].weights)
+                                                        platform.yaw, template.max_lag, yaw_signal=turn),
+                        expert.hypotheses[0].weights)
              for target in sorted({h.target for h in expert.hypotheses})]
     for hypothesis in added:
         hypothesis.fit([run for run in new if hypothesis.matches(run)])

@@ -30,7 +30,7 @@ from qbot_lab.diagnosis.novice import Novice, NoviceParams, operator_specs
 from qbot_lab.diagnosis.offline import fit_experts
 from qbot_lab.diagnosis.rollouts import disagreement, record_aggregate, replay_aggregate, rollouts, training_samples
 from qbot_lab.diagnosis.scoring import score
-from qbot_lab.diagnosis.training import BetaSchedule, Stopwatch, TrainingConfig, rollout_config
+from qbot_lab.diagnosis.training import YAW_SIGNALS, BetaSchedule, Stopwatch, TrainingConfig, rollout_config
 from qbot_lab.runs import Run
 
 __all__ = ["train", "DaggerRun", "dagger_epochs", "validate", "plot_log"]
@@ -86,7 +86,8 @@ def train(d0: Sequence[Run], config: Any, out: Path, settings: TrainingConfig = 
     watch = Stopwatch()
     say("choosing the experts' FIR orders by validation on D0")
     with watch("expert_fit"):
-        fitted = fit_experts(d0, classes, settings.window, np.random.default_rng([settings.seed, 3]))
+        fitted = fit_experts(d0, classes, settings.window, np.random.default_rng([settings.seed, 3]),
+                             yaw_signal=YAW_SIGNALS[settings.yaw])
     expert, paper = fitted["experts"]["transmissibility_extended"], fitted["experts"]["transmissibility"]
     header = {"settings": asdict(settings), "classes": classes, "d0_runs": len(d0), "expert_orders": fitted["orders"]}
     write_expert_file(out, expert, paper, to_mapping(config), platform_of(config))

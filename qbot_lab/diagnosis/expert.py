@@ -229,19 +229,21 @@ def paper_expert(classes: Sequence[str], d: int = 10, r: int = 10, ridge: float 
 
 
 def _robot_operators(target: int, d: int, r: int, ridge: float, lag: bool, yaw: bool, max_lag: int,
-                     reverse: bool = False):
+                     reverse: bool = False, yaw_signal: str = "w"):
     """The operators at a follower robot: its speed from its predecessor's (and its own yaw rate), and, with
     ``yaw``, its yaw rate from both speeds. ``reverse``: the predecessor's speed from the robot's instead (the
-    inverse relation; better where the robot's own dynamics are slower than its zeros, see :func:`fit_experts`)."""
+    inverse relation; better where the robot's own dynamics are slower than its zeros, see :func:`fit_experts`).
+    ``yaw_signal``: the yaw channel, ``"w"`` (the encoders) or ``"g"`` (the gyro)."""
     sender = f"v{target - 1}"
     if reverse:
         return [FIRTransmissibility(sender, (f"v{target}",), d=d, r=r, ridge=ridge, max_lag=max_lag)]
     lag_input = sender if lag else None
-    speed_inputs = (sender, f"w{target}") if yaw else (sender,)
+    turn = f"{yaw_signal}{target}"
+    speed_inputs = (sender, turn) if yaw else (sender,)
     operators = [FIRTransmissibility(f"v{target}", speed_inputs, d=d, r=r, ridge=ridge, lag_input=lag_input,
                                      max_lag=max_lag)]
     if yaw:
-        operators.append(FIRTransmissibility(f"w{target}", (sender, f"v{target}"), d=d, r=r, ridge=ridge,
+        operators.append(FIRTransmissibility(turn, (sender, f"v{target}"), d=d, r=r, ridge=ridge,
                                              lag_input=lag_input, lag_reference=f"v{target}", max_lag=max_lag))
     return operators
 
@@ -250,7 +252,7 @@ def extended_expert(classes: Sequence[str], robots: int = 3, d: int = 10, r: int
                     window: int = 100, max_lag: int = 40, track: float = 0.235, *, locate: bool = True,
                     yaw: bool = True, lag: bool = True, holding: Sequence[str] = ("delay",),
                     targets: Mapping[str, Sequence[int]] | None = None,
-                    reverse_detectors: Sequence[int] = ()) -> TransmissibilityExpert:
+                    reverse_detectors: Sequence[int] = (), yaw_signal: str = "w") -> TransmissibilityExpert:
     """The extended expert (module docstring): locate the faulty robot, then a per-class bank at that robot.
 
     ``locate``, ``yaw`` and ``lag`` switch its three additions off one by one (for the ablation); ``holding``
@@ -258,17 +260,20 @@ def extended_expert(classes: Sequence[str], robots: int = 3, d: int = 10, r: int
     are weighted by ``track / 2`` (m), which turns rad/s into the m/s of the wheel-speed difference that
     causes them, so speed and yaw channels add up on one scale. ``targets`` lists, per class, the robots its
     fault can enter (default: every follower); :func:`fault_targets` reads them off training runs.
-    ``reverse_detectors``: robots whose healthy detector runs the inverse relation (speed only).
+    ``reverse_detectors``: robots whose healthy detector runs the inverse relation (speed only). ``yaw_signal``
+    names the yaw channel the operators use (``"w"``: the encoders, ``"g"``: the gyro; see
+    :class:`qbot_lab.data.platforms.Platform`).
     """
     weights = [1.0, track / 2] if yaw else [1.0]
     every = range(2, robots + 1)
     where = {label: list(targets[label]) if targets else list(every) for label in classes}
     hypotheses = [Hypothesis(label, target, _robot_operators(target, d, r, ridge, lag and label in holding, yaw,
-                                                             max_lag), weights)
+                                                             max_lag, yaw_signal=yaw_signal), weights)
                   for label in classes for target in where[label]]
     watched = sorted({t for ts in where.values() for t in ts})
     detectors = [Hypothesis("healthy", target, _robot_operators(target, d, r, ridge, False, yaw, max_lag,
-                                                                reverse=target in reverse_detectors),
+                                                                reverse=target in reverse_detectors,
+                                                                yaw_signal=yaw_signal),
                             [1.0] if target in reverse_detectors else weights)
                  for target in watched] if locate else None
     return TransmissibilityExpert(hypotheses, window=window, detectors=detectors)

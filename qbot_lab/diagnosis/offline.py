@@ -62,13 +62,15 @@ def reversed_detectors(fit: Sequence[Run], held: Sequence[Run], targets: Sequenc
 
 
 def fit_experts(train: Sequence[Run], classes: Sequence[str], window: int = 100,
-                rng: np.random.Generator | None = None, validation: float = 0.25) -> dict[str, Any]:
+                rng: np.random.Generator | None = None, validation: float = 0.25,
+                yaw_signal: str = "w") -> dict[str, Any]:
     """Choose orders (and, for the extended expert, show each addition's gain) on a validation split of the
-    training runs, then refit the chosen experts on all training runs."""
+    training runs, then refit the chosen experts on all training runs. ``yaw_signal``: the yaw channel of the
+    extended expert's operators, ``"w"`` (the encoders) or ``"g"`` (the gyro)."""
     rng = rng if rng is not None else np.random.default_rng(0)
     fit, held = validation_split(train, validation, rng)
     platform = platform_of_run(train[0])  # its yaw channel, its delaying classes, its FIR order grid
-    yaw = platform.yaw
+    yaw, turn = platform.yaw, yaw_signal
     where = {"robots": train[0].robots, "targets": fault_targets(train), "holding": platform.holding()}
     if not yaw:
         where["reverse_detectors"] = reversed_detectors(fit, held, sorted({t for ts in where["targets"].values()
@@ -80,12 +82,15 @@ def fit_experts(train: Sequence[Run], classes: Sequence[str], window: int = 100,
         "+ fault localisation": lambda: extended_expert(classes, window=window, yaw=False, lag=False, **where),
     }
     if yaw:
-        ablation["+ yaw-rate operators"] = lambda: extended_expert(classes, window=window, lag=False, **where)
-    ablation["+ lag-aware delay operator"] = lambda: extended_expert(classes, window=window, yaw=yaw, **where)
+        ablation["+ yaw-rate operators"] = lambda: extended_expert(classes, window=window, lag=False,
+                                                                   yaw_signal=turn, **where)
+    ablation["+ lag-aware delay operator"] = lambda: extended_expert(classes, window=window, yaw=yaw,
+                                                                     yaw_signal=turn, **where)
     _, ablation_rows = select(ablation, fit, held, classes)
     chosen, experts, order_rows, fit_s = {}, {}, {}, {}
     makers = (("transmissibility", paper_expert),
-              ("transmissibility_extended", lambda c, **kw: extended_expert(c, yaw=yaw, **where, **kw)))
+              ("transmissibility_extended", lambda c, **kw: extended_expert(c, yaw=yaw, yaw_signal=turn, **where,
+                                                                            **kw)))
     for key, make in makers:
         grid = {f"d={d} r={r}": (lambda d=d, r=r, make=make: make(classes, d=d, r=r, window=window))
                 for d, r in platform.order_grid}

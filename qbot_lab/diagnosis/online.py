@@ -12,6 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from qbot_lab.diagnosis.expert import Site
+from qbot_lab.errors import QbotLabError
 from qbot_lab.diagnosis.novice import Novice
 
 __all__ = ["OnlineDecision", "OnlineClassifier"]
@@ -60,7 +61,8 @@ class OnlineClassifier:
         self._biases = [b.astype(f32) for b in biases]
         self._y_mean = net.y_mean.numpy()[:, 0, 0].astype(np.float64)
         self._y_std = net.y_std.numpy()[:, 0, 0].astype(np.float64)
-        index = {f"{kind}{i + 1}": k * robots + i for k, kind in enumerate("vw") for i in range(robots)}
+        index = {f"{kind}{i + 1}": k * robots + i for k, kind in enumerate("vwg") for i in range(robots)}
+        self._needs_gyro = any(name[0] == "g" for spec in novice.specs for name in (spec.output, *spec.inputs))
         inputs = np.array([[index[name] for name in spec.inputs] for spec in novice.specs])
         self._outputs = np.array([index[spec.output] for spec in novice.specs])
         networks, history = len(self._outputs), self.history
@@ -83,9 +85,9 @@ class OnlineClassifier:
         self._levels = np.asarray(novice.detector_levels_, dtype=float)
         self._anomaly = np.zeros(len(self._detector_rows))
         self._class_rows = np.array([[groups.index(Site(c, t)) for t in self._targets] for c in self.classes])
-        self._ring = np.zeros((2 * robots, 2 * history), dtype=f32)
+        self._ring = np.zeros((3 * robots, 2 * history), dtype=f32)
         self._ring_flat = self._ring.reshape(-1)
-        self._latest = np.zeros(2 * robots)
+        self._latest = np.zeros(3 * robots)
         self._squares = np.zeros((networks, self.window + 1))
         self.reset()
 
@@ -95,12 +97,17 @@ class OnlineClassifier:
         self._squares[...] = 0.0
         self._k = 0
 
-    def step(self, v: np.ndarray, yaw_rate: np.ndarray) -> OnlineDecision:
-        """Take one sample (forward speeds in m/s, yaw rates in rad/s, one per robot) and decide."""
+    def step(self, v: np.ndarray, yaw_rate: np.ndarray, gyro: np.ndarray | None = None) -> OnlineDecision:
+        """Take one sample (forward speeds in m/s, the encoders' and the gyro's yaw rates in rad/s, one per robot)
+        and decide. ``gyro`` may be left out by a model whose networks do not read it."""
         robots, history = self.robots, self.history
         phase = self._k % history
         latest = self._latest
-        latest[:robots], latest[robots:] = v, yaw_rate
+        latest[:robots], latest[robots : 2 * robots] = v, yaw_rate
+        if gyro is not None:
+            latest[2 * robots :] = gyro
+        elif self._needs_gyro:
+            raise QbotLabError("this model's networks read the gyro: pass step(v, yaw_rate, gyro)")
         self._ring[:, phase] = latest
         self._ring[:, phase + history] = latest
         h = self._x

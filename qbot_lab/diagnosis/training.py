@@ -10,10 +10,14 @@ from pathlib import Path
 from qbot_lab.config import from_mapping, read_toml
 from qbot_lab.errors import QbotLabError
 
-__all__ = ["TrainingConfig", "ROLLOUT_TIERS", "load_training_config", "BetaSchedule", "rollout_config", "Stopwatch"]
+__all__ = ["TrainingConfig", "ROLLOUT_TIERS", "YAW_SIGNALS", "load_training_config", "BetaSchedule", "rollout_config",
+           "Stopwatch"]
 
 #: Where DAgger's rollouts may come from.
 ROLLOUT_TIERS = ("design", "lab")
+#: The yaw-rate channels an expert may read, and their signal letters (see
+#: :func:`qbot_lab.diagnosis.transmissibility.signal`).
+YAW_SIGNALS = {"encoders": "w", "gyro": "g"}
 
 
 @dataclass(frozen=True)
@@ -54,6 +58,11 @@ class TrainingConfig:
         Where DAgger's rollouts come from: ``"design"`` (D0's own configuration) or ``"lab"`` (the same with the
         packaged lab preset's departures; QBot platform only). The expert labels them from their measured
         outputs alone; the validation runs stay in D0's configuration.
+    yaw : str
+        The yaw-rate channel the expert's operators (and so the novice's networks) read: ``"encoders"`` (the
+        yaw rate from the wheel encoders, as the paper's velocity measurements) or ``"gyro"`` (QBot runs record
+        one). The encoders' yaw rate comes from the same counts as the speed it helps to explain, so operators
+        fitted on it learn their shared count noise; the gyro is an independent sensor.
     """
 
     history: int = 40
@@ -71,6 +80,7 @@ class TrainingConfig:
     beta_decay: float = 0.5
     seed: int = 0
     rollout_tier: str = "design"
+    yaw: str = "encoders"
 
     def __post_init__(self) -> None:
         for name in ("history", "window", "stride", "d0_epochs", "batch", "validation_per_class"):
@@ -84,6 +94,8 @@ class TrainingConfig:
         if self.rollout_tier not in ROLLOUT_TIERS:
             raise QbotLabError(f"training.rollout_tier must be one of {', '.join(ROLLOUT_TIERS)}, "
                                f"got {self.rollout_tier!r}")
+        if self.yaw not in YAW_SIGNALS:
+            raise QbotLabError(f"training.yaw must be one of {', '.join(YAW_SIGNALS)}, got {self.yaw!r}")
         if not (0.0 <= self.beta <= 1.0 and 0.0 <= self.beta_decay <= 1.0) or not 0 < self.lr < 1:
             raise QbotLabError("training.beta and beta_decay must lie in [0, 1], lr in (0, 1)")
 

@@ -25,9 +25,13 @@ __all__ = ["signal", "check_runs", "FIRTransmissibility", "windowed_norm", "oper
 
 
 def signal(run: Run, name: str) -> np.ndarray:
-    """The signal ``name`` of a run: ``"v<i>"`` forward speed or ``"w<i>"`` yaw rate of robot ``i`` (1-based)."""
+    """The signal ``name`` of a run: ``"v<i>"`` forward speed, ``"w<i>"`` yaw rate from the wheel encoders, or
+    ``"g<i>"`` yaw rate from the gyro, of robot ``i`` (1-based)."""
     kind, index = name[0], int(name[1:]) - 1
-    source = {"v": run.v, "w": run.yaw_rate}.get(kind)
+    if kind == "g" and run.gyro is None:
+        raise QbotLabError(f"signal {name!r} needs a gyro channel, which this run lacks (made before the testbed "
+                           "recorded one); make the runs again")
+    source = {"v": run.v, "w": run.yaw_rate, "g": run.gyro}.get(kind)
     if source is None or not 0 <= index < run.robots:
         raise QbotLabError(f"unknown signal {name!r} for a run of {run.robots} robots")
     return source[index]
