@@ -184,8 +184,14 @@ def reproduce(out: Path, scale: Scale, seed: int = 0, workers: int = 1,
         return work
 
     def evaluation() -> None:
+        from qbot_lab.diagnosis.baselines import fit_baselines
+
         train_runs = runs("train")
-        result = {name: _evaluate(out, train_runs, runs(folder), seed) for name, folder in PROTOCOLS.items()}
+        start = time.perf_counter()
+        baselines = fit_baselines(train_runs, seed)  # fitted once on D0, scored under both protocols
+        fit_s = time.perf_counter() - start
+        result = {name: _evaluate(out, train_runs, runs(folder), baselines, fit_s)
+                  for name, folder in PROTOCOLS.items()}
         write_bytes(out / "evaluation.json", json.dumps({"protocols": result}).encode())
 
     def switching() -> None:
@@ -217,10 +223,10 @@ def reproduce(out: Path, scale: Scale, seed: int = 0, workers: int = 1,
     return json.loads((out / "results.json").read_text(encoding="utf-8"))
 
 
-def _evaluate(out: Path, train_runs: list, test_runs: list, seed: int) -> dict[str, Any]:
-    """Every method on one protocol's held-out runs: the model's four, the eight baselines fitted on D0, and the
-    lab-rollout model's novices (``dagger_lab``)."""
-    from qbot_lab.diagnosis.baselines import evaluate_baselines
+def _evaluate(out: Path, train_runs: list, test_runs: list, baselines: dict, fit_s: float) -> dict[str, Any]:
+    """Every method on one protocol's held-out runs: the model's four, the eight ``baselines`` fitted on D0 (in
+    ``fit_s`` s), and the lab-rollout model's novices (``dagger_lab``)."""
+    from qbot_lab.diagnosis.baselines import score_baselines
     from qbot_lab.diagnosis.models import evaluate_model
 
     shared = {r.meta["seed"] for r in train_runs} & {r.meta["seed"] for r in test_runs}
@@ -228,12 +234,14 @@ def _evaluate(out: Path, train_runs: list, test_runs: list, seed: int) -> dict[s
         raise ReproductionError(f"{len(shared)} held-out run seed(s) are also training seeds")
     ours = evaluate_model(out / "model", test_runs)
     lab_rollouts = evaluate_model(out / "model_lab", test_runs)
-    base = evaluate_baselines(train_runs, test_runs, ours["classes"], seed=seed)
+    start = time.perf_counter()
+    base = score_baselines(baselines, test_runs, ours["classes"])
+    classify_s = time.perf_counter() - start
     return {"classes": ours["classes"], "methods": {**ours["methods"], **base["methods"]},
             "dagger_lab": {key: lab_rollouts["methods"][key] for key in ("novice_d0", "transmissibility_dagger")},
             "truth": [r.label for r in test_runs], "locations": [r.meta["fault"]["location"] for r in test_runs],
             "run_scores": ours["run_scores"], "baseline_predicted": base["predicted"],
-            "classify_s": {**ours["classify_s"], "baselines": base["classify_s"]}, "baseline_fit_s": base["fit_s"]}
+            "classify_s": {**ours["classify_s"], "baselines": classify_s}, "baseline_fit_s": fit_s}
 
 
 def _summary(methods: dict[str, Any]) -> dict[str, Any]:
