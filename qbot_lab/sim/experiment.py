@@ -178,15 +178,13 @@ class Experiment:
             self._log[name][:, :, k] = getattr(m, name)
         # V2V: robots 1 .. R-1 send their measured speed (plus any injected data) at every sample.
         payload = m.v[:, :-1] + self._payload_offset[:, :, k]
-        if self._reference_link:  # and the computer sends qbot1 its reference
-            self.channel.send(k, np.concatenate([self.v_ref[:, k, None], payload], axis=-1))
-            held, seq = self.channel.receive(k, self.times[k : k + 1])
-            received, seq = held[0], seq[0, :, 1:]
-        else:
-            self.channel.send(k, payload)
-            held, seq = self.channel.receive(k, self.times[k : k + 1])
-            received, seq = np.concatenate([self.v_ref[:, k, None], held[0]], axis=-1), seq[0]
-        self._log["msg_seq"][:, :, k] = seq
+        reference = self.v_ref[:, k, None]
+        if self._reference_link:  # and the computer sends qbot1 its reference, over its own link
+            payload = np.concatenate([reference, payload], axis=-1)
+        self.channel.send(k, payload)
+        held, seq = self.channel.receive(k, self.times[k : k + 1])
+        received = held[0] if self._reference_link else np.concatenate([reference, held[0]], axis=-1)
+        self._log["msg_seq"][:, :, k] = seq[0, :, 1:] if self._reference_link else seq[0]  # the V2V links
         self._received = received
         if self.done:
             self._log["v_des"][:, :, k] = received
