@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from pathlib import Path
 
 from qbot_lab.errors import AssetError
@@ -49,10 +50,10 @@ def experiment_preset(name: str) -> Path:
     return _preset(PRESETS, name, "experiment")
 
 
-def config_path(text: str | Path) -> Path:
-    """An experiment TOML given as a path or as a preset's name: ``design``, ``lab`` or a file (a file of that
-    name in the working directory wins only when it is given with a suffix or a folder)."""
+def config_path(text: str | Path, preset: Callable[[str], Path] = experiment_preset) -> Path:
+    """A TOML given as a path or as a preset's name (``design``, ``lab`` for experiments; pass
+    ``preset=training_preset`` for trainings): a bare name is a preset, a name with a suffix or a folder a file."""
     path = Path(text)
     if path.suffix or len(path.parts) > 1:
         return path
-    return experiment_preset(str(text))
+    return preset(str(text))

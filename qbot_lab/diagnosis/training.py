@@ -105,10 +105,9 @@ def load_training_config(path: Path | str | None) -> TrainingConfig:
     (``quick``, ``paper``, ``lab``, ...), or the defaults."""
     if path is None:
         return TrainingConfig()
-    if not Path(path).suffix and len(Path(path).parts) == 1:
-        from qbot_lab.paths import training_preset
+    from qbot_lab.paths import config_path, training_preset
 
-        path = training_preset(str(path))
+    path = config_path(path, preset=training_preset)
     values = read_toml(path)
     unknown = set(values) - {"training"}
     if unknown:
