@@ -54,6 +54,11 @@ def _plain(value: Value) -> float | list[float]:
     return list(value) if isinstance(value, tuple) else value
 
 
+def _labels(values: Sequence) -> list[str]:
+    """How the values of a ``sweep.json`` (numbers, or ranges as lists) are written."""
+    return [value_label(tuple(v) if isinstance(v, list) else v) for v in values]
+
+
 def sweep(out: Path, model: Path, train_runs: Sequence, axis: str, values: Sequence[Value], per_class: int,
           seed: int, make_executor: Callable[[], Any], config=None, retrain: bool = False, training=None,
           train_per_class: int = 100, say: Callable[[str], None] | None = None,
@@ -236,7 +241,7 @@ def plot_sweep(result: dict[str, Any], path: Path) -> None:
             style = {"lw": 1.0, "marker": "s", "ms": 4, "color": colours[(2 * i + 1) % 20]}
         ax.plot(x, [100 * a for a in method["accuracy"]], label=NAMES.get(key, key).split(" (")[0], **style)
     if ranges:
-        ax.set_xticks(x, [value_label(tuple(v)) if isinstance(v, list) else f"{v:g}" for v in values])
+        ax.set_xticks(x, _labels(values))
     named = not result["meaning"].startswith("the configuration key")
     ax.set(xlabel=f"{result['axis']}: {result['meaning']}" if named else result["axis"],
            ylabel="held-out runs correct (%)", ylim=(0, 103),
@@ -250,7 +255,7 @@ def describe_sweep(result: dict[str, Any]) -> str:
     """The sweep as a table: one row per method, one column per value (accuracy in %)."""
     from qbot_lab.study.table2 import NAMES
 
-    labels = [value_label(tuple(v)) if isinstance(v, list) else f"{v:g}" for v in result["values"]]
+    labels = _labels(result["values"])
     width = max(len(NAMES.get(k, k).split(" (")[0]) for k in result["methods"])
     head = f"{result['axis']:<{width}}" + "".join(f"{label:>10}" for label in labels)
     rows = [f"{NAMES.get(k, k).split(' (')[0]:<{width}}" + "".join(f"{100 * a:>9.1f}%" for a in m["accuracy"])
