@@ -80,7 +80,7 @@ def _qbot() -> Platform:
         faults=fault_names, member="qbot",
         order_grid=tuple((d, r) for d in (0, 2, 5, 10, 20) for r in (5, 10, 20)), yaw=True,
         holding=lambda: tuple(name for name in fault_names() if get_fault(name).holds_messages),
-        switching=switching, check=lambda config: Testbed(config).check_supply())
+        switching=switching, check=Testbed)  # building the testbed checks the configuration against its model
 
 
 def _cav() -> Platform:

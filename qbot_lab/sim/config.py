@@ -192,11 +192,6 @@ class ChannelConfig:
         if not isinstance(self.reference_link, bool):
             raise ConfigError(f"channel.reference_link must be true or false, got {self.reference_link!r}")
 
-    @property
-    def wifi(self) -> bool:
-        """Whether any departure beyond latency, uniform jitter, loss and duplication is on."""
-        return bool(self.jitter_tail or self.burst_enter or self.reference_link)
-
 
 @dataclass(frozen=True)
 class ToleranceConfig:

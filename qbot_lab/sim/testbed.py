@@ -112,7 +112,7 @@ class Testbed:
         self._ctrl = self.batch.bind("ctrl")
         self._drive: DriveTrain | None = None
         self._sensor_ticks = max(1, int(round(self.lab.sensor_period / config.controller.period))) if self.lab else 1
-        self.check_supply()
+        self._check_supply()
         shape = (runs, self.robots, 2)
         self.wheel_loop = WheelSpeedPI(
             config.controller.kp, config.controller.ki, config.controller.period, voltage_limit, shape
@@ -153,7 +153,7 @@ class Testbed:
             fields["actuator_gainprm"][:, self._actuators[i], 1] *= motor_constant[:, i]
         self.batch.set_const()
 
-    def check_supply(self) -> None:
+    def _check_supply(self) -> None:
         """Refuse a lab dead band at or above the lowest supply a run can have (the battery's low end, or the
         actuators' control range without one): no command could ever move a wheel."""
         if self.lab is None:
