@@ -49,6 +49,9 @@ class Run:
         Configuration, seed, drawn fault parameters, model digest and package versions.
     gyro : ndarray, shape (R, N), optional
         Each robot's gyro yaw rate in rad/s (the QBot testbed records it; ideal in the design tier).
+    depth : ndarray, shape (R, N), optional
+        Each robot's forward depth reading in m, NaN where nothing lay in the sensor's range (with the range
+        sensor on).
     """
 
     t: np.ndarray
@@ -61,6 +64,7 @@ class Run:
     label: str
     meta: dict[str, Any]
     gyro: np.ndarray | None = None
+    depth: np.ndarray | None = None
 
     @property
     def robots(self) -> int:
@@ -74,6 +78,8 @@ class Run:
 
 
 _ARRAYS = ("t", "v", "yaw_rate", "v_ref", "v_des", "pose", "msg_seq")
+#: Arrays a run may carry, each (R, N); ``depth`` may hold NaN (no reading).
+_OPTIONAL = ("gyro", "depth")
 
 
 def fault_member(fault: dict) -> int | None:
@@ -143,8 +149,9 @@ def run_bytes(run: Run) -> bytes:
     """The ``.npz`` file contents of ``run`` (compressed). The same run gives the same bytes."""
     meta = dict(run.meta, schema_version=SCHEMA_VERSION)
     arrays = {name: np.ascontiguousarray(getattr(run, name), dtype=np.float64) for name in _ARRAYS}
-    if run.gyro is not None:
-        arrays["gyro"] = np.ascontiguousarray(run.gyro, dtype=np.float64)
+    for name in _OPTIONAL:
+        if getattr(run, name) is not None:
+            arrays[name] = np.ascontiguousarray(getattr(run, name), dtype=np.float64)
     arrays["label"] = np.array(run.label)
     arrays["meta"] = np.array(json.dumps(meta, sort_keys=True))
     buffer = io.BytesIO()
@@ -187,12 +194,12 @@ def load_run(path: Path) -> Run:
         raise RunFileError(f"run file {path} has schema version {version!r}; this qbot_lab reads {SCHEMA_VERSION}")
     robots, samples = contents["v"].shape if contents["v"].ndim == 2 else (0, 0)
     shapes = _shapes(robots, samples)
-    if "gyro" in contents:
-        shapes["gyro"] = (robots, samples)
+    shapes.update({name: (robots, samples) for name in _OPTIONAL if name in contents})
     for name, shape in shapes.items():
         if contents[name].shape != shape or robots == 0:
             raise RunFileError(f"run file {path}: {name} has shape {contents[name].shape}, expected {shape}")
-        if not np.all(np.isfinite(contents[name])):
+        values = contents[name]
+        if not np.all(np.isfinite(values) | (np.isnan(values) if name == "depth" else False)):
             raise RunFileError(f"run file {path}: {name} holds non-finite values")
     return Run(**{name: contents[name] for name in _ARRAYS}, label=str(contents["label"]), meta=meta,
-               gyro=contents.get("gyro"))
+               **{name: contents.get(name) for name in _OPTIONAL})

@@ -7,7 +7,7 @@ import numpy as np
 __all__ = ["STREAMS", "streams", "check_seed"]
 
 #: Stream names in spawn order. Append new names at the end only: reordering changes every run.
-STREAMS = ("reference", "fault", "channel", "robot", "lab", "wifi")
+STREAMS = ("reference", "fault", "channel", "robot", "lab", "wifi", "range")
 
 
 def check_seed(seed: object) -> int:

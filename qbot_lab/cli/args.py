@@ -42,6 +42,14 @@ def seed(text: str) -> int:
     return value
 
 
+def positive_count(text: str) -> int:
+    """A whole number of at least 1 (``--per-class``)."""
+    value = seed(text)
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be at least 1, got {text!r}")
+    return value
+
+
 def class_list(text: str) -> tuple[str, ...]:
     """Comma-separated fault class names (``--classes motor,fdi``); checked against the platform later."""
     return tuple(name.strip() for name in text.split(",") if name.strip())

@@ -8,7 +8,7 @@ import os
 import time
 from pathlib import Path
 
-from qbot_lab.cli.args import duration, seed, stage_bars
+from qbot_lab.cli.args import duration, positive_count, seed, stage_bars
 
 
 def register(commands) -> None:
@@ -62,6 +62,30 @@ def register(commands) -> None:
     sweep.add_argument("--out", type=Path, required=True, help="folder for sweep.json, sweep.png and the data")
     sweep.set_defaults(handler=sweep_command)
     repro.set_defaults(handler=reproduce_command)
+
+    loop = commands.add_parser("closed-loop", help="each class under four drivers (none, oracle, novice_d0, "
+                                                   "dagger) with mitigation acting on their decisions")
+    loop.add_argument("--model", type=Path, required=True, help="trained model folder (qbot-lab train)")
+    loop.add_argument("--per-class", type=positive_count, default=40, help="held-out runs per class (default 40)")
+    loop.add_argument("--seed", type=seed, default=0, help="seed of the held-out runs (default 0)")
+    loop.add_argument("--hold", type=duration, default=2.0,
+                      help="seconds a classifier's new decision must persist before it acts (default 2)")
+    loop.add_argument("--no-video", action="store_true", help="skip the example video")
+    loop.add_argument("--out", type=Path, required=True,
+                      help="folder for closed_loop.json, spacing.png and example.mp4 (resumed if unfinished)")
+    loop.set_defaults(handler=closed_loop_command)
+
+
+def closed_loop_command(args: argparse.Namespace) -> None:
+    from qbot_lab.study.closed_loop import closed_loop
+
+    closed_loop(args.model, args.out, per_class=args.per_class, seed=args.seed, hold=args.hold, progress=print)
+    if not args.no_video:
+        from qbot_lab.viz.closed_loop import example_video
+
+        print("rendering the example video")
+        example_video(args.model, args.seed, args.hold, args.out / "example.mp4")
+    print(f"wrote {args.out}/closed_loop.json, spacing.png" + ("" if args.no_video else ", example.mp4"))
 
 
 def switching_command(args: argparse.Namespace) -> None:

@@ -3,10 +3,11 @@
 Each epoch runs ``rollouts`` fresh simulated runs with the novice in charge; at every sample where the novice's
 online decision differs from the expert's, the expert's labels (every operator's estimate) are recorded; the
 aggregate D grows and the novice is retrained at the end of the epoch. The novice's decision at sample k uses
-the window of samples k - w .. k; it is compared with the expert's decision on that same window. The decisions
-do not act on the platoon here, so DAgger is supervised learning on aggregated disagreements (DAgger matters
-where decisions change what the platoon does next); a mixing schedule ``beta`` (the chance that the expert labels
-a sample whatever the agreement) is kept for users who close the loop.
+the window of samples k - w .. k; it is compared with the expert's decision on that same window. By default
+the decisions do not act on the platoon, so DAgger is supervised learning on aggregated disagreements; with
+``training.in_the_loop`` the novice's held decisions drive each rollout's platoon through the mitigation
+policies, so its mistakes change the states it then sees (DAgger's own case). A mixing schedule ``beta`` (the
+chance that the expert labels a sample whatever the agreement) is kept.
 
 The model folder's format is :mod:`qbot_lab.diagnosis.models`'s; an interrupted training resumes from its last
 finished epoch.
@@ -28,7 +29,13 @@ from qbot_lab.diagnosis.expert import TransmissibilityExpert
 from qbot_lab.diagnosis.models import TrainingLog, write_expert_file
 from qbot_lab.diagnosis.novice import Novice, NoviceParams, operator_specs
 from qbot_lab.diagnosis.offline import fit_experts
-from qbot_lab.diagnosis.rollouts import disagreement, record_aggregate, replay_aggregate, rollouts, training_samples
+from qbot_lab.diagnosis.rollouts import (
+    disagreement,
+    record_aggregate,
+    replay_aggregate,
+    rollouts,
+    training_samples,
+)
 from qbot_lab.diagnosis.scoring import score
 from qbot_lab.diagnosis.training import YAW_SIGNALS, BetaSchedule, Stopwatch, TrainingConfig, rollout_config
 from qbot_lab.runs import Run
@@ -106,7 +113,8 @@ def train(d0: Sequence[Run], config: Any, out: Path, settings: TrainingConfig = 
         last = max(done)
         novice, _ = Novice.load(out, f"round-{last:03d}" if last > 0 else "novice_d0")
         for previous in range(1, last + 1):  # the aggregate so far, from its recorded rollout samples
-            xp, yp = replay_aggregate(out, previous, rollout_config(config, settings), expert, novice)
+            xp, yp = replay_aggregate(out, previous, rollout_config(config, settings), expert, novice,
+                                      settings.in_the_loop)
             xa, ya = np.concatenate([xa, xp], axis=1), np.concatenate([ya, yp], axis=1)
         say(f"resuming after epoch {last}")
     else:
@@ -155,7 +163,8 @@ def dagger_epochs(state: DaggerRun, last: int) -> int:
     for epoch in range(last + 1, settings.dagger_epochs + 1):
         t0 = time.perf_counter()
         with watch("rollouts"):
-            runs = rollouts(s.config, s.classes, settings.rollouts, settings.seed, epoch)
+            runs = rollouts(s.config, s.classes, settings.rollouts, settings.seed, epoch,
+                            driver=novice if settings.in_the_loop else None)
         masks, decided, differ = [], 0, 0
         with watch("labelling"):
             for run in runs:

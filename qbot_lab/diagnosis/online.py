@@ -29,14 +29,14 @@ class OnlineDecision:
 
 
 class OnlineClassifier:
-    """Streaming fault classification with a trained :class:`Novice`.
+    """Streaming fault classification with a trained :class:`Novice`, for one run or ``runs`` runs at once.
 
     A step writes the new sample into a doubled ring buffer (so the last ``history`` samples are always one
     contiguous slice), gathers every network's input window with one precomputed index table per ring phase,
     runs the ensemble in float32 (the precision it was trained in; its input scaling folded into the first
-    layer) into preallocated layer buffers, and keeps
-    the last ``window + 1`` squared residuals in a ring: no array is allocated per step but the small decision
-    it returns.
+    layer) into preallocated layer buffers, and keeps the last ``window + 1`` squared residuals in a ring: no
+    array is allocated per step but the small decision it returns. Runs stepped together share every matrix
+    product (the weights are read once per step for all of them).
 
     Parameters
     ----------
@@ -44,12 +44,14 @@ class OnlineClassifier:
         Trained and calibrated.
     robots : int
         Robots in the platoon (the sample size of :meth:`step`).
+    runs : int
+        Runs stepped together by :meth:`step_runs`.
     """
 
-    def __init__(self, novice: Novice, robots: int = 3):
+    def __init__(self, novice: Novice, robots: int = 3, runs: int = 1):
         net = novice.net
         self.classes = novice.classes_
-        self.history, self.window, self.robots = novice.params.history, novice.params.window, robots
+        self.history, self.window, self.robots, self.runs = novice.params.history, novice.params.window, robots, runs
         f32 = np.float32
         weights = [w.detach().numpy().astype(np.float64) for w in net.weights]
         biases = [b.detach().numpy().astype(np.float64) for b in net.biases]
@@ -59,36 +61,43 @@ class OnlineClassifier:
         weights[0] = weights[0] / std.transpose(0, 2, 1)
         self._weights = [w.astype(f32) for w in weights]
         self._biases = [b.astype(f32) for b in biases]
-        self._y_mean = net.y_mean.numpy()[:, 0, 0].astype(np.float64)
-        self._y_std = net.y_std.numpy()[:, 0, 0].astype(np.float64)
+        # per (network, run), flattened: every per-network array below is 1-D, as contiguous as for one run
+        self._y_mean = np.repeat(net.y_mean.numpy()[:, 0, 0].astype(np.float64), runs)
+        self._y_std = np.repeat(net.y_std.numpy()[:, 0, 0].astype(np.float64), runs)
         index = {f"{kind}{i + 1}": k * robots + i for k, kind in enumerate("vwg") for i in range(robots)}
-        self._needs_gyro = any(name[0] == "g" for spec in novice.specs for name in (spec.output, *spec.inputs))
+        self.needs_gyro = any(name[0] == "g" for spec in novice.specs for name in (spec.output, *spec.inputs))
         inputs = np.array([[index[name] for name in spec.inputs] for spec in novice.specs])
-        self._outputs = np.array([index[spec.output] for spec in novice.specs])
-        networks, history = len(self._outputs), self.history
-        # ring[c, p] and ring[c, p + history] both hold the sample written at phase p: the window that ends at
-        # phase p is ring[c, p + 1 : p + 1 + history], oldest first, as the networks were trained
+        outputs = np.array([index[spec.output] for spec in novice.specs])
+        networks, history = len(outputs), self.history
+        self._outputs = (outputs[:, None] * runs + np.arange(runs)).ravel()  # into the latest sample, flattened
+        # ring[c, p, r] and ring[c, p + history, r] both hold run r's sample written at phase p: the window that
+        # ends at phase p is ring[c, p + 1 : p + 1 + history], oldest first, as the networks were trained
         base = (inputs[:, :, None] * (2 * history) + 1 + np.arange(history)).reshape(networks, -1)
-        self._gather = base[None] + np.arange(history)[:, None, None]  # (phases, networks, inputs * history)
-        self._x = np.zeros((networks, 1, base.shape[1]), dtype=f32)
-        self._layers = [np.zeros((networks, 1, w.shape[2]), dtype=f32) for w in self._weights]
-        self._estimate = np.zeros(networks)
-        self._residual = np.zeros(networks)
-        self._sums = np.zeros(networks)
+        phases = base[None] + np.arange(history)[:, None, None]  # (phases, networks, inputs * history)
+        self._gather = phases[:, :, None, :] * runs + np.arange(runs)[None, None, :, None]
+        self._x = np.zeros((networks, runs, base.shape[1]), dtype=f32)
+        self._layers = [np.zeros((networks, runs, w.shape[2]), dtype=f32) for w in self._weights]
+        self._last_layer = self._layers[-1].reshape(-1)  # the estimates, scaled
+        self._estimate = np.zeros(networks * runs)
+        self._residual = np.zeros(networks * runs)
+        self._sums = np.zeros(networks * runs)
+        self._sums_by_run = self._sums.reshape(networks, runs)
         groups = list(dict.fromkeys(spec.site for spec in novice.specs))
         self._group_of = np.zeros((len(groups), networks))
         for g, spec in enumerate(novice.specs):
             self._group_of[groups.index(spec.site), g] = spec.weight
-        self._norms = np.zeros(len(groups))
-        self._targets = novice.detector_targets
+        self._norms = np.zeros((len(groups), runs))
+        self._targets = np.asarray(novice.detector_targets)
         self._detector_rows = np.array([groups.index(d) for d in novice.detectors])
-        self._levels = np.asarray(novice.detector_levels_, dtype=float)
-        self._anomaly = np.zeros(len(self._detector_rows))
+        self._levels = np.asarray(novice.detector_levels_, dtype=float)[:, None]
+        self._anomaly = np.zeros((len(self._detector_rows), runs))
         self._class_rows = np.array([[groups.index(Site(c, t)) for t in self._targets] for c in self.classes])
-        self._ring = np.zeros((3 * robots, 2 * history), dtype=f32)
+        self._ring = np.zeros((3 * robots, 2 * history, runs), dtype=f32)
         self._ring_flat = self._ring.reshape(-1)
-        self._latest = np.zeros(3 * robots)
-        self._squares = np.zeros((networks, self.window + 1))
+        self._latest = np.zeros((3 * robots, runs))
+        self._latest_flat = self._latest.reshape(-1)
+        self._squares = np.zeros((networks * runs, self.window + 1))
+        self._columns = np.arange(runs)
         self.reset()
 
     def reset(self) -> None:
@@ -98,20 +107,39 @@ class OnlineClassifier:
         self._k = 0
 
     def step(self, v: np.ndarray, yaw_rate: np.ndarray, gyro: np.ndarray | None = None) -> OnlineDecision:
-        """Take one sample (forward speeds in m/s, the encoders' and the gyro's yaw rates in rad/s, one per robot)
-        and decide. ``gyro`` may be left out by a model whose networks do not read it."""
+        """Take one sample of one run (forward speeds in m/s, the encoders' and the gyro's yaw rates in rad/s, one
+        per robot) and decide. ``gyro`` may be left out by a model whose networks do not read it."""
+        if self.runs != 1:
+            raise QbotLabError(f"this classifier steps {self.runs} runs together: use step_runs")
+        self._forward(v, yaw_rate, gyro)
+        located = int(np.argmax(self._anomaly.reshape(-1)))
+        class_norms = self._norms.reshape(-1)[self._class_rows[:, located]]
+        index = int(np.argmin(class_norms))
+        return OnlineDecision(self.classes[index], index, class_norms, int(self._targets[located]))
+
+    def step_runs(self, v: np.ndarray, yaw_rate: np.ndarray,
+                  gyro: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Take one sample of every run (arrays (runs, robots), or (robots,) for one run) and decide: the class
+        indices (runs,), the located robots (runs,) and the class norms (classes, runs)."""
+        self._forward(v, yaw_rate, gyro)
+        located = np.argmax(self._anomaly, axis=0)
+        class_norms = self._norms[self._class_rows[:, located], self._columns]
+        return np.argmin(class_norms, axis=0), self._targets[located], class_norms
+
+    def _forward(self, v: np.ndarray, yaw_rate: np.ndarray, gyro: np.ndarray | None) -> None:
+        """Write the sample, run the networks and update every norm and anomaly score, in place."""
         robots, history = self.robots, self.history
         phase = self._k % history
         latest = self._latest
-        latest[:robots], latest[robots : 2 * robots] = v, yaw_rate
+        latest[:robots], latest[robots : 2 * robots] = np.atleast_2d(v).T, np.atleast_2d(yaw_rate).T
         if gyro is not None:
-            latest[2 * robots :] = gyro
-        elif self._needs_gyro:
+            latest[2 * robots :] = np.atleast_2d(gyro).T
+        elif self.needs_gyro:
             raise QbotLabError("this model's networks read the gyro: pass step(v, yaw_rate, gyro)")
         self._ring[:, phase] = latest
         self._ring[:, phase + history] = latest
         h = self._x
-        np.take(self._ring_flat, self._gather[phase], out=h[:, 0], mode="clip")  # "raise" would buffer
+        np.take(self._ring_flat, self._gather[phase], out=h, mode="clip")  # "raise" would buffer
         last = len(self._weights) - 1
         for i, (w, b, out) in enumerate(zip(self._weights, self._biases, self._layers)):
             np.matmul(h, w, out=out)
@@ -120,18 +148,14 @@ class OnlineClassifier:
                 np.tanh(out, out=out)
             h = out
         estimate, residual = self._estimate, self._residual
-        np.multiply(h[:, 0, 0], self._y_std, out=estimate)
+        np.multiply(self._last_layer, self._y_std, out=estimate)
         np.add(estimate, self._y_mean, out=estimate)
-        np.take(latest, self._outputs, out=residual, mode="clip")
+        np.take(self._latest_flat, self._outputs, out=residual, mode="clip")
         np.subtract(residual, estimate, out=residual)
         np.square(residual, out=self._squares[:, self._k % (self.window + 1)])
         self._k += 1
         np.sum(self._squares, axis=1, out=self._sums)
         np.sqrt(self._sums, out=self._sums)
-        np.matmul(self._group_of, self._sums, out=self._norms)
-        np.take(self._norms, self._detector_rows, out=self._anomaly, mode="clip")
+        np.matmul(self._group_of, self._sums_by_run, out=self._norms)
+        np.take(self._norms, self._detector_rows, axis=0, out=self._anomaly, mode="clip")
         np.divide(self._anomaly, self._levels, out=self._anomaly)
-        located = int(np.argmax(self._anomaly))
-        class_norms = self._norms[self._class_rows[:, located]]
-        index = int(np.argmin(class_norms))
-        return OnlineDecision(self.classes[index], index, class_norms, self._targets[located])

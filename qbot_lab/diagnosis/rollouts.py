@@ -20,18 +20,37 @@ from qbot_lab.runs import Run, write_bytes
 if TYPE_CHECKING:
     from qbot_lab.sim.config import ExperimentConfig
 
-__all__ = ["rollouts", "disagreement", "training_samples", "record_aggregate", "replay_aggregate"]
+__all__ = ["rollouts", "rollout_driver", "disagreement", "training_samples", "record_aggregate", "replay_aggregate"]
 
 
-def rollouts(config: ExperimentConfig, classes: Sequence[str], count: int, seed: int, epoch: int) -> list[Run]:
-    """``count`` fresh runs for DAgger epoch ``epoch`` (classes in turn; seeds never shared with a dataset's)."""
-    simulate = simulator(platform_of(config), threads=2)
+def rollouts(config: ExperimentConfig, classes: Sequence[str], count: int, seed: int, epoch: int,
+             driver: Novice | None = None) -> list[Run]:
+    """``count`` fresh runs for DAgger epoch ``epoch`` (classes in turn; seeds never shared with a dataset's);
+    with a ``driver`` novice, each platoon is driven by its held decisions through the mitigation policies."""
     runs = []
     for c, label in enumerate(classes):
         seeds = [run_seed(seed, 1000 + epoch, i) for i in range(c, count, len(classes))]
         if seeds:
-            runs += simulate(config.replace(fault={"name": label}), seeds)
+            runs += _simulate(config.replace(fault={"name": label}), seeds, driver)
     return runs
+
+
+def _simulate(config: ExperimentConfig, seeds: Sequence[int], driver: Novice | None) -> list[Run]:
+    if driver is None:
+        return simulator(platform_of(config), threads=2)(config, seeds)
+    import functools
+
+    from qbot_lab.diagnosis.online import OnlineClassifier
+    from qbot_lab.loop.closed_loop import run_closed_loop
+    from qbot_lab.loop.drivers import ClassifierDriver
+
+    online = functools.partial(OnlineClassifier, driver, config.platoon.robots)
+    return run_closed_loop(config, seeds, ClassifierDriver(online, "novice", config.sim.sample_time), threads=2).runs
+
+
+def rollout_driver(out: Path, epoch: int, in_the_loop: bool) -> Novice | None:
+    """The novice in charge of epoch ``epoch``'s rollouts: the one trained before it (None: nobody)."""
+    return Novice.load(out, "novice_d0" if epoch == 1 else f"round-{epoch - 1:03d}")[0] if in_the_loop else None
 
 
 def disagreement(expert: TransmissibilityExpert, novice: Novice, run: Run) -> tuple[np.ndarray, np.ndarray]:
@@ -64,14 +83,16 @@ def record_aggregate(out: Path, epoch: int, runs: Sequence[Run], masks: Sequence
          for r, m in zip(runs, masks)]).encode())
 
 
-def replay_aggregate(out: Path, epoch: int, config: ExperimentConfig, expert, novice) -> tuple[np.ndarray, np.ndarray]:
-    """Re-create the samples epoch ``epoch`` aggregated (its rollouts are re-simulated from their seeds)."""
-    simulate = simulator(platform_of(config), threads=2)
+def replay_aggregate(out: Path, epoch: int, config: ExperimentConfig, expert, novice,
+                     in_the_loop: bool = False) -> tuple[np.ndarray, np.ndarray]:
+    """Re-create the samples epoch ``epoch`` aggregated (its rollouts are re-simulated from their seeds, driven
+    by the novice that drove them if they were in the loop)."""
+    driver = rollout_driver(out, epoch, in_the_loop)
     records = json.loads((out / f"aggregate-{epoch:03d}.json").read_text())
     runs, masks = [], []
     for label in dict.fromkeys(r["label"] for r in records):
         group = [r for r in records if r["label"] == label]
-        runs += simulate(config.replace(fault={"name": label}), [r["seed"] for r in group])
+        runs += _simulate(config.replace(fault={"name": label}), [r["seed"] for r in group], driver)
         for r, run in zip(group, runs[-len(group):]):
             mask = np.zeros(run.samples, dtype=bool)
             mask[r["samples"]] = True

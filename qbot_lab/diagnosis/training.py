@@ -63,6 +63,11 @@ class TrainingConfig:
         yaw rate from the wheel encoders, as the paper's velocity measurements) or ``"gyro"`` (QBot runs record
         one). The encoders' yaw rate comes from the same counts as the speed it helps to explain, so operators
         fitted on it learn their shared count noise; the gyro is an independent sensor.
+    in_the_loop : bool
+        DAgger with the novice in charge (QBot platform): each rollout's platoon is driven by the current
+        novice's held decisions through the mitigation policies (:mod:`qbot_lab.loop`), and the expert labels the
+        states the novice then sees. Off: the decisions change nothing and the rollouts come from D0's
+        distribution.
     """
 
     history: int = 40
@@ -81,6 +86,7 @@ class TrainingConfig:
     seed: int = 0
     rollout_tier: str = "design"
     yaw: str = "encoders"
+    in_the_loop: bool = False
 
     def __post_init__(self) -> None:
         for name in ("history", "window", "stride", "d0_epochs", "batch", "validation_per_class"):
@@ -96,6 +102,10 @@ class TrainingConfig:
                                f"got {self.rollout_tier!r}")
         if self.yaw not in YAW_SIGNALS:
             raise QbotLabError(f"training.yaw must be one of {', '.join(YAW_SIGNALS)}, got {self.yaw!r}")
+        if not isinstance(self.in_the_loop, bool):
+            raise QbotLabError(f"training.in_the_loop must be true or false, got {self.in_the_loop!r}")
+        if self.in_the_loop and self.yaw != "encoders":
+            raise QbotLabError("training.in_the_loop needs training.yaw = 'encoders' (the loop feeds no gyro)")
         if not (0.0 <= self.beta <= 1.0 and 0.0 <= self.beta_decay <= 1.0) or not 0 < self.lr < 1:
             raise QbotLabError("training.beta and beta_decay must lie in [0, 1], lr in (0, 1)")
 
@@ -116,15 +126,18 @@ def load_training_config(path: Path | str | None) -> TrainingConfig:
 
 
 def rollout_config(config, settings: TrainingConfig):
-    """The configuration DAgger's rollouts run in: D0's, or D0's moved to the lab tier."""
+    """The configuration DAgger's rollouts run in: D0's, or D0's moved to the lab tier; refuses settings the
+    platform cannot run (the lab tier and the closed loop are the QBot testbed's)."""
+    from qbot_lab.data.platforms import platform_of
+
+    needs = [f"training.rollout_tier = {settings.rollout_tier!r}"] if settings.rollout_tier != "design" else []
+    needs += ["training.in_the_loop"] if settings.in_the_loop else []
+    if needs and platform_of(config) != "qbot":
+        raise QbotLabError(f"{needs[0]} needs the QBot platform, not {platform_of(config)!r}")
     if settings.rollout_tier == "design":
         return config
-    from qbot_lab.data.platforms import platform_of
     from qbot_lab.sim.config import lab_tier
 
-    if platform_of(config) != "qbot":
-        raise QbotLabError(f"training.rollout_tier = {settings.rollout_tier!r} needs the QBot platform, "
-                           f"not {platform_of(config)!r}")
     return lab_tier(config)
 
 

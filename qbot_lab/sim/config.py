@@ -24,9 +24,10 @@ from qbot_lab.config import (
 from qbot_lab.errors import ConfigError
 from qbot_lab.sim.faults import FaultConfig
 from qbot_lab.sim.lab import LabConfig
+from qbot_lab.sim.rangefinder import RangeConfig
 
 __all__ = ["SimConfig", "ReferenceConfig", "ControllerConfig", "PlatoonConfig", "FaultConfig", "ChannelConfig",
-           "ToleranceConfig", "LabConfig", "ExperimentConfig", "load_config", "lab_tier"]
+           "ToleranceConfig", "LabConfig", "RangeConfig", "ExperimentConfig", "load_config", "lab_tier"]
 
 
 @dataclass(frozen=True)
@@ -235,6 +236,7 @@ class ExperimentConfig:
     channel: ChannelConfig = field(default_factory=ChannelConfig)
     tolerance: ToleranceConfig = field(default_factory=ToleranceConfig)
     lab: LabConfig = field(default_factory=LabConfig)
+    range: RangeConfig = field(default_factory=RangeConfig)
 
     def __post_init__(self) -> None:
         # the fault class checks what it needs of the other sections (robots, links, run length)

@@ -24,6 +24,8 @@ from qbot_lab.sim.channel import Channel
 from qbot_lab.sim.config import ExperimentConfig
 from qbot_lab.sim.faults import TimeGrid, get_fault
 from qbot_lab.sim.lab import draw_lab, gyro_reading
+from qbot_lab.sim.mitigation import Mitigation
+from qbot_lab.sim.rangefinder import RangeFollower, depth_reading
 from qbot_lab.sim.scene import file_digest
 from qbot_lab.sim.testbed import Measurement, Testbed
 
@@ -48,6 +50,8 @@ class Observation:
         message from its predecessor for the others (m/s).
     pose : ndarray, shape (runs, robots, 3)
         True x, y (m) and heading (rad).
+    depth : ndarray, shape (runs, robots), optional
+        Each robot's forward depth reading in m (NaN: nothing in range), with ``range.enabled``.
     """
 
     time: float
@@ -56,6 +60,7 @@ class Observation:
     v_ref: np.ndarray
     received: np.ndarray
     pose: np.ndarray
+    depth: np.ndarray | None = None
 
 
 class Experiment:
@@ -140,29 +145,40 @@ class Experiment:
         shape = (self.runs, self.testbed.robots, self.samples)
         links = (self.runs, self.testbed.robots - 1, self.samples)
         self._log = {"v": np.zeros(shape), "yaw_rate": np.zeros(shape), "gyro": np.zeros(shape),
-                     "v_des": np.zeros(shape), "pose": np.zeros(shape + (3,)), "msg_seq": np.zeros(links)}
+                     "v_des": np.zeros(shape), "pose": np.zeros(shape + (3,)), "msg_seq": np.zeros(links),
+                     "depth": np.zeros(shape)}
+        self._follower = None
+        if cfg.range.enabled:
+            self._depth_noise = np.stack([r["range"].standard_normal(shape[1:]) for r in rngs])  # (runs, R, K)
         self._k = 0
         return self._observe(self.testbed.reset())
 
-    def step(self, v_des: np.ndarray | None = None, omega_des: np.ndarray | None = None) -> Observation:
+    def step(self, v_des: np.ndarray | None = None, omega_des: np.ndarray | None = None,
+             mitigation: Mitigation | None = None) -> Observation:
         """Advance one sample period.
 
         By default qbot1 tracks the reference and each follower the speed it holds from the V2V link, checked
-        at every controller tick (the platoon law); pass ``v_des`` (runs, robots) in m/s and/or ``omega_des``
-        (runs, robots) in rad/s to drive the robots with a controller of your own.
+        at every controller tick (the platoon law); ``mitigation`` changes that law as it orders (needs
+        ``range.enabled``). Pass ``v_des`` (runs, robots) in m/s and/or ``omega_des`` (runs, robots) in rad/s to
+        drive the robots with a controller of your own.
         """
         if self._k < 0:
             raise RuntimeError("call reset() before step()")
         if self.done:
             raise RuntimeError(f"the run has ended at {self.config.sim.duration} s; call reset()")
         k = self._k
+        if mitigation is not None and self._follower is None:
+            raise ValueError("a mitigation needs range.enabled = true (the followers' range law)")
+        ranged = self._range_command(mitigation)
         if v_des is None:
-            held, _ = self.channel.receive(k, self._tick_times[k])  # (ticks, runs, links)
+            held, seq = self.channel.receive(k, self._tick_times[k])  # (ticks, runs, links)
             if self._reference_link:
                 v = held
             else:
                 leader = np.broadcast_to(self.v_ref[None, :, k, None], held.shape[:2] + (1,))
                 v = np.concatenate([leader, held], axis=-1)
+            if mitigation is not None:
+                v = self._mitigate(v, seq[..., -(self.testbed.robots - 1):], ranged, mitigation, k)
         else:
             v = np.broadcast_to(np.asarray(v_des, dtype=float), self._received.shape)
         omega = 0.0 if omega_des is None else np.broadcast_to(np.asarray(omega_des, dtype=float), self._received.shape)
@@ -171,11 +187,40 @@ class Experiment:
         self._k += 1
         return self._observe(measurement)
 
+    def _range_command(self, mitigation: Mitigation | None) -> np.ndarray | None:
+        """The range law's desired speeds (runs, robots; NaN without a reading), updated every sample so that its
+        rate filter is warm when a mitigation switches it in."""
+        if self._follower is None:
+            return None
+        gap = np.ones(self.runs) if mitigation is None else mitigation.gap_scale
+        return self._follower.command(self._depth, self._v, gap)
+
+    def _mitigate(self, v: np.ndarray, seq: np.ndarray, ranged: np.ndarray, mitigation: Mitigation,
+                  k: int) -> np.ndarray:
+        """The platoon law under ``mitigation``: v (ticks, runs, robots) as the links deliver it, seq (ticks,
+        runs, robots - 1) the held messages' sequence numbers."""
+        v = np.array(v)
+        v[:, :, 0] *= mitigation.speed_scale
+        age = self._tick_times[k][:, None, None] - self.config.sim.sample_time * seq
+        stale = (seq < 0) | (age > mitigation.max_age[None, :, 1:] + 1e-9)
+        use_range = (mitigation.follow_range[None, :, 1:] | stale) & np.isfinite(ranged[None, :, 1:])
+        v[:, :, 1:] = np.where(use_range, ranged[None, :, 1:], v[:, :, 1:])
+        return v
+
     def _observe(self, m: Measurement) -> Observation:
         k = self._k
         self._log["gyro"][:, :, k] = m.true_yaw_rate  # the gyro's errors are added in records()
         for name in ("v", "yaw_rate", "pose"):
             self._log[name][:, :, k] = getattr(m, name)
+        depth = None
+        if self.config.range.enabled:
+            distances = self.testbed.ray_distances()
+            depth = depth_reading(distances, self._depth_noise[:, :, k], self.config.range)
+            if self._follower is None:  # the gap to hold: the true depth at the start
+                true = depth_reading(distances, np.zeros(depth.shape), self.config.range)
+                self._follower = RangeFollower(self.config.range, self.config.sim.sample_time, true)
+            self._log["depth"][:, :, k] = depth
+            self._depth, self._v = depth, m.v
         # V2V: robots 1 .. R-1 send their measured speed (plus any injected data) at every sample.
         payload = m.v[:, :-1] + self._payload_offset[:, :, k]
         reference = self.v_ref[:, k, None]
@@ -189,7 +234,7 @@ class Experiment:
         if self.done:
             self._log["v_des"][:, :, k] = received
         return Observation(time=m.time, v=m.v, yaw_rate=m.yaw_rate, v_ref=self.v_ref[:, k],
-                           received=received, pose=m.pose)
+                           received=received, pose=m.pose, depth=depth)
 
     def records(self) -> list[Run]:
         """The finished runs as :class:`Run` records (one per seed)."""
@@ -203,7 +248,8 @@ class Experiment:
         return [
             Run(t=self.times.copy(), v=self._log["v"][i], yaw_rate=self._log["yaw_rate"][i], v_ref=self.v_ref[i],
                 v_des=self._log["v_des"][i], pose=self._log["pose"][i], msg_seq=self._log["msg_seq"][i],
-                label=self.fault.name, meta=self._meta(i), gyro=gyro[i])
+                label=self.fault.name, meta=self._meta(i), gyro=gyro[i],
+                depth=self._log["depth"][i] if self.config.range.enabled else None)
             for i in range(self.runs)
         ]
 

@@ -25,6 +25,7 @@ from qbot_lab.sim.config import ExperimentConfig
 from qbot_lab.sim.control import WheelSpeedPI, body_speeds, counts_to_speed, encoder_counts, wheel_setpoints
 from qbot_lab.sim.drivetrain import DriveTrain
 from qbot_lab.sim.lab import LabConfig, LabState
+from qbot_lab.sim.rangefinder import RAYS, add_rangefinders
 from qbot_lab.sim.scene import compose_platoon, robot_geometry, robot_prefix
 
 __all__ = ["Measurement", "Testbed"]
@@ -60,16 +61,22 @@ class Measurement:
     true_yaw_rate: np.ndarray
 
 
-def _lab_robot(lab: LabConfig):
-    """The lab's compile-time changes to one robot's spec: casters that drag on the floor, and tyres whose own
-    friction (set per run) decides their contacts (MuJoCo otherwise takes the larger of tyre's and floor's)."""
+def _robot_edit(lab: LabConfig | None, rangefinders: bool):
+    """The compile-time changes to one robot's spec, or None: the lab's casters that drag on the floor and tyres
+    whose own friction (set per run) decides their contacts (MuJoCo otherwise takes the larger of tyre's and
+    floor's); the depth sensor's rays."""
+    if lab is None and not rangefinders:
+        return None
+
     def edit(spec) -> None:
-        if lab.caster_friction:
+        if lab is not None and lab.caster_friction:
             for name in CASTERS:
                 spec.geom(name).condim = 3
-        if lab.wheel_friction:
+        if lab is not None and lab.wheel_friction:
             for name in WHEELS:
                 spec.geom(name.replace("wheel", "tyre")).priority = 2
+        if rangefinders:
+            add_rangefinders(spec)
     return edit
 
 
@@ -96,7 +103,7 @@ class Testbed:
         self.robots = config.platoon.robots
         self.lab = config.lab if config.lab.enabled else None
         self.model = compose_platoon(self.robots, config.platoon.spacing, config.sim.timestep, robot_xml,
-                                     edit=_lab_robot(self.lab) if self.lab else None)
+                                     edit=_robot_edit(self.lab, config.range.enabled))
         # The controller's kinematic constants are the nominal robot's, as in the robot's own software.
         self.geometry = robot_geometry(self.model, robot_prefix(0))
         names = [[f"{robot_prefix(i)}{wheel}" for wheel in WHEELS] for i in range(self.robots)]
@@ -111,6 +118,10 @@ class Testbed:
         self._qvel = self.batch.bind("qvel")
         self._ctrl = self.batch.bind("ctrl")
         self._drive: DriveTrain | None = None
+        if config.range.enabled:
+            self._sensordata = self.batch.bind("sensordata")
+            self._rays = np.array([[self.model.sensor(f"{robot_prefix(i)}range{j}").adr[0] for j in range(RAYS)]
+                                   for i in range(self.robots)])
         self._sensor_ticks = max(1, int(round(self.lab.sensor_period / config.controller.period))) if self.lab else 1
         self._check_supply()
         shape = (runs, self.robots, 2)
@@ -196,6 +207,8 @@ class Testbed:
             self._drive.reset()
             self._measured = np.zeros_like(self._tick_counts)
         self._tick_counts[...] = self._sample_counts[...] = self._counts()
+        if self.config.range.enabled:
+            self.batch.forward()  # the sensors of the starting state
         return self._measure()
 
     def advance(self, v_des: np.ndarray, omega_des: np.ndarray, wheel_offset: np.ndarray | None = None) -> Measurement:
@@ -255,6 +268,11 @@ class Testbed:
         v, yaw_rate = body_speeds(self.geometry, wheel_speed)
         return Measurement(time=self.time, v=v, yaw_rate=yaw_rate, pose=self.poses(),
                            true_yaw_rate=self._qvel[:, self._yaw_dof].copy())
+
+    def ray_distances(self) -> np.ndarray:
+        """Each robot's depth rays: distance in m to the nearest surface along each ray (-1: nothing), shape
+        (runs, robots, RAYS). Only with ``range.enabled``."""
+        return self._sensordata[:, self._rays]
 
     def poses(self) -> np.ndarray:
         """True planar poses (x, y, heading), shape (runs, robots, 3)."""

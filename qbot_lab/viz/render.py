@@ -24,6 +24,7 @@ __all__ = ["CAMERAS", "RunRenderer", "PlotPanel", "write_video", "RenderError"]
 CAMERAS = {"track": (90.0, -30.0), "side": (90.0, -8.0), "top": (90.0, -89.0), "chase": (180.0, -20.0)}
 _FOVY = 45.0  # degrees, MuJoCo's free-camera default
 _MARGIN = 0.5  # m added around the robots' spread
+_FOLLOW_DISTANCE = 1.6  # m from a followed robot
 
 
 class RenderError(QbotLabError):
@@ -43,9 +44,15 @@ class RunRenderer:
         Frames per second of run time.
     camera : str
         One of :data:`CAMERAS`.
+    follow : int, optional
+        Keep the camera on this robot (0-based), 1.6 m away, instead of framing them all: close enough to see
+        it turn.
+    captions : sequence of str, optional
+        One more overlay line per sample of the run (a decision, say).
     """
 
-    def __init__(self, run: Run, width: int = 640, height: int = 480, fps: float = 30.0, camera: str = "track"):
+    def __init__(self, run: Run, width: int = 640, height: int = 480, fps: float = 30.0, camera: str = "track",
+                 follow: int | None = None, captions=None):
         import mujoco
 
         from qbot_lab.sim.scene import robot_geometry, robot_prefix
@@ -63,6 +70,11 @@ class RunRenderer:
         self.data = mujoco.MjData(self.model)
         self.replay = Replay.of(run, fps)
         self.run, self.width, self.height, self.fps, self.camera_name = run, width, height, fps, camera
+        if follow is not None and not 0 <= follow < run.robots:
+            raise RenderError(f"follow must name one of the run's {run.robots} robots (0-based), got {follow}")
+        if captions is not None and len(captions) != run.samples:
+            raise RenderError(f"captions need one line per sample ({run.samples}), got {len(captions)}")
+        self.follow, self.captions = follow, captions
         geometry = robot_geometry(self.model, robot_prefix(0))
         self._wheels = self.replay.wheel_angles(geometry.wheel_radius, geometry.track)
         self._root = [self.model.joint(f"{robot_prefix(i)}root").qposadr[0] for i in range(run.robots)]
@@ -93,6 +105,10 @@ class RunRenderer:
             self.data.qpos[self._wheel_adr[i]] = self._wheels[i, frame]
         mujoco.mj_kinematics(self.model, self.data)
         mujoco.mj_camlight(self.model, self.data)  # the lights follow the kinematics
+        if self.follow is not None:
+            self.cam.lookat[:] = [*self.replay.poses[self.follow, frame, :2], 0.15]
+            self.cam.distance = _FOLLOW_DISTANCE
+            return
         xy = self.replay.poses[:, frame, :2]
         low, high = xy.min(axis=0) - _MARGIN, xy.max(axis=0) + _MARGIN
         self.cam.lookat[:] = [*(0.5 * (low + high)), 0.15]
@@ -151,6 +167,9 @@ class RunRenderer:
         name, location = fault_at(self.run, t)
         lines = [f"t = {t:6.1f} s", f"fault: {name}" + (f" at {location}" if location else "")]
         lines += [f"qbot{i + 1}: {self.replay.v[i, frame]:+.3f} m/s" for i in range(self.run.robots)]
+        if self.captions is not None:
+            sample = min(int(np.searchsorted(self.run.t, t + 1e-9)) - 1, self.run.samples - 1)
+            lines.append(self.captions[max(sample, 0)])
         image = np.ascontiguousarray(image)
         scale = max(0.35, self.height / 1200)
         step = int(46 * scale)

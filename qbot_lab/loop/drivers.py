@@ -1,0 +1,120 @@
+"""Who decides in the closed loop: each driver turns what the platoon shows, sample by sample, into one held
+:class:`~qbot_lab.loop.policies.Decision` per run.
+
+``none`` never decides a fault; ``oracle`` knows each run's true class and member from the fault's onset (the
+one driver that reads labels, for comparison); a :class:`ClassifierDriver` runs a trained novice online on the
+measured speeds and yaw rates. A classifier's decision is held: it acts only once its first residual window is
+full and then changes only after the classifier has returned the same class for ``hold`` s.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+
+from qbot_lab.errors import QbotLabError
+from qbot_lab.loop.policies import Decision
+from qbot_lab.sim.experiment import Observation
+
+__all__ = ["Driver", "NoMitigation", "Oracle", "ClassifierDriver", "HOLD"]
+
+#: Default hold time of a classifier's decision in s.
+HOLD = 2.0
+
+
+class Driver:
+    """Subclass and implement :meth:`reset` and :meth:`decide` (causal: it sees samples up to now only)."""
+
+    name = "driver"
+
+    def reset(self, runs: int) -> None:
+        """Forget everything before a new batch of ``runs`` runs."""
+
+    def decide(self, observation: Observation) -> list[Decision]:
+        """The held decision of every run after this sample."""
+        raise NotImplementedError
+
+
+class NoMitigation(Driver):
+    """Never decides a fault: the platoon is left as it is."""
+
+    name = "none"
+
+    def reset(self, runs):
+        self._decisions = [Decision("none")] * runs
+
+    def decide(self, observation):
+        return self._decisions
+
+
+class Oracle(Driver):
+    """The true class and member of each run, from the fault's onset (given, not observed)."""
+
+    name = "oracle"
+
+    def __init__(self, onset: float = 0.0):
+        self.truth: list[Decision] = []
+        self.onset = onset
+
+    def tell(self, truth: Sequence[Decision]) -> None:
+        """The runs' true classes and members (called by the closed loop after it draws the faults)."""
+        self.truth = list(truth)
+
+    def reset(self, runs):
+        if runs != len(self.truth):
+            raise QbotLabError(f"the oracle knows {len(self.truth)} runs, not {runs}")
+
+    def decide(self, observation):
+        return self.truth if observation.time >= self.onset else [Decision("none")] * len(self.truth)
+
+
+class ClassifierDriver(Driver):
+    """A classifier run online on every run of the batch in one step, its decision held for ``hold`` s.
+
+    Parameters
+    ----------
+    online : callable
+        ``online(runs=n)`` gives a fresh streaming classifier of ``n`` runs, such as
+        ``functools.partial(OnlineClassifier, novice, robots)``
+        (:class:`~qbot_lab.diagnosis.online.OnlineClassifier`): ``step_runs(v, yaw_rate)``, ``classes``,
+        ``window`` (samples), ``needs_gyro`` (the loop feeds the encoders' yaw rate, no gyro). It is called at
+        every :meth:`reset`, so a novice in training is used with its weights of the moment.
+    name : str
+        The driver's name in results (``novice_d0``, ``dagger``).
+    sample_time : float
+        The platoon's sample time in s.
+    hold : float
+        Time in s a new class must persist before the held decision takes it.
+    """
+
+    def __init__(self, online, name: str, sample_time: float, hold: float = HOLD):
+        self.make, self.name = online, name
+        self.hold = max(1, int(round(hold / sample_time)))
+
+    def reset(self, runs):
+        self._online = self.make(runs=runs)
+        if self._online.needs_gyro:
+            raise QbotLabError(f"the {self.name} model reads the gyro, which the closed loop does not feed; "
+                               "train it with training.yaw = 'encoders'")
+        self._k = 0
+        self._held = [Decision("none")] * runs
+        self._candidate = np.zeros(runs, dtype=int)
+        self._candidate_robot = np.zeros(runs, dtype=int)
+        self._streak = np.zeros(runs, dtype=int)
+
+    def decide(self, observation):
+        index, robot, _ = self._online.step_runs(observation.v, observation.yaw_rate)
+        self._k += 1
+        same = (index == self._candidate) & (robot == self._candidate_robot)
+        self._streak = np.where(same, self._streak + 1, 1)
+        self._candidate, self._candidate_robot = index, robot
+        if self._k < self._online.window:  # the first residual window is not full yet
+            return self._held
+        classes = self._online.classes
+        for run in np.flatnonzero(self._streak >= self.hold):
+            decided = Decision(classes[index[run]], int(robot[run]))
+            if decided != self._held[run]:
+                self._held = list(self._held)
+                self._held[run] = decided
+        return self._held

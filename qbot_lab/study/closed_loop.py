@@ -1,0 +1,91 @@
+"""``qbot-lab closed-loop``: every class of a trained model run under four drivers (``none``, ``oracle``, the D0
+novice, the DAgger novice), the policies acting on their held decisions, scored as in
+:mod:`qbot_lab.loop.closed_loop`; the results as ``closed_loop.json`` and a figure of spacing error over time."""
+
+from __future__ import annotations
+
+import functools
+import json
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+
+from qbot_lab.loop.closed_loop import loop_scores, loop_seeds, run_closed_loop, spacing_errors
+from qbot_lab.loop.drivers import ClassifierDriver, Driver, NoMitigation, Oracle
+from qbot_lab.runs import write_bytes
+
+__all__ = ["DRIVERS", "make_driver", "closed_loop", "plot_spacing"]
+
+#: The drivers compared, in order.
+DRIVERS = ("none", "oracle", "novice_d0", "dagger")
+
+
+def make_driver(name: str, model: Path, sample_time: float, hold: float, robots: int) -> Driver:
+    """Driver ``name`` of :data:`DRIVERS`; the novices are read from the model folder ``model``."""
+    from qbot_lab.diagnosis.novice import Novice
+    from qbot_lab.diagnosis.online import OnlineClassifier
+
+    if name == "none":
+        return NoMitigation()
+    if name == "oracle":
+        return Oracle()
+    novice, _ = Novice.load(model, "novice_d0" if name == "novice_d0" else "novice")
+    return ClassifierDriver(functools.partial(OnlineClassifier, novice, robots), name, sample_time, hold)
+
+
+def closed_loop(model: Path, out: Path, per_class: int = 40, seed: int = 0, hold: float = 2.0, threads: int = 2,
+                progress: Callable[[str], None] | None = None) -> dict:
+    """Every class of ``model`` under each of :data:`DRIVERS`, ``per_class`` held-out runs each; writes
+    ``closed_loop.json`` and ``spacing.png`` into ``out``. Each (driver, class) result is kept in
+    ``out/parts`` as it finishes, so an interrupted call resumes."""
+    from qbot_lab.diagnosis.models import experiment_config
+    from qbot_lab.diagnosis.novice import Novice
+
+    say = progress or (lambda text: None)
+    out, model = Path(out), Path(model)
+    config = experiment_config(model)
+    novice, _ = Novice.load(model, "novice")
+    classes, window = list(novice.classes_), novice.params.window
+    (out / "parts").mkdir(parents=True, exist_ok=True)
+    results: dict = {"classes": classes, "drivers": {}, "per_class": per_class, "seed": seed, "hold_s": hold,
+                     "model": str(model)}
+    curves: dict = {}
+    for name in DRIVERS:
+        driver = make_driver(name, model, config.sim.sample_time, hold, config.platoon.robots)
+        results["drivers"][name] = {}
+        for label in classes:
+            part = out / "parts" / f"{name}-{label}.json"
+            if part.is_file():
+                saved = json.loads(part.read_text())
+            else:
+                batch = run_closed_loop(config.replace(fault={"name": label}), loop_seeds(seed, label, per_class),
+                                        driver, threads)
+                error, _ = spacing_errors(batch)
+                saved = {"scores": loop_scores(batch, window),
+                         "rms_over_time": np.sqrt(np.mean(error**2, axis=(0, 1))).tolist()}
+                write_bytes(part, json.dumps(saved).encode())
+            results["drivers"][name][label] = saved["scores"]
+            curves.setdefault(label, {})[name] = saved["rms_over_time"]
+            s = saved["scores"]
+            say(f"{name:>9} / {label:<6} spacing rms {s['spacing_rms']:.3f} m, closest {s['closest']:.2f} m, "
+                f"collisions {s['collisions']}, correct {100 * s['correct_decisions']:.0f} %")
+    write_bytes(out / "closed_loop.json", json.dumps(results, indent=1).encode())
+    plot_spacing(curves, config.sim.sample_time, out / "spacing.png")
+    return results
+
+
+def plot_spacing(curves: dict, sample_time: float, path: Path) -> None:
+    """Spacing error (RMS over runs and followers) against time, one panel per class, one line per driver."""
+    from qbot_lab.figures import pyplot, save_png
+
+    plt = pyplot()
+    fig, axes = plt.subplots(1, len(curves), figsize=(3.2 * len(curves), 3.0), sharey=True, squeeze=False)
+    for ax, (label, drivers) in zip(axes[0], curves.items()):
+        for name, rms in drivers.items():
+            ax.plot(np.arange(len(rms)) * sample_time, rms, lw=1.0, label=name)
+        ax.set(title=f"class {label}", xlabel="time (s)")
+    axes[0, 0].set_ylabel("spacing error, RMS (m)")
+    axes[0, -1].legend(fontsize=7)
+    fig.tight_layout()
+    save_png(fig, path)

@@ -1,0 +1,36 @@
+"""The closed loop's example video: a fault run under the DAgger novice, the chase camera on the faulty robot and
+the held decision in the overlay."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from qbot_lab.loop.closed_loop import loop_seeds, run_closed_loop
+from qbot_lab.runs import fault_member
+
+__all__ = ["example_video"]
+
+
+def example_video(model: Path, seed: int, hold: float, path: Path) -> str:
+    """One motor-fault run (or the model's first fault class) under the DAgger novice of ``model``, written to
+    ``path``; returns the codec."""
+    from qbot_lab.diagnosis.models import experiment_config
+    from qbot_lab.diagnosis.novice import Novice
+    from qbot_lab.study.closed_loop import make_driver
+    from qbot_lab.viz.render import RunRenderer, write_video
+
+    config = experiment_config(model)
+    classes = Novice.load(model, "novice")[0].classes_
+    label = "motor" if "motor" in classes else next(c for c in classes if c != "none")
+    driver = make_driver("dagger", model, config.sim.sample_time, hold, config.platoon.robots)
+    batch = run_closed_loop(config.replace(fault={"name": label}), loop_seeds(seed, label, 1), driver)
+    run = batch.runs[0]
+    member = fault_member(run.meta["fault"]) or 1
+    captions = [f"dagger decides: {row[0].label}" + (f" at qbot{row[0].robot}" if row[0].robot else "")
+                for row in batch.decisions]
+    renderer = RunRenderer(run, camera="chase", follow=member - 1, captions=captions)
+    try:
+        return write_video((renderer.frame(i) for i in range(renderer.frames)), renderer.frames, path,
+                           renderer.width, renderer.height, renderer.fps)
+    finally:
+        renderer.close()

@@ -1,0 +1,197 @@
+"""The classifier in the loop: the range sensor, the policies, causality, DAgger with the novice in charge."""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import json
+
+import numpy as np
+import pytest
+
+from qbot_lab.cli import main
+from qbot_lab.data.dataset import Dataset, DatasetSpec, generate
+from qbot_lab.data.executors import InlineExecutor
+from qbot_lab.diagnosis.dagger import train
+from qbot_lab.diagnosis.novice import Novice
+from qbot_lab.diagnosis.online import OnlineClassifier
+from qbot_lab.diagnosis.training import TrainingConfig
+from qbot_lab.loop.closed_loop import loop_scores, run_closed_loop
+from qbot_lab.loop.drivers import ClassifierDriver, NoMitigation, Oracle
+from qbot_lab.loop.policies import Decision, act
+from qbot_lab.runs import load_run, save_run
+from qbot_lab.sim.config import ExperimentConfig
+from qbot_lab.sim.experiment import Experiment, Observation, simulate
+from qbot_lab.sim.faults import register, unregister
+from qbot_lab.sim.faults.healthy import NoFault
+from qbot_lab.sim.mitigation import Mitigation
+from qbot_lab.sim.rangefinder import ORIGIN
+
+SHORT = ExperimentConfig().replace(sim={"duration": 20.0}, range={"enabled": True})
+IN_THE_LOOP = TrainingConfig(history=40, hidden=(16, 16), d0_epochs=1, dagger_epochs=1, rollouts=4,
+                             retrain_epochs=1, validation_per_class=1, stride=5, in_the_loop=True)
+
+
+def novice_driver(novice, hold: float = 2.0) -> ClassifierDriver:
+    return ClassifierDriver(functools.partial(OnlineClassifier, novice, 3), "dagger", SHORT.sim.sample_time, hold)
+
+
+@pytest.fixture(scope="module")
+def model(tmp_path_factory):
+    """A tiny model trained with the novice in charge of its DAgger rollouts."""
+    root = tmp_path_factory.mktemp("loop")
+    config = ExperimentConfig().replace(sim={"duration": 20.0})
+    generate(root / "d0", DatasetSpec(config, per_class=6, seed=3), InlineExecutor())
+    train(list(Dataset(root / "d0")), config, root / "model", IN_THE_LOOP)
+    return root / "model"
+
+
+def test_the_range_sensor_reads_the_true_gap_within_its_noise():
+    run = simulate(SHORT, [4])[0]  # healthy: the robots stay in line
+    centre = np.linalg.norm(run.pose[:-1, :, :2] - run.pose[1:, :, :2], axis=-1)
+    true_depth = centre - ORIGIN[0] - 0.176  # from the follower's rays to its predecessor's base
+    error = run.depth[1:] - true_depth
+    sigma = SHORT.range.noise * true_depth**2
+    seen = np.isfinite(error)
+    assert seen.mean() > 0.95 and np.isnan(run.depth[0]).all()  # the leader has nothing ahead
+    assert abs(np.mean(error[seen])) < 3 * np.max(sigma) / np.sqrt(seen.sum()) + 2e-3
+    assert 0.7 < np.std(error[seen] / sigma[seen]) < 1.3
+
+
+def test_the_depth_is_recorded_and_read_back_with_its_gaps(tmp_path):
+    run = simulate(SHORT, [2])[0]
+    save_run(run, tmp_path / "run.npz")
+    back = load_run(tmp_path / "run.npz")
+    assert np.array_equal(back.depth, run.depth, equal_nan=True)
+    assert simulate(SHORT.replace(range={"enabled": False}), [2])[0].depth is None
+
+
+def test_a_mitigation_needs_the_range_law():
+    experiment = Experiment(ExperimentConfig().replace(sim={"duration": 1.0}))
+    experiment.reset([0])
+    with pytest.raises(ValueError, match="range.enabled"):
+        experiment.step(mitigation=Mitigation.none(1, 3))
+
+
+def test_the_oracles_policies_hold_the_gap_better_than_no_mitigation_under_fdi_and_delay():
+    config = SHORT.replace(sim={"duration": 40.0})
+    for fault in ("fdi", "delay"):
+        cfg = config.replace(fault={"name": fault})
+        seeds = [11, 12, 13]
+        none = loop_scores(run_closed_loop(cfg, seeds, NoMitigation()), 100)
+        oracle = loop_scores(run_closed_loop(cfg, seeds, Oracle()), 100)
+        assert oracle["spacing_rms"] < 0.6 * none["spacing_rms"], (fault, none, oracle)
+        assert oracle["correct_decisions"] == 1.0 and none["correct_decisions"] == 0.0
+
+
+def test_a_policy_never_sees_the_true_label(model):
+    """A class that is the healthy platoon under another name gets exactly the decisions and orders of a healthy
+    run: nothing but the measurements reaches the novice and its policies."""
+    Renamed = type("Renamed", (NoFault,), {"name": "renamed"})
+    register(Renamed)
+    try:
+        novice, _ = Novice.load(model)
+        seeds = [21, 22]
+        results = []
+        for name in ("none", "renamed"):
+            driver = novice_driver(novice)
+            batch = run_closed_loop(SHORT.replace(fault={"name": name}), seeds, driver)
+            results.append(batch)
+        healthy, renamed = results
+        assert healthy.decisions == renamed.decisions
+        for a, b in zip(healthy.runs, renamed.runs):
+            assert np.array_equal(a.v_des, b.v_des) and np.array_equal(a.pose, b.pose)
+    finally:
+        unregister("renamed")
+
+
+def _observations(run, k: int, poison: bool) -> list[Observation]:
+    obs = []
+    for i in range(run.samples):
+        v, w = run.v[:, i], run.yaw_rate[:, i]
+        if poison and i > k:
+            v, w = v + 0.3, -w
+        obs.append(Observation(time=float(run.t[i]), v=v[None], yaw_rate=w[None], v_ref=run.v_ref[None, i],
+                               received=run.v_des[None, :, i], pose=run.pose[None, :, i]))
+    return obs
+
+
+def test_the_loop_is_causal(model):
+    """Decisions and orders up to sample k do not change when the inputs after k do."""
+    novice, _ = Novice.load(model)
+    run = simulate(SHORT.replace(fault={"name": "fdi"}), [7])[0]
+    k = 150
+    streams = []
+    for poison in (False, True):
+        driver = novice_driver(novice, hold=0.5)
+        driver.reset(1)
+        decisions = [driver.decide(o) for o in _observations(run, k, poison)]
+        orders = [dataclasses.asdict(act(d, 3)) for d in decisions]
+        streams.append((decisions, orders))
+    (d0, o0), (d1, o1) = streams
+    assert d0[: k + 1] == d1[: k + 1]
+    assert all(np.array_equal(a[key], b[key]) for a, b in zip(o0[: k + 1], o1[: k + 1]) for key in a)
+    online = [OnlineClassifier(novice, 3) for _ in range(2)]
+    norms = [[c.step(o.v[0], o.yaw_rate[0]).norms for o in _observations(run, k, p)] for c, p in
+             zip(online, (False, True))]
+    assert not np.allclose(norms[0][-1], norms[1][-1])  # the poison did reach the classifier after k
+
+
+def test_closed_loop_runs_are_bit_identical_across_workers(model):
+    novice, _ = Novice.load(model)
+    cfg = SHORT.replace(fault={"name": "delay"})
+    batches = [run_closed_loop(cfg, [5, 6, 7], novice_driver(novice), threads=t) for t in (1, 2)]
+    assert batches[0].decisions == batches[1].decisions
+    for a, b in zip(batches[0].runs, batches[1].runs):
+        for name in ("v", "v_des", "pose", "depth"):
+            assert np.array_equal(getattr(a, name), getattr(b, name), equal_nan=True), name
+
+
+def test_runs_stepped_together_decide_as_runs_stepped_alone(model):
+    novice, _ = Novice.load(model)
+    runs = simulate(ExperimentConfig().replace(sim={"duration": 15.0}, fault={"name": "motor"}), [1, 2, 3])
+    together = OnlineClassifier(novice, 3, runs=3)
+    alone = [OnlineClassifier(novice, 3) for _ in runs]
+    for k in range(runs[0].samples):
+        index, robot, _ = together.step_runs(np.stack([r.v[:, k] for r in runs]),
+                                             np.stack([r.yaw_rate[:, k] for r in runs]))
+        singles = [c.step(r.v[:, k], r.yaw_rate[:, k]) for c, r in zip(alone, runs)]
+        assert index.tolist() == [s.index for s in singles] and robot.tolist() == [s.robot for s in singles]
+
+
+def test_in_the_loop_training_drove_its_rollouts_with_the_novice(model):
+    log = json.loads((model / "log.json").read_text())
+    assert log["settings"]["in_the_loop"] is True and [e["epoch"] for e in log["epochs"]] == [0, 1]
+    assert (model / "aggregate-001.json").is_file()
+
+
+def test_the_closed_loop_command_writes_its_results(model, tmp_path):
+    out = tmp_path / "closed"
+    assert main(["closed-loop", "--model", str(model), "--per-class", "2", "--no-video", "--out", str(out)]) == 0
+    result = json.loads((out / "closed_loop.json").read_text())
+    assert set(result["drivers"]) == {"none", "oracle", "novice_d0", "dagger"}
+    for driver in result["drivers"].values():
+        assert set(driver) == set(result["classes"])
+        for scores in driver.values():
+            assert set(scores) == {"spacing_rms", "closest", "collisions", "correct_decisions"}
+            assert 0.0 <= scores["correct_decisions"] <= 1.0 and scores["spacing_rms"] > 0
+    assert (out / "spacing.png").stat().st_size > 0
+
+
+def test_closed_loop_refuses_bad_input(model, tmp_path, capsys):
+    with pytest.raises(SystemExit) as exited:
+        main(["closed-loop", "--model", str(model), "--per-class", "0", "--out", str(tmp_path)])
+    assert exited.value.code == 2
+    assert main(["closed-loop", "--model", str(tmp_path / "nowhere"), "--out", str(tmp_path / "o")]) == 2
+    assert "not a trained model folder" in capsys.readouterr().err
+
+
+def test_every_fault_class_in_the_loop_has_a_policy():
+    from qbot_lab.loop.policies import policy_names
+    from qbot_lab.sim.faults import fault_names
+
+    assert set(fault_names()) - {"switching"} <= set(policy_names())
+    plan = act([Decision("fdi", 3), Decision("delay", 2), Decision("motor", 2), Decision("none")], 3)
+    assert plan.follow_range[0].tolist() == [False, False, True] and np.isfinite(plan.max_age[1, 1])
+    assert plan.gap_scale[2] > 1 and plan.speed_scale[2] < 1 and plan.flagged[2, 1]
+    assert plan.active.tolist() == [True, True, True, False]
