@@ -41,7 +41,8 @@ def _preset(folder: Path, name: str, kind: str) -> Path:
 
 
 def training_preset(name: str) -> Path:
-    """The packaged training TOML ``training/<name>.toml`` (``quick``, ``paper``, ``lab``, ``loop``, ``add_class``, ``cav``)."""
+    """The packaged training TOML ``training/<name>.toml`` (``quick``, ``paper``, ``lab``, ``loop``, ``add_class``,
+    ``cav``)."""
     return _preset(TRAINING, name, "training")
 
 

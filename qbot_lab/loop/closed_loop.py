@@ -61,9 +61,13 @@ def run_closed_loop(config, seeds: Sequence[int], driver: Driver, threads: int =
     robots = config.platoon.robots
     decisions = [driver.decide(observation)]
     gaps = [np.ones(len(seeds))]
+    held, plan, orders = None, None, None
     while not experiment.done:
-        plan = act(decisions[-1], robots)
-        observation = experiment.step(mitigation=plan)
+        if decisions[-1] is not held:  # drivers hand back the same list while no decision changes
+            held = decisions[-1]
+            plan = act(held, robots)
+            orders = plan if plan.active.any() else None  # no orders: the platoon law as it is
+        observation = experiment.step(mitigation=orders)
         decisions.append(driver.decide(observation))
         gaps.append(plan.gap_scale)
     radius = float(experiment.testbed.model.geom("qbot1/base").size[0])

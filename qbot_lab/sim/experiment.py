@@ -202,7 +202,8 @@ class Experiment:
         v = np.array(v)
         v[:, :, 0] *= mitigation.speed_scale
         age = self._tick_times[k][:, None, None] - self.config.sim.sample_time * seq
-        stale = (seq < 0) | (age > mitigation.max_age[None, :, 1:] + 1e-9)
+        max_age = mitigation.max_age[None, :, 1:]
+        stale = np.isfinite(max_age) & ((seq < 0) | (age > max_age + 1e-9))
         use_range = (mitigation.follow_range[None, :, 1:] | stale) & np.isfinite(ranged[None, :, 1:])
         v[:, :, 1:] = np.where(use_range, ranged[None, :, 1:], v[:, :, 1:])
         return v
