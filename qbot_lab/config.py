@@ -16,8 +16,8 @@ from typing import Any
 
 from .errors import ConfigError
 
-__all__ = ["check_finite", "check_positive", "check_non_negative", "check_range", "check_choices", "is_multiple",
-           "merge", "from_mapping", "to_mapping", "read_toml"]
+__all__ = ["check_bool", "check_finite", "check_positive", "check_non_negative", "check_range", "check_choices",
+           "is_multiple", "merge", "from_mapping", "to_mapping", "read_toml"]
 
 
 def _is_number(value: object) -> bool:
@@ -30,6 +30,12 @@ def check_finite(name: str, value: float) -> None:
         raise ConfigError(f"{name} must be a number, got {value!r}")
     if not math.isfinite(value):
         raise ConfigError(f"{name} must be finite, got {value!r}")
+
+
+def check_bool(name: str, value: object) -> None:
+    """Refuse a value of key ``name`` that is not ``true`` or ``false``."""
+    if not isinstance(value, bool):
+        raise ConfigError(f"{name} must be true or false, got {value!r}")
 
 
 def check_positive(name: str, value: float) -> None:

@@ -29,13 +29,7 @@ from qbot_lab.diagnosis.expert import TransmissibilityExpert
 from qbot_lab.diagnosis.models import TrainingLog, write_expert_file
 from qbot_lab.diagnosis.novice import Novice, NoviceParams, operator_specs
 from qbot_lab.diagnosis.offline import fit_experts
-from qbot_lab.diagnosis.rollouts import (
-    disagreement,
-    record_aggregate,
-    replay_aggregate,
-    rollouts,
-    training_samples,
-)
+from qbot_lab.diagnosis.rollouts import disagreement, record_aggregate, replay_aggregate, rollouts, training_samples
 from qbot_lab.diagnosis.scoring import score
 from qbot_lab.diagnosis.training import YAW_SIGNALS, BetaSchedule, Stopwatch, TrainingConfig, rollout_config
 from qbot_lab.runs import Run

@@ -7,7 +7,7 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
-from qbot_lab.config import from_mapping, read_toml
+from qbot_lab.config import check_bool, from_mapping, read_toml
 from qbot_lab.errors import QbotLabError
 
 __all__ = ["TrainingConfig", "ROLLOUT_TIERS", "YAW_SIGNALS", "load_training_config", "BetaSchedule", "rollout_config",
@@ -102,8 +102,7 @@ class TrainingConfig:
                                f"got {self.rollout_tier!r}")
         if self.yaw not in YAW_SIGNALS:
             raise QbotLabError(f"training.yaw must be one of {', '.join(YAW_SIGNALS)}, got {self.yaw!r}")
-        if not isinstance(self.in_the_loop, bool):
-            raise QbotLabError(f"training.in_the_loop must be true or false, got {self.in_the_loop!r}")
+        check_bool("training.in_the_loop", self.in_the_loop)
         if self.in_the_loop and self.yaw != "encoders":
             raise QbotLabError("training.in_the_loop needs training.yaw = 'encoders' (the loop feeds no gyro)")
         if not (0.0 <= self.beta <= 1.0 and 0.0 <= self.beta_decay <= 1.0) or not 0 < self.lr < 1:

@@ -60,13 +60,14 @@ class Oracle(Driver):
     def tell(self, truth: Sequence[Decision]) -> None:
         """The runs' true classes and members (called by the closed loop after it draws the faults)."""
         self.truth = list(truth)
+        self._before = [Decision("none")] * len(self.truth)  # one list until the onset, as drivers hand back
 
     def reset(self, runs):
         if runs != len(self.truth):
             raise QbotLabError(f"the oracle knows {len(self.truth)} runs, not {runs}")
 
     def decide(self, observation):
-        return self.truth if observation.time >= self.onset else [Decision("none")] * len(self.truth)
+        return self.truth if observation.time >= self.onset else self._before
 
 
 class ClassifierDriver(Driver):

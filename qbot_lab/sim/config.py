@@ -12,6 +12,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from qbot_lab.config import (
+    check_bool,
     check_finite,
     check_non_negative,
     check_positive,
@@ -190,8 +191,7 @@ class ChannelConfig:
                 raise ConfigError(f"channel.{name} must be a probability in [0, 1], got {value!r}")
         if self.burst_enter > 0 and self.burst_leave == 0:
             raise ConfigError("channel.burst_leave must be above 0 when channel.burst_enter is (a burst must end)")
-        if not isinstance(self.reference_link, bool):
-            raise ConfigError(f"channel.reference_link must be true or false, got {self.reference_link!r}")
+        check_bool("channel.reference_link", self.reference_link)
 
 
 @dataclass(frozen=True)

@@ -20,7 +20,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from qbot_lab.config import check_non_negative, check_positive
+from qbot_lab.config import check_bool, check_non_negative, check_positive
 from qbot_lab.errors import ConfigError
 
 __all__ = ["RangeConfig", "RAYS", "FAN", "add_rangefinders", "depth_reading", "RangeFollower"]
@@ -64,8 +64,7 @@ class RangeConfig:
     speed_limit: float = 0.7
 
     def __post_init__(self) -> None:
-        if not isinstance(self.enabled, bool):
-            raise ConfigError(f"range.enabled must be true or false, got {self.enabled!r}")
+        check_bool("range.enabled", self.enabled)
         for name in ("noise", "min_depth", "gap_gain"):
             check_non_negative(f"range.{name}", getattr(self, name))
         for name in ("max_depth", "rate_time_constant", "speed_limit"):
