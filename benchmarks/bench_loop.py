@@ -1,12 +1,13 @@
-"""What mitigation costs: wall time of closed-loop runs (a trained novice deciding online, the policies acting,
-the range sensor on) against plain runs of the same configuration and seeds, one process.
+"""What mitigation costs: wall time of closed-loop runs (the policies acting, the range sensor on) against plain
+runs of the same configuration and seeds, one process.
 
     python benchmarks/bench_loop.py --model DIR [--repeats 5] [--seconds 30] [--batch 1 16] [--fault fdi]
 
 Alternates a plain batch (``simulate``, the design tier's scene without rays), a batch with the range sensor on
-but no driver, and a closed-loop batch under the DAgger novice (:func:`qbot_lab.loop.closed_loop.run_closed_loop`),
-and prints the median wall times and the medians of the per-repeat ratios against the plain batch (the target
-for the closed loop is at most 1.30).
+but no driver, a batch under mitigation with the oracle deciding (the policies' and the range law's own cost), and a
+closed-loop batch under the DAgger novice (:func:`qbot_lab.loop.closed_loop.run_closed_loop`: mitigation plus the
+online classifier, whose step has its own benchmark, ``bench_online.py``), and prints the median wall times and the
+medians of the per-repeat ratios against the plain batch (the target for a run under mitigation is at most 1.30).
 """
 
 from __future__ import annotations
@@ -21,7 +22,7 @@ from qbot_lab.diagnosis.models import experiment_config
 from qbot_lab.diagnosis.novice import Novice
 from qbot_lab.diagnosis.online import OnlineClassifier
 from qbot_lab.loop.closed_loop import run_closed_loop
-from qbot_lab.loop.drivers import ClassifierDriver
+from qbot_lab.loop.drivers import ClassifierDriver, Oracle
 from qbot_lab.sim.experiment import simulate
 
 
@@ -41,6 +42,7 @@ def main() -> None:
         jobs = {
             "plain": lambda seeds=seeds: simulate(config, seeds),
             "range sensor": lambda seeds=seeds: simulate(ranged, seeds),
+            "mitigation": lambda seeds=seeds: run_closed_loop(config, seeds, Oracle()),
             "closed loop": lambda seeds=seeds: run_closed_loop(config, seeds, ClassifierDriver(
                 functools.partial(OnlineClassifier, novice, 3), "dagger", config.sim.sample_time)),
         }

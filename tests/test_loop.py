@@ -137,6 +137,30 @@ def test_the_loop_is_causal(model):
     assert not np.allclose(norms[0][-1], norms[1][-1])  # the poison did reach the classifier after k
 
 
+class _Scripted:
+    """A stand-in classifier of one run: returns the classes of ``script`` in turn, located at robot 2."""
+
+    classes, window, needs_gyro = ("motor", "fdi", "delay"), 5, False
+
+    def __init__(self, script, runs=1):
+        self.script = iter(script)
+
+    def step_runs(self, v, yaw_rate):
+        return np.array([next(self.script)]), np.array([2]), None
+
+
+@pytest.mark.parametrize("latch", [True, False])
+def test_a_latched_decision_is_kept_once_held_and_an_unlatched_one_follows_the_classifier(latch):
+    script = [0] * 20 + [1] * 20  # motor, then FDI (as a policy's own effect reads) for longer than the hold
+    driver = ClassifierDriver(functools.partial(_Scripted, script), "scripted", 0.1, hold=0.5, latch=latch)
+    driver.reset(1)
+    observation = Observation(time=0.0, v=np.zeros((1, 3)), yaw_rate=np.zeros((1, 3)), v_ref=np.zeros(1),
+                              received=np.zeros((1, 3)), pose=np.zeros((1, 3, 3)))
+    held = [driver.decide(observation)[0] for _ in script]
+    assert held[3] == Decision("none") and held[4] == Decision("motor", 2)  # acts once the window is full
+    assert held[-1] == (Decision("motor", 2) if latch else Decision("fdi", 2))
+
+
 def test_closed_loop_runs_are_bit_identical_across_workers(model):
     novice, _ = Novice.load(model)
     cfg = SHORT.replace(fault={"name": "delay"})

@@ -70,6 +70,9 @@ def register(commands) -> None:
     loop.add_argument("--seed", type=seed, default=0, help="seed of the held-out runs (default 0)")
     loop.add_argument("--hold", type=duration, default=2.0,
                       help="seconds a classifier's new decision must persist before it acts (default 2)")
+    loop.add_argument("--no-latch", action="store_true",
+                      help="let a held fault decision change again (default: kept once held, as its policy changes "
+                           "what the classifier sees)")
     loop.add_argument("--no-video", action="store_true", help="skip the example video")
     loop.add_argument("--out", type=Path, required=True,
                       help="folder for closed_loop.json, spacing.png and example.mp4 (resumed if unfinished)")
@@ -79,12 +82,13 @@ def register(commands) -> None:
 def closed_loop_command(args: argparse.Namespace) -> None:
     from qbot_lab.study.closed_loop import closed_loop
 
-    closed_loop(args.model, args.out, per_class=args.per_class, seed=args.seed, hold=args.hold, progress=print)
+    closed_loop(args.model, args.out, per_class=args.per_class, seed=args.seed, hold=args.hold,
+                latch=not args.no_latch, progress=print)
     if not args.no_video:
         from qbot_lab.viz.closed_loop import example_video
 
         print("rendering the example video")
-        example_video(args.model, args.seed, args.hold, args.out / "example.mp4")
+        example_video(args.model, args.seed, args.hold, args.out / "example.mp4", latch=not args.no_latch)
     print(f"wrote {args.out}/closed_loop.json, spacing.png" + ("" if args.no_video else ", example.mp4"))
 
 

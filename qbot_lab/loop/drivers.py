@@ -5,6 +5,13 @@
 one driver that reads labels, for comparison); a :class:`ClassifierDriver` runs a trained novice online on the
 measured speeds and yaw rates. A classifier's decision is held: it acts only once its first residual window is
 full and then changes only after the classifier has returned the same class for ``hold`` s.
+
+By default a fault decision, once held, is latched for the rest of the run. The policy it starts changes the
+platoon law the classifier was trained on: a follower on range no longer tracks its messages, which is what FDI
+looks like, so what the classifier returns afterwards is no evidence about the fault (unlatched, the novices
+confirmed motor and delay faults correctly, then read their own policies as FDI within 2-11 s). The faults of this
+experiment persist once they start; a latched decision is the fault flag a real platoon keeps until someone
+clears it.
 """
 
 from __future__ import annotations
@@ -87,10 +94,12 @@ class ClassifierDriver(Driver):
         The platoon's sample time in s.
     hold : float
         Time in s a new class must persist before the held decision takes it.
+    latch : bool
+        Keep a fault decision, once held, for the rest of the run (see the module's docstring).
     """
 
-    def __init__(self, online, name: str, sample_time: float, hold: float = HOLD):
-        self.make, self.name = online, name
+    def __init__(self, online, name: str, sample_time: float, hold: float = HOLD, latch: bool = True):
+        self.make, self.name, self.latch = online, name, latch
         self.hold = max(1, int(round(hold / sample_time)))
 
     def reset(self, runs):
@@ -114,6 +123,8 @@ class ClassifierDriver(Driver):
             return self._held
         classes = self._online.classes
         for run in np.flatnonzero(self._streak >= self.hold):
+            if self.latch and self._held[run].label != "none":
+                continue
             decided = Decision(classes[index[run]], int(robot[run]))
             if decided != self._held[run]:
                 self._held = list(self._held)

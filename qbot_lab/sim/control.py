@@ -70,19 +70,36 @@ class WheelSpeedPI:
     """
 
     def __init__(self, kp: float, ki: float, dt: float, voltage_limit: float, shape: tuple[int, ...]):
-        self.kp, self.ki, self.dt, self.voltage_limit = kp, ki, dt, voltage_limit
+        self.kp, self.ki, self.dt = kp, ki, dt
+        self.voltage_limit = voltage_limit
         self.integral = np.zeros(shape)
+        # the step's intermediate arrays, written in place (the loop runs at every controller tick)
+        self._error, self._proportional, self._raw = np.zeros(shape), np.zeros(shape), np.zeros(shape)
+        self._clamped = np.zeros(shape, dtype=bool)
+
+    @property
+    def voltage_limit(self) -> np.ndarray:
+        """Supply voltage in V (a scalar, or one per wheel)."""
+        return self._high
+
+    @voltage_limit.setter
+    def voltage_limit(self, value) -> None:
+        self._high = np.asarray(value, dtype=float)
+        self._low = -self._high
 
     def reset(self) -> None:
         """Zero the integrators."""
         self.integral[...] = 0.0
 
     def __call__(self, setpoint: np.ndarray, measured: np.ndarray) -> np.ndarray:
-        """Motor voltage in V for wheel-speed set-points and measurements in rad/s."""
-        error = setpoint - measured
+        """Motor voltage in V for wheel-speed set-points and measurements in rad/s (a new array)."""
+        error, proportional, raw = self._error, self._proportional, self._raw
+        np.subtract(setpoint, measured, out=error)
         self.integral += (self.ki * self.dt) * error
-        proportional = self.kp * error
-        raw = proportional + self.integral
-        voltage = np.clip(raw, -self.voltage_limit, self.voltage_limit)
-        np.subtract(voltage, proportional, out=self.integral, where=voltage != raw)
+        np.multiply(self.kp, error, out=proportional)
+        np.add(proportional, self.integral, out=raw)
+        voltage = np.maximum(raw, self._low)  # np.clip's order: the lower bound, then the upper
+        np.minimum(voltage, self._high, out=voltage)
+        np.not_equal(voltage, raw, out=self._clamped)
+        np.subtract(voltage, proportional, out=self.integral, where=self._clamped)
         return voltage

@@ -10,8 +10,9 @@ image's row at the height of the predecessor's base: ``RAYS`` rangefinder sites 
 Depth noise and limits (Khoshelham and Elberink, "Accuracy and resolution of Kinect depth data for indoor mapping
 applications", Sensors 12(2):1437-1454, 2012): the random error grows with the square of the depth, from a few mm
 at 0.5 m to about 4 cm at the sensor's 5 m maximum, so sigma = 1.6e-3 m^-1 x depth^2; readings nearer than
-0.5 m or farther than 5 m are missing. The 10 Hz follower takes the newest frame at each sample (a frame's age of
-up to 33 ms is neglected).
+0.5 m or farther than 5 m are missing. MuJoCo casts the rays once per frame (the sensors' ``interval``, 30 frames/s)
+and holds them in between, so the 10 Hz follower reads the newest frame, up to 33 ms old, and the rays cost a sixth of
+what they would at every physics step.
 """
 
 from __future__ import annotations
@@ -53,6 +54,8 @@ class RangeConfig:
         follower), which the depth noise would otherwise make useless at 10 Hz.
     speed_limit : float
         Largest desired speed magnitude the range law asks for, m/s (the Kobuki's 0.7 m/s).
+    frame_rate : float
+        Depth frames per s (the Kinect's 30); the rays are cast once per frame.
     """
 
     enabled: bool = False
@@ -62,12 +65,13 @@ class RangeConfig:
     gap_gain: float = 0.4
     rate_time_constant: float = 0.5
     speed_limit: float = 0.7
+    frame_rate: float = 30.0
 
     def __post_init__(self) -> None:
         check_bool("range.enabled", self.enabled)
         for name in ("noise", "min_depth", "gap_gain"):
             check_non_negative(f"range.{name}", getattr(self, name))
-        for name in ("max_depth", "rate_time_constant", "speed_limit"):
+        for name in ("max_depth", "rate_time_constant", "speed_limit", "frame_rate"):
             check_positive(f"range.{name}", getattr(self, name))
         if self.min_depth >= self.max_depth:
             raise ConfigError(f"range.min_depth ({self.min_depth} m) must lie below range.max_depth "
@@ -78,8 +82,12 @@ def _ray_angles() -> np.ndarray:
     return np.radians(np.linspace(-FAN / 2, FAN / 2, RAYS))
 
 
-def add_rangefinders(spec) -> None:
-    """Add the fan of rangefinder sites and sensors (``range0`` ..) to one robot's spec (its body ``base``)."""
+_COSINES = np.cos(_ray_angles())  # a ray's distance to depth
+
+
+def add_rangefinders(spec, frame_rate: float) -> None:
+    """Add the fan of rangefinder sites and sensors (``range0`` ..) to one robot's spec (its body ``base``), cast
+    ``frame_rate`` times a s."""
     import mujoco
 
     base = spec.body("base")
@@ -88,14 +96,15 @@ def add_rangefinders(spec) -> None:
         quat = np.empty(4)
         mujoco.mju_mulQuat(quat, np.array([np.cos(angle / 2), 0.0, 0.0, np.sin(angle / 2)]), to_forward)
         base.add_site(name=f"range{i}", pos=list(ORIGIN), quat=quat, size=[0.005, 0, 0], group=4)
-        spec.add_sensor(type=mujoco.mjtSensor.mjSENS_RANGEFINDER, objtype=mujoco.mjtObj.mjOBJ_SITE,
-                        objname=f"range{i}", name=f"range{i}", intprm=[1, 0, 0])  # 1: distance only
+        sensor = spec.add_sensor(type=mujoco.mjtSensor.mjSENS_RANGEFINDER, objtype=mujoco.mjtObj.mjOBJ_SITE,
+                                 objname=f"range{i}", name=f"range{i}", intprm=[1, 0, 0])  # 1: distance only
+        sensor.nsample, sensor.interval = 1, [1.0 / frame_rate, 0.0]  # one frame kept, computed once per frame
 
 
 def depth_reading(distances: np.ndarray, rng_normals: np.ndarray, config: RangeConfig) -> np.ndarray:
     """The sensor's reading in m from the rays' distances (..., RAYS; -1 where a ray hit nothing) and standard
     normal draws (...): the nearest depth plus its noise; NaN where nothing lies within the sensor's range."""
-    depth = np.where(distances >= 0, distances * np.cos(_ray_angles()), np.inf).min(axis=-1)
+    depth = np.where(distances >= 0, distances * _COSINES, np.inf).min(axis=-1)
     depth = np.where((depth >= config.min_depth) & (depth <= config.max_depth), depth, np.nan)
     return depth + config.noise * depth**2 * rng_normals
 

@@ -22,7 +22,8 @@ import numpy as np
 
 from qbot_lab.errors import ConfigError, SimulationError
 from qbot_lab.sim.config import ExperimentConfig
-from qbot_lab.sim.control import WheelSpeedPI, body_speeds, counts_to_speed, encoder_counts, wheel_setpoints
+from qbot_lab.sim.control import (COUNTS_PER_WHEEL_TURN, WheelSpeedPI, body_speeds, counts_to_speed, encoder_counts,
+                                  wheel_setpoints)
 from qbot_lab.sim.drivetrain import DriveTrain
 from qbot_lab.sim.lab import LabConfig, LabState
 from qbot_lab.sim.rangefinder import RAYS, add_rangefinders
@@ -61,11 +62,11 @@ class Measurement:
     true_yaw_rate: np.ndarray
 
 
-def _robot_edit(lab: LabConfig | None, rangefinders: bool):
+def _robot_edit(lab: LabConfig | None, frame_rate: float | None):
     """The compile-time changes to one robot's spec, or None: the lab's casters that drag on the floor and tyres
     whose own friction (set per run) decides their contacts (MuJoCo otherwise takes the larger of tyre's and
-    floor's); the depth sensor's rays."""
-    if lab is None and not rangefinders:
+    floor's); the depth sensor's rays, cast ``frame_rate`` times a s (None: no rays)."""
+    if lab is None and frame_rate is None:
         return None
 
     def edit(spec) -> None:
@@ -75,8 +76,8 @@ def _robot_edit(lab: LabConfig | None, rangefinders: bool):
         if lab is not None and lab.wheel_friction:
             for name in WHEELS:
                 spec.geom(name.replace("wheel", "tyre")).priority = 2
-        if rangefinders:
-            add_rangefinders(spec)
+        if frame_rate is not None:
+            add_rangefinders(spec, frame_rate)
     return edit
 
 
@@ -102,8 +103,9 @@ class Testbed:
         self.runs = runs
         self.robots = config.platoon.robots
         self.lab = config.lab if config.lab.enabled else None
+        frame_rate = config.range.frame_rate if config.range.enabled else None
         self.model = compose_platoon(self.robots, config.platoon.spacing, config.sim.timestep, robot_xml,
-                                     edit=_robot_edit(self.lab, config.range.enabled))
+                                     edit=_robot_edit(self.lab, frame_rate))
         # The controller's kinematic constants are the nominal robot's, as in the robot's own software.
         self.geometry = robot_geometry(self.model, robot_prefix(0))
         names = [[f"{robot_prefix(i)}{wheel}" for wheel in WHEELS] for i in range(self.robots)]
@@ -117,6 +119,11 @@ class Testbed:
         self._qpos = self.batch.bind("qpos")
         self._qvel = self.batch.bind("qvel")
         self._ctrl = self.batch.bind("ctrl")
+        # the wheels' controls as one slice where the actuators come in robot order (the composed platoon's)
+        self._wheel_ctrl, self._wheel_actuators = self._ctrl, self._actuators.ravel()
+        first, count = self._actuators.flat[0], self._actuators.size
+        if np.array_equal(self._actuators.ravel(), np.arange(first, first + count)):
+            self._wheel_ctrl, self._wheel_actuators = self._ctrl[:, first : first + count], slice(None)
         self._drive: DriveTrain | None = None
         if config.range.enabled:
             self._sensordata = self.batch.bind("sensordata")
@@ -129,6 +136,8 @@ class Testbed:
             config.controller.kp, config.controller.ki, config.controller.period, voltage_limit, shape
         )
         self._tick_counts = np.zeros(shape)
+        self._counts_buffer, self._measured_buffer = np.zeros(shape), np.zeros(shape)
+        self._angles = np.zeros(shape)
         self._sample_counts = np.zeros(shape)
         self._ticks = 0
         self._nominal = {name: getattr(self.model, name).copy() for name in _TOLERANCED}
@@ -231,15 +240,29 @@ class Testbed:
         if self._drive is not None:
             self._advance_lab(setpoint, period)
         else:
-            for tick in range(ticks):
-                counts = self._counts()
-                measured = counts_to_speed(counts - self._tick_counts, period)
-                self._tick_counts = counts
-                self._ctrl[:, self._actuators] = self.wheel_loop(setpoint[tick], measured)
-                self.batch.step(nstep=self.config.substeps)
-                self._ticks += 1
+            self._advance_design(setpoint, period)
         self._check()
         return self._measure()
+
+    def _advance_design(self, setpoint: np.ndarray, period: float) -> None:
+        """The design tier's wheel loop: exact encoder counts at every tick, a fixed supply. Written into
+        preallocated arrays (it is the testbed's innermost Python loop); the same operations as
+        :func:`~qbot_lab.sim.control.encoder_counts` and :func:`~qbot_lab.sim.control.counts_to_speed`."""
+        counts, measured, angles = self._counts_buffer, self._measured_buffer, self._angles
+        to_counts, to_speed = COUNTS_PER_WHEEL_TURN / (2.0 * np.pi), 2.0 * np.pi / COUNTS_PER_WHEEL_TURN
+        substeps, step, ctrl, actuators = self.config.substeps, self.batch.step, self._wheel_ctrl, self._wheel_actuators
+        for row in setpoint:
+            np.take(self._qpos, self._wheel_qpos, axis=1, out=angles)
+            np.multiply(angles, to_counts, out=counts)
+            np.floor(counts, out=counts)
+            np.subtract(counts, self._tick_counts, out=measured)
+            np.multiply(measured, to_speed, out=measured)
+            np.divide(measured, period, out=measured)
+            counts, self._tick_counts = self._tick_counts, counts  # the new counts are the next tick's old ones
+            ctrl[:, actuators] = self.wheel_loop(row, measured).reshape(ctrl.shape[0], -1)
+            step(nstep=substeps)
+            self._ticks += 1
+        self._counts_buffer = counts
 
     def _advance_lab(self, setpoint: np.ndarray, period: float) -> None:
         """The lab's wheel loop: encoders at the sensor rate, read late; battery supply; dead band."""

@@ -21,8 +21,9 @@ __all__ = ["DRIVERS", "make_driver", "closed_loop", "plot_spacing"]
 DRIVERS = ("none", "oracle", "novice_d0", "dagger")
 
 
-def make_driver(name: str, model: Path, sample_time: float, hold: float, robots: int) -> Driver:
-    """Driver ``name`` of :data:`DRIVERS`; the novices are read from the model folder ``model``."""
+def make_driver(name: str, model: Path, sample_time: float, hold: float, robots: int, latch: bool = True) -> Driver:
+    """Driver ``name`` of :data:`DRIVERS`; the novices are read from the model folder ``model`` (``hold`` and
+    ``latch`` as :class:`~qbot_lab.loop.drivers.ClassifierDriver` takes them)."""
     from qbot_lab.diagnosis.novice import Novice
     from qbot_lab.diagnosis.online import OnlineClassifier
 
@@ -31,14 +32,15 @@ def make_driver(name: str, model: Path, sample_time: float, hold: float, robots:
     if name == "oracle":
         return Oracle()
     novice, _ = Novice.load(model, "novice_d0" if name == "novice_d0" else "novice")
-    return ClassifierDriver(functools.partial(OnlineClassifier, novice, robots), name, sample_time, hold)
+    return ClassifierDriver(functools.partial(OnlineClassifier, novice, robots), name, sample_time, hold, latch)
 
 
-def closed_loop(model: Path, out: Path, per_class: int = 40, seed: int = 0, hold: float = 2.0, threads: int = 2,
-                progress: Callable[[str], None] | None = None) -> dict:
+def closed_loop(model: Path, out: Path, per_class: int = 40, seed: int = 0, hold: float = 2.0, latch: bool = True,
+                threads: int = 2, progress: Callable[[str], None] | None = None) -> dict:
     """Every class of ``model`` under each of :data:`DRIVERS`, ``per_class`` held-out runs each; writes
     ``closed_loop.json`` and ``spacing.png`` into ``out``. Each (driver, class) result is kept in
-    ``out/parts`` as it finishes, so an interrupted call resumes."""
+    ``out/parts`` as it finishes, so an interrupted call resumes (a part made with other settings is made
+    again)."""
     from qbot_lab.diagnosis.models import experiment_config
     from qbot_lab.diagnosis.novice import Novice
 
@@ -48,21 +50,20 @@ def closed_loop(model: Path, out: Path, per_class: int = 40, seed: int = 0, hold
     novice, _ = Novice.load(model, "novice")
     classes, window = list(novice.classes_), novice.params.window
     (out / "parts").mkdir(parents=True, exist_ok=True)
-    results: dict = {"classes": classes, "drivers": {}, "per_class": per_class, "seed": seed, "hold_s": hold,
-                     "model": str(model)}
+    settings = {"per_class": per_class, "seed": seed, "hold_s": hold, "latch": latch}
+    results: dict = {"classes": classes, "drivers": {}, **settings, "model": str(model)}
     curves: dict = {}
     for name in DRIVERS:
-        driver = make_driver(name, model, config.sim.sample_time, hold, config.platoon.robots)
+        driver = make_driver(name, model, config.sim.sample_time, hold, config.platoon.robots, latch)
         results["drivers"][name] = {}
         for label in classes:
             part = out / "parts" / f"{name}-{label}.json"
-            if part.is_file():
-                saved = json.loads(part.read_text())
-            else:
+            saved = json.loads(part.read_text()) if part.is_file() else {}
+            if saved.get("settings") != settings:
                 batch = run_closed_loop(config.replace(fault={"name": label}), loop_seeds(seed, label, per_class),
                                         driver, threads)
                 error, _ = spacing_errors(batch)
-                saved = {"scores": loop_scores(batch, window),
+                saved = {"settings": settings, "scores": loop_scores(batch, window),
                          "rms_over_time": np.sqrt(np.mean(error**2, axis=(0, 1))).tolist()}
                 write_bytes(part, json.dumps(saved).encode())
             results["drivers"][name][label] = saved["scores"]

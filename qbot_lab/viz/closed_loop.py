@@ -11,7 +11,7 @@ from qbot_lab.runs import fault_member
 __all__ = ["example_video"]
 
 
-def example_video(model: Path, seed: int, hold: float, path: Path) -> str:
+def example_video(model: Path, seed: int, hold: float, path: Path, latch: bool = True) -> str:
     """One motor-fault run (or the model's first fault class) under the DAgger novice of ``model``, written to
     ``path``; returns the codec."""
     from qbot_lab.diagnosis.models import experiment_config
@@ -22,7 +22,7 @@ def example_video(model: Path, seed: int, hold: float, path: Path) -> str:
     config = experiment_config(model)
     classes = Novice.load(model, "novice")[0].classes_
     label = "motor" if "motor" in classes else next(c for c in classes if c != "none")
-    driver = make_driver("dagger", model, config.sim.sample_time, hold, config.platoon.robots)
+    driver = make_driver("dagger", model, config.sim.sample_time, hold, config.platoon.robots, latch)
     batch = run_closed_loop(config.replace(fault={"name": label}), loop_seeds(seed, label, 1), driver)
     run = batch.runs[0]
     member = fault_member(run.meta["fault"]) or 1
