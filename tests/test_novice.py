@@ -66,6 +66,52 @@ def test_online_classifier_streams_the_same_decisions(trained):
     assert streamed[-1].norms.shape == (3,) and streamed[-1].label in novice.classes_
 
 
+def _linear_novice(trained):
+    """The trained model's networks rebuilt with a linear path (random layers, least-squares linear path)."""
+    from qbot_lab.diagnosis.models import load_model
+    from qbot_lab.diagnosis.novice import causal_windows, expert_targets
+
+    root, d0, _ = trained
+    novice, _ = Novice.load(root / "model")
+    linear = Novice(novice.specs, novice.classes_, dataclasses.replace(novice.params, hidden=(8,), linear=True))
+    expert = load_model(root / "model")["transmissibility_extended"]
+    x = np.concatenate([causal_windows(run, linear.specs, linear.params.history) for run in d0[:3]], axis=1)
+    y = np.concatenate([expert_targets(expert, run) for run in d0[:3]], axis=1)
+    linear.net.set_scaling(x, y)
+    linear.detector_levels_ = novice.detector_levels_
+    return linear
+
+
+def test_a_linear_path_extrapolates_where_tanh_layers_flatten():
+    from qbot_lab.diagnosis.networks import EnsembleMLP
+
+    rng = np.random.default_rng(0)
+    taps = rng.standard_normal(12) / 4
+    x = rng.uniform(-1, 1, (1, 4000, 12))
+    wide = rng.uniform(-4, 4, (1, 1000, 12))  # four times the training range
+    errors = []
+    for linear in (False, True):
+        net = EnsembleMLP(1, 12, (32, 32), seed=1, linear=linear)
+        y = (x[0] @ taps)[None]
+        net.set_scaling(x, y)
+        net.fit(x, y, epochs=20, batch=128, lr=3e-3, seed=2)
+        errors.append(np.sqrt(np.mean((net.predict(wide)[0] - wide[0] @ taps) ** 2)))
+    assert errors[1] < 0.25 * errors[0]
+
+
+def test_a_linear_path_streams_online_as_offline_and_survives_its_checkpoint(trained, tmp_path):
+    root, d0, _ = trained
+    linear = _linear_novice(trained)
+    run = d0[5]
+    online = OnlineClassifier(linear, run.robots)
+    streamed = [online.step(run.v[:, k], run.yaw_rate[:, k], run.gyro[:, k]).index for k in range(run.samples)]
+    assert np.array_equal(streamed, linear.decisions(run))
+    linear.save(tmp_path, "novice")
+    back, meta = Novice.load(tmp_path, "novice")
+    assert meta["params"]["linear"] is True and back.net.linear is not None
+    assert np.array_equal(back.estimates(run), linear.estimates(run))
+
+
 def test_an_online_step_allocates_no_array_of_its_own(trained):
     import tracemalloc
 

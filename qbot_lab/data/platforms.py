@@ -92,11 +92,12 @@ def _cav() -> Platform:
                               fault={"name": "switching", "switching_sequence": list(sequence),
                                      "switching_segment": segment})
 
-    # the vehicles have modes of 4-17 s (models 2 and 3): longer causal parts are tried
+    # the vehicles have modes of 4-17 s (models 2 and 3): causal parts of 5-20 s are tried (a 5 s part leaves the
+    # 17 s mode to a lag-aware operator, whose realignment reaches further back, and FDI at vehicle 5 reads as delay)
     return Platform(
         name="cav", config_class=CAVConfig, run=lambda config, seeds, threads: simulate(config, seeds),
         faults=lambda: CAV_FAULTS, member="vehicle",
-        order_grid=tuple((d, r) for d in (0, 5, 10) for r in (20, 50, 100)), yaw=False,
+        order_grid=tuple((d, r) for d in (0, 5) for r in (50, 100, 150, 200)), yaw=False,
         holding=lambda: ("delay",), switching=switching)
 
 

@@ -76,7 +76,8 @@ def add_class(model: Path, new: Sequence[Run], old: Sequence[Run], config: Any, 
 
     # New networks alone: a small ensemble trained on new-class and old-class runs, then merged.
     x_all, y_all = training_samples([*new, *old], expert, novice, stride=settings.stride)
-    small = EnsembleMLP(len(new_ids), x_all.shape[2], trained.params.hidden, seed=settings.seed + 11)
+    small = EnsembleMLP(len(new_ids), x_all.shape[2], trained.params.hidden, seed=settings.seed + 11,
+                        linear=trained.params.linear)
     small.set_scaling(x_all[new_ids], y_all[new_ids])
     small.fit(x_all[new_ids], y_all[new_ids], epochs=settings.d0_epochs, batch=settings.batch, lr=settings.lr,
               seed=settings.seed + 11)

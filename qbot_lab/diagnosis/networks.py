@@ -29,9 +29,13 @@ class EnsembleMLP(nn.Module):
         Hidden layer widths (paper: six of 128).
     seed : int
         Seed of the initial weights.
+    linear : bool
+        Add a linear path from each network's scaled inputs to its scaled output, fitted by least squares in
+        :meth:`set_scaling`: the layers then learn what a linear map leaves, and an estimate extrapolates
+        linearly where the inputs leave the training data's range (tanh layers flatten there).
     """
 
-    def __init__(self, networks: int, features: int, hidden: Sequence[int], seed: int = 0):
+    def __init__(self, networks: int, features: int, hidden: Sequence[int], seed: int = 0, linear: bool = False):
         super().__init__()
         generator = torch.Generator().manual_seed(seed)
         sizes = [features, *hidden, 1]
@@ -42,6 +46,7 @@ class EnsembleMLP(nn.Module):
             self.weights.append(nn.Parameter((torch.rand(networks, fan_in, fan_out, generator=generator,
                                                          dtype=torch.float32) * 2 - 1) * bound))
             self.biases.append(nn.Parameter(torch.zeros(networks, 1, fan_out, dtype=torch.float32)))
+        self.linear = nn.Parameter(torch.zeros(networks, features, 1, dtype=torch.float32)) if linear else None
         for name, shape in (("x_mean", (networks, 1, features)), ("x_std", (networks, 1, features)),
                             ("y_mean", (networks, 1, 1)), ("y_std", (networks, 1, 1))):
             self.register_buffer(name, torch.zeros(shape, dtype=torch.float32) if "mean" in name
@@ -49,12 +54,14 @@ class EnsembleMLP(nn.Module):
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         """(G, B, F) inputs in physical units -> (G, B) outputs in physical units."""
-        h = (x - self.x_mean) / self.x_std
+        scaled = h = (x - self.x_mean) / self.x_std
         last = len(self.weights) - 1
         for i, (w, b) in enumerate(zip(self.weights, self.biases)):
             h = torch.baddbmm(b, h, w)
             if i < last:
                 h = torch.tanh(h)
+        if self.linear is not None:
+            h = torch.baddbmm(h, scaled, self.linear)
         return (h * self.y_std + self.y_mean)[..., 0]
 
     def set_scaling(self, x: np.ndarray, y: np.ndarray) -> None:
@@ -66,6 +73,11 @@ class EnsembleMLP(nn.Module):
             self.x_std[g, 0] = torch.from_numpy(np.maximum(xs.std(axis=0), 1e-6).astype(np.float32))
             self.y_mean[g, 0, 0] = float(ys.mean())
             self.y_std[g, 0, 0] = float(max(ys.std(), 1e-6))
+            if self.linear is not None:  # ridge least squares in scaled units (a small ridge: inputs overlap)
+                xs = (xs - self.x_mean[g, 0].numpy()) / self.x_std[g, 0].numpy()
+                ys = (ys - float(self.y_mean[g, 0, 0])) / float(self.y_std[g, 0, 0])
+                gram = xs.T.astype(np.float64) @ xs + 1e-3 * len(xs) * np.eye(xs.shape[1])
+                self.linear.data[g, :, 0] = torch.from_numpy(np.linalg.solve(gram, xs.T @ ys).astype(np.float32))
 
     def fit(self, x: np.ndarray, y: np.ndarray, *, epochs: int, batch: int = 512, lr: float = 1e-3, seed: int = 0,
             progress: Callable[[int, float], None] | None = None) -> list[float]:
@@ -101,6 +113,10 @@ class EnsembleMLP(nn.Module):
     def copy_networks(self, source: EnsembleMLP, pairs: Sequence[tuple[int, int]]) -> None:
         """Copy networks from ``source`` (same layer widths): ``pairs`` of (index here, index there)."""
         mine, theirs = [p for p in (*self.weights, *self.biases)], [p for p in (*source.weights, *source.biases)]
+        if (self.linear is None) != (source.linear is None):
+            raise ValueError("both ensembles must have a linear path, or neither")
+        if self.linear is not None:
+            mine, theirs = [*mine, self.linear], [*theirs, source.linear]
         buffers = ("x_mean", "x_std", "y_mean", "y_std")
         for here, there in pairs:
             for a, b in zip(mine, theirs):

@@ -95,11 +95,13 @@ def causal_norm(residual: np.ndarray, window: int) -> np.ndarray:
 
 @dataclass(frozen=True)
 class NoviceParams:
-    """The novice's shape: ``history`` input samples, ``hidden`` layer widths, residual ``window``."""
+    """The novice's shape: ``history`` input samples, ``hidden`` layer widths, residual ``window``, and whether
+    each network has a linear path beside its layers (:class:`~qbot_lab.diagnosis.networks.EnsembleMLP`)."""
 
     history: int = 40
     hidden: tuple[int, ...] = (128,) * 6
     window: int = 100
+    linear: bool = False
 
 
 class Novice:
@@ -122,7 +124,7 @@ class Novice:
         width = {len(spec.inputs) for spec in self.specs}
         if len(width) != 1:
             raise QbotLabError("every operator must have the same number of inputs")
-        self.net = EnsembleMLP(len(self.specs), width.pop() * params.history, params.hidden)
+        self.net = EnsembleMLP(len(self.specs), width.pop() * params.history, params.hidden, linear=params.linear)
         self.detector_levels_: list[float] = []
 
     @property
@@ -226,7 +228,8 @@ class Novice:
                 raise CheckpointError(f"{meta_path} is not a qbot_lab novice checkpoint")
             params = meta["params"]
             novice = cls([OperatorSpec(**{**s, "inputs": tuple(s["inputs"])}) for s in meta["specs"]],
-                         meta["classes"], NoviceParams(params["history"], tuple(params["hidden"]), params["window"]))
+                         meta["classes"], NoviceParams(params["history"], tuple(params["hidden"]), params["window"],
+                                                       bool(params.get("linear", False))))
             novice.detector_levels_ = [float(x) for x in meta["detector_levels"]]
         except (json.JSONDecodeError, UnicodeDecodeError, KeyError, TypeError, ValueError) as exc:
             raise CheckpointError(f"{meta_path} is corrupt: {exc}") from None

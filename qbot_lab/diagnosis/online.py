@@ -59,6 +59,11 @@ class OnlineClassifier:
         mean, std = net.x_mean.numpy().astype(np.float64), net.x_std.numpy().astype(np.float64)
         biases[0] = biases[0] - (mean / std) @ weights[0]
         weights[0] = weights[0] / std.transpose(0, 2, 1)
+        self._linear = None
+        if net.linear is not None:  # the linear path, folded alike; its constant joins the last layer's bias
+            linear = net.linear.detach().numpy().astype(np.float64)
+            biases[-1] = biases[-1] - (mean / std) @ linear
+            self._linear = (linear / std.transpose(0, 2, 1)).astype(f32)
         self._weights = [w.astype(f32) for w in weights]
         self._biases = [b.astype(f32) for b in biases]
         # per (network, run), flattened: every per-network array below is 1-D, as contiguous as for one run
@@ -78,6 +83,7 @@ class OnlineClassifier:
         self._x = np.zeros((networks, runs, base.shape[1]), dtype=f32)
         self._layers = [np.zeros((networks, runs, w.shape[2]), dtype=f32) for w in self._weights]
         self._last_layer = self._layers[-1].reshape(-1)  # the estimates, scaled
+        self._linear_out = np.zeros_like(self._layers[-1])
         self._estimate = np.zeros(networks * runs)
         self._residual = np.zeros(networks * runs)
         self._sums = np.zeros(networks * runs)
@@ -147,6 +153,9 @@ class OnlineClassifier:
             if i < last:
                 np.tanh(out, out=out)
             h = out
+        if self._linear is not None:
+            np.matmul(self._x, self._linear, out=self._linear_out)
+            np.add(h, self._linear_out, out=h)
         estimate, residual = self._estimate, self._residual
         np.multiply(self._last_layer, self._y_std, out=estimate)
         np.add(estimate, self._y_mean, out=estimate)

@@ -32,6 +32,9 @@ class TrainingConfig:
         Samples of past and present input the networks see (4 s covers the longest delay).
     hidden : tuple of int
         Hidden layer widths of every network (paper: six of 128).
+    linear : bool
+        A linear path beside every network's layers, fitted by least squares before the first pass, so that
+        estimates extrapolate linearly beyond D0's range of speeds (the paper's networks have none).
     window : int
         Residual-norm window w in samples (paper: 100).
     stride : int
@@ -72,6 +75,7 @@ class TrainingConfig:
 
     history: int = 40
     hidden: tuple[int, ...] = (128, 128, 128, 128, 128, 128)
+    linear: bool = False
     window: int = 100
     stride: int = 3
     d0_epochs: int = 4
@@ -103,6 +107,7 @@ class TrainingConfig:
         if self.yaw not in YAW_SIGNALS:
             raise QbotLabError(f"training.yaw must be one of {', '.join(YAW_SIGNALS)}, got {self.yaw!r}")
         check_bool("training.in_the_loop", self.in_the_loop)
+        check_bool("training.linear", self.linear)
         if self.in_the_loop and self.yaw != "encoders":
             raise QbotLabError("training.in_the_loop needs training.yaw = 'encoders' (the loop feeds no gyro)")
         if not (0.0 <= self.beta <= 1.0 and 0.0 <= self.beta_decay <= 1.0) or not 0 < self.lr < 1:
