@@ -193,6 +193,9 @@ def test_training_configs_load_and_refuse_unknown_keys(tmp_path):
     assert load_training_config(training / "quick.toml").dagger_epochs == 4
     paper = load_training_config(training / "paper.toml")
     assert (paper.dagger_epochs, paper.rollouts) == (40, 100)
+    cav, cav_paper = load_training_config("cav"), load_training_config("cav_paper")
+    assert cav.linear and cav_paper.linear and cav_paper.history == cav.history
+    assert (cav_paper.dagger_epochs, cav_paper.rollouts) == (40, 100)
     bad = tmp_path / "t.toml"
     bad.write_text("[training]\nepochz = 3\n")
     with pytest.raises(QbotLabError, match="unknown configuration key"):
