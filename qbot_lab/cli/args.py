@@ -9,8 +9,8 @@ import math
 import time
 from pathlib import Path
 
-__all__ = ["Parser", "duration", "seed", "class_list", "experiment_config", "cav_config", "load_datasets",
-           "generate_dataset", "stage_bars"]
+__all__ = ["Parser", "duration", "seed", "positive_count", "class_list", "experiment_config", "cav_config",
+           "load_datasets", "generate_dataset", "stage_bars"]
 
 
 class Parser(argparse.ArgumentParser):

@@ -38,14 +38,18 @@ def body_speeds(geometry: RobotGeometry, wheel_speeds: np.ndarray) -> tuple[np.n
     return 0.5 * r * (right + left), r * (right - left) / geometry.track
 
 
-def encoder_counts(wheel_angle: np.ndarray) -> np.ndarray:
-    """Quantised encoder counts for wheel angles in rad (floor, as an incremental counter accumulates)."""
-    return np.floor(wheel_angle * (COUNTS_PER_WHEEL_TURN / (2.0 * np.pi)))
+def encoder_counts(wheel_angle: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
+    """Quantised encoder counts for wheel angles in rad (floor, as an incremental counter accumulates); written
+    into ``out`` if given."""
+    counts = np.multiply(wheel_angle, COUNTS_PER_WHEEL_TURN / (2.0 * np.pi), out=out)
+    return np.floor(counts, out=counts)
 
 
-def counts_to_speed(delta_counts: np.ndarray, interval: float) -> np.ndarray:
-    """Wheel speed in rad/s from a count difference over ``interval`` s."""
-    return delta_counts * (2.0 * np.pi / COUNTS_PER_WHEEL_TURN) / interval
+def counts_to_speed(delta_counts: np.ndarray, interval: float, out: np.ndarray | None = None) -> np.ndarray:
+    """Wheel speed in rad/s from a count difference over ``interval`` s; written into ``out`` if given (which
+    may be ``delta_counts`` itself)."""
+    speed = np.multiply(delta_counts, 2.0 * np.pi / COUNTS_PER_WHEEL_TURN, out=out)
+    return np.divide(speed, interval, out=speed)
 
 
 class WheelSpeedPI:

@@ -22,8 +22,7 @@ import numpy as np
 
 from qbot_lab.errors import ConfigError, SimulationError
 from qbot_lab.sim.config import ExperimentConfig
-from qbot_lab.sim.control import (COUNTS_PER_WHEEL_TURN, WheelSpeedPI, body_speeds, counts_to_speed, encoder_counts,
-                                  wheel_setpoints)
+from qbot_lab.sim.control import WheelSpeedPI, body_speeds, counts_to_speed, encoder_counts, wheel_setpoints
 from qbot_lab.sim.drivetrain import DriveTrain
 from qbot_lab.sim.lab import LabConfig, LabState
 from qbot_lab.sim.rangefinder import RAYS, add_rangefinders
@@ -245,24 +244,23 @@ class Testbed:
         return self._measure()
 
     def _advance_design(self, setpoint: np.ndarray, period: float) -> None:
-        """The design tier's wheel loop: exact encoder counts at every tick, a fixed supply. Written into
-        preallocated arrays (it is the testbed's innermost Python loop); the same operations as
-        :func:`~qbot_lab.sim.control.encoder_counts` and :func:`~qbot_lab.sim.control.counts_to_speed`."""
+        """The design tier's wheel loop: exact encoder counts at every tick, a fixed supply, written into
+        preallocated arrays (it is the testbed's innermost Python loop)."""
         counts, measured, angles = self._counts_buffer, self._measured_buffer, self._angles
-        to_counts, to_speed = COUNTS_PER_WHEEL_TURN / (2.0 * np.pi), 2.0 * np.pi / COUNTS_PER_WHEEL_TURN
-        substeps, step, ctrl, actuators = self.config.substeps, self.batch.step, self._wheel_ctrl, self._wheel_actuators
+        substeps, step = self.config.substeps, self.batch.step
         for row in setpoint:
             np.take(self._qpos, self._wheel_qpos, axis=1, out=angles)
-            np.multiply(angles, to_counts, out=counts)
-            np.floor(counts, out=counts)
-            np.subtract(counts, self._tick_counts, out=measured)
-            np.multiply(measured, to_speed, out=measured)
-            np.divide(measured, period, out=measured)
+            encoder_counts(angles, out=counts)
+            counts_to_speed(np.subtract(counts, self._tick_counts, out=measured), period, out=measured)
             counts, self._tick_counts = self._tick_counts, counts  # the new counts are the next tick's old ones
-            ctrl[:, actuators] = self.wheel_loop(row, measured).reshape(ctrl.shape[0], -1)
+            self._drive_wheels(self.wheel_loop(row, measured))
             step(nstep=substeps)
             self._ticks += 1
         self._counts_buffer = counts
+
+    def _drive_wheels(self, voltage: np.ndarray) -> None:
+        """Write the wheels' motor voltages (runs, robots, 2) into the controls."""
+        self._wheel_ctrl[:, self._wheel_actuators] = voltage.reshape(self.runs, -1)
 
     def _advance_lab(self, setpoint: np.ndarray, period: float) -> None:
         """The lab's wheel loop: encoders at the sensor rate, read late; battery supply; dead band."""
@@ -275,7 +273,7 @@ class Testbed:
                 self._measured = counts_to_speed(counts - self._tick_counts, hold * period)
                 self._tick_counts = counts
                 drive.sense(self._measured)
-            self._ctrl[:, self._actuators] = drive.drive(self.wheel_loop(row, self._measured))
+            self._drive_wheels(drive.drive(self.wheel_loop(row, self._measured)))
             self.batch.step(nstep=self.config.substeps)
             self._ticks += 1
 
