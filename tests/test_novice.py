@@ -13,9 +13,11 @@ from qbot_lab.data.dataset import Dataset, DatasetSpec, generate
 from qbot_lab.data.executors import InlineExecutor
 from qbot_lab.diagnosis.dagger import train
 from qbot_lab.diagnosis.training import TrainingConfig, load_training_config
-from qbot_lab.diagnosis.models import evaluate_model
+from qbot_lab.diagnosis.expert import TransmissibilityExpert
+from qbot_lab.diagnosis.models import evaluate_model, read_expert_file
 from qbot_lab.diagnosis.novice import CheckpointError, Novice
 from qbot_lab.diagnosis.online import OnlineClassifier
+from qbot_lab.errors import QbotLabError
 from qbot_lab.study.switching import follow, switching_run
 
 TINY = TrainingConfig(history=40, hidden=(32, 32), d0_epochs=2, dagger_epochs=1, rollouts=3, retrain_epochs=1,
@@ -54,6 +56,18 @@ def test_the_novice_uses_no_future_sample(trained):
     before, after = novice.decisions(run), novice.decisions(changed)
     assert np.array_equal(before[: k + 1], after[: k + 1])
     assert not np.array_equal(novice.estimates(run)[:, k + 1 :], novice.estimates(changed)[:, k + 1 :])
+
+
+def test_a_subset_of_networks_estimates_as_in_the_whole_ensemble(trained):
+    root, d0, _ = trained
+    novice, _ = Novice.load(root / "model")
+    detecting = [i for i, s in enumerate(novice.specs) if s.label == "healthy"]
+    assert 0 < len(detecting) < len(novice.specs)
+    run = d0[5]
+    assert np.array_equal(novice.estimates(run, detecting), novice.estimates(run)[detecting])
+    levels = list(novice.detector_levels_)
+    novice.calibrate(d0)  # training's last calibration, on the same runs
+    assert novice.detector_levels_ == levels
 
 
 def test_online_classifier_streams_the_same_decisions(trained):
@@ -186,7 +200,6 @@ def test_switching_experiment_reports_each_segment(trained, config):
 
 
 def test_training_configs_load_and_refuse_unknown_keys(tmp_path):
-    from qbot_lab.errors import QbotLabError
     from qbot_lab.paths import ASSETS
 
     training = ASSETS.parent.parent / "training"
@@ -219,3 +232,19 @@ def test_a_fourth_class_joins_a_trained_model(trained, config, tmp_path):
         assert torch.equal(grown.net.weights[0][j], old.net.weights[0][i]), "trained networks kept as they were"
     results = evaluate_model(tmp_path / "model4", new[:4] + d0[:4])
     assert set(results["classes"]) == {"motor", "fdi", "delay", "dos"}
+    # the dos networks read the held speeds, and their hypotheses are gated by the holds in the messages
+    four, _ = Novice.load(tmp_path / "model4")
+    assert {name[0] for s in four.specs if s.label == "dos" for name in s.inputs} >= {"h"}
+    assert four.gates and all(gate >= 1 for gate in four.gates.values())
+    expert = TransmissibilityExpert.from_json(read_expert_file(tmp_path / "model4")["extended"])
+    dos = expert.classes_.index("dos")
+    assert np.all(np.isinf(expert.class_norms(d0[0])[dos])), "no hold in a run without lost messages"
+    assert np.isfinite(expert.class_norms(new[0])[dos]).any()
+    run = new[1]
+    online = OnlineClassifier(four, run.robots)
+    with pytest.raises(QbotLabError, match="sequence numbers"):
+        online.step(run.v[:, 0], run.yaw_rate[:, 0], run.gyro[:, 0])
+    online.reset()
+    streamed = [online.step(run.v[:, k], run.yaw_rate[:, k], run.gyro[:, k], run.msg_seq[:, k]).index
+                for k in range(run.samples)]
+    assert np.array_equal(streamed, four.decisions(run)), "online decisions equal the offline ones"

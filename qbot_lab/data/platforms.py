@@ -40,6 +40,9 @@ class Platform:
     holding : callable
         ``holding() -> tuple[str, ...]``: the classes whose faults hold V2V messages back in time (an expert gives
         them a lag-aware operator).
+    dropping : callable
+        ``dropping() -> tuple[str, ...]``: the classes whose faults lose V2V messages (an expert gives them an
+        operator on the speeds the receivers hold).
     switching : callable
         ``switching(config, sequence, segment) -> config``: a run of ``segment`` s of each class in ``sequence``.
     check : callable
@@ -55,6 +58,7 @@ class Platform:
     order_grid: tuple[tuple[int, int], ...]
     yaw: bool
     holding: Callable[[], tuple[str, ...]]
+    dropping: Callable[[], tuple[str, ...]]
     switching: Callable[[Any, Sequence[str], float], Any]
     check: Callable[[Any], None] = lambda config: None
 
@@ -80,6 +84,7 @@ def _qbot() -> Platform:
         faults=fault_names, member="qbot",
         order_grid=tuple((d, r) for d in (0, 2, 5, 10, 20) for r in (5, 10, 20)), yaw=True,
         holding=lambda: tuple(name for name in fault_names() if get_fault(name).holds_messages),
+        dropping=lambda: tuple(name for name in fault_names() if get_fault(name).drops_messages),
         switching=switching, check=Testbed)  # building the testbed checks the configuration against its model
 
 
@@ -98,7 +103,7 @@ def _cav() -> Platform:
         name="cav", config_class=CAVConfig, run=lambda config, seeds, threads: simulate(config, seeds),
         faults=lambda: CAV_FAULTS, member="vehicle",
         order_grid=tuple((d, r) for d in (0, 5) for r in (50, 100, 150, 200)), yaw=False,
-        holding=lambda: ("delay",), switching=switching)
+        holding=lambda: ("delay",), dropping=lambda: (), switching=switching)
 
 
 #: The registered platforms: name -> a maker, called once on first use (so no simulator is imported before).

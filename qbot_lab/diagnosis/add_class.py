@@ -52,15 +52,15 @@ def add_class(model: Path, new: Sequence[Run], old: Sequence[Run], config: Any, 
         raise QbotLabError(f"give runs of one new class; the model already knows {', '.join(trained.classes_)}")
     template = expert.hypotheses[0].operators[0]
     platform = get_platform(saved.get("platform", "qbot"))  # its yaw channel; whether the class holds messages
-    lag = label in platform.holding()
+    lag, hold = label in platform.holding(), label in platform.dropping()
     # the new class's operators read the yaw channel the model's do (models made before the gyro read "w")
     turn = template.inputs[1][0] if len(template.inputs) > 1 else "w"
     added = [Hypothesis(label, target, _robot_operators(target, template.d, template.r, template.ridge, lag,
-                                                        platform.yaw, template.max_lag, yaw_signal=turn),
+                                                        platform.yaw, template.max_lag, yaw_signal=turn, hold=hold),
                         expert.hypotheses[0].weights)
              for target in sorted({h.target for h in expert.hypotheses})]
     for hypothesis in added:
-        hypothesis.fit([run for run in new if hypothesis.matches(run)])
+        hypothesis.fit([run for run in new if hypothesis.matches(run)], old)
     expert.hypotheses += added
     paper_new = Hypothesis(label, None, [operator_from_paper(paper)])
     paper_new.fit(new)

@@ -20,7 +20,10 @@ Two experts are built here:
   searched only over lags seen in training. No operator uses the follower's speed: through the follower's
   inverse dynamics it explains any fault upstream (the reason the paper's operator cannot tell FDI from delay
   or motor faults at qbot2), so every hypothesis would look alike. FDI, unobservable in the outputs, is then
-  the class left when neither a yaw signature (motor) nor a lag (delay) explains the deviation.
+  the class left when neither a yaw signature (motor) nor a lag (delay) explains the deviation. A class that
+  loses messages (dos) reads the predecessor's speed as the robot holds it, from the sequence numbers it
+  records (:mod:`qbot_lab.diagnosis.holds`), and is open only where those show a hold: without one its
+  operators are the healthy ones, which match FDI's as closely as FDI's own.
 """
 
 from __future__ import annotations
@@ -31,6 +34,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from qbot_lab.diagnosis.holds import hold_gate, hold_open
 from qbot_lab.diagnosis.transmissibility import (
     FIRTransmissibility,
     check_runs,
@@ -67,13 +71,16 @@ class Site(NamedTuple):
 class Hypothesis:
     """A fault class at ``target`` (robot number, or None for anywhere) and the operators that hold under it.
 
-    ``weights`` scale each operator's norm before they are added (default 1 each).
+    ``weights`` scale each operator's norm before they are added (default 1 each). A hypothesis whose operators
+    read held speeds (lost messages) is open only where the receiver's record shows a hold of ``hold_gate``
+    samples or more (:mod:`qbot_lab.diagnosis.holds`; learnt by :meth:`fit`).
     """
 
     label: str
     target: int | None
     operators: list[FIRTransmissibility]
     weights: list[float] | None = None
+    hold_gate: int | None = None
 
     def __post_init__(self) -> None:
         if self.weights is None:
@@ -93,9 +100,26 @@ class Hypothesis:
         """Its display name, ``class@member``."""
         return str(self.site)
 
-    def fit(self, runs: Sequence[Run]) -> None:
+    @property
+    def reads_holds(self) -> bool:
+        """Whether its operators read held speeds (``"h<i>"``), so that it is gated by the holds seen."""
+        return any(name[0] == "h" for op in self.operators for name in op.inputs)
+
+    def fit(self, runs: Sequence[Run], others: Sequence[Run] = ()) -> None:
+        """Identify the operators on ``runs`` (this hypothesis' own); a hypothesis that reads held speeds also
+        learns its gate from the holds on its link in ``runs`` and in ``others`` (runs of the other classes,
+        :func:`qbot_lab.diagnosis.holds.hold_gate`)."""
         for operator in self.operators:
             operator.fit(runs)
+        if self.reads_holds:
+            self.hold_gate = hold_gate([run.msg_seq for run in runs], [run.msg_seq for run in others], self.target)
+
+    def open(self, run: Run, window: int) -> np.ndarray:
+        """Per sample, whether the hypothesis can hold: a hold of ``hold_gate`` samples or more within the last
+        ``window`` + 1 samples (always, for a hypothesis that does not read holds), shape (N,)."""
+        if self.hold_gate is None:
+            return np.ones(run.samples, dtype=bool)
+        return hold_open(run.msg_seq, self.target, self.hold_gate, window)
 
     def norm(self, run: Run, window: int) -> np.ndarray:
         """Weighted sum of the operators' windowed residual norms, shape (N,)."""
@@ -137,7 +161,7 @@ class TransmissibilityExpert:
             own = [run for run in runs if hypothesis.matches(run)]
             if not own:
                 raise QbotLabError(f"no training runs of {hypothesis.name}")
-            hypothesis.fit(own)
+            hypothesis.fit(own, [run for run in runs if run.label != hypothesis.label])
         self.detector_levels_ = []
         for detector in self.detectors:
             healthy = [run for run in runs if fault_target(run) != detector.target]
@@ -158,7 +182,7 @@ class TransmissibilityExpert:
     def to_json(self) -> dict:
         """The fitted expert as JSON values: every operator's taps, the detectors' levels."""
         def hyp(h: Hypothesis) -> dict:
-            return {"label": h.label, "target": h.target, "weights": h.weights,
+            return {"label": h.label, "target": h.target, "weights": h.weights, "hold_gate": h.hold_gate,
                     "operators": [operator_to_json(op) for op in h.operators]}
 
         return {"kind": "qbot_lab.expert", "window": self.window, "hypotheses": [hyp(h) for h in self.hypotheses],
@@ -169,7 +193,8 @@ class TransmissibilityExpert:
     def from_json(cls, data: dict) -> TransmissibilityExpert:
         """The inverse of :meth:`to_json`."""
         def hyp(h: dict) -> Hypothesis:
-            return Hypothesis(h["label"], h["target"], [operator_from_json(o) for o in h["operators"]], h["weights"])
+            return Hypothesis(h["label"], h["target"], [operator_from_json(o) for o in h["operators"]], h["weights"],
+                              h.get("hold_gate"))
 
         try:
             expert = cls([hyp(h) for h in data["hypotheses"]], window=int(data["window"]),
@@ -186,16 +211,20 @@ class TransmissibilityExpert:
         self._check(run)
         return np.stack([d.norm(run, self.window) / level for d, level in zip(self.detectors, self.detector_levels_)])
 
-    def class_norms(self, run: Run, target: int | None = None) -> np.ndarray:
-        """Per class, the residual norm of its hypothesis (at ``target``, if the bank has several), (classes, N)."""
+    def class_norms(self, run: Run, target: int | None = None, per_sample: bool = True) -> np.ndarray:
+        """Per class, the residual norm of its hypothesis (at ``target``, if the bank has several), (classes, N);
+        infinite where no hypothesis of the class is open (:meth:`Hypothesis.open`): per sample, or, with
+        ``per_sample`` False, over the whole run."""
         self._check(run)
         rows = []
         for label in self.classes_:
             candidates = [h for h in self.hypotheses if h.label == label and (target is None or h.target in
                                                                               (None, target))]
             # a class whose faults never enter the located robot cannot be the cause there
-            rows.append(np.min([h.norm(run, self.window) for h in candidates], axis=0) if candidates
-                        else np.full(run.samples, np.inf))
+            opens = [h.open(run, self.window) for h in candidates]
+            norms = [np.where(gate if per_sample else gate.any(), h.norm(run, self.window), np.inf)
+                     for h, gate in zip(candidates, opens)]
+            rows.append(np.min(norms, axis=0) if candidates else np.full(run.samples, np.inf))
         return np.stack(rows)
 
     def locate(self, run: Run) -> int | None:
@@ -206,7 +235,7 @@ class TransmissibilityExpert:
 
     def run_scores(self, run: Run) -> np.ndarray:
         """Per class, the mean residual norm over the run at the located robot: the per-run decision's basis."""
-        return np.nanmean(self.class_norms(run, self.locate(run)), axis=1)
+        return np.nanmean(self.class_norms(run, self.locate(run), per_sample=False), axis=1)
 
     def decisions(self, run: Run) -> np.ndarray:
         """Per-sample decisions (indices into :attr:`classes_`, -1 where a norm is undefined), located per run."""
@@ -229,14 +258,18 @@ def paper_expert(classes: Sequence[str], d: int = 10, r: int = 10, ridge: float 
 
 
 def _robot_operators(target: int, d: int, r: int, ridge: float, lag: bool, yaw: bool, max_lag: int,
-                     reverse: bool = False, yaw_signal: str = "w"):
+                     reverse: bool = False, yaw_signal: str = "w", hold: bool = False):
     """The operators at a follower robot: its speed from its predecessor's (and its own yaw rate), and, with
     ``yaw``, its yaw rate from both speeds. ``reverse``: the predecessor's speed from the robot's instead (the
     inverse relation; better where the robot's own dynamics are slower than its zeros, see :func:`fit_experts`).
-    ``yaw_signal``: the yaw channel, ``"w"`` (the encoders) or ``"g"`` (the gyro)."""
+    ``yaw_signal``: the yaw channel, ``"w"`` (the encoders) or ``"g"`` (the gyro). ``hold``: the predecessor's
+    speed as the robot holds it from its messages (``"h<target>"``, :mod:`qbot_lab.diagnosis.holds`) in place of
+    the speed itself, for faults that drop messages."""
     sender = f"v{target - 1}"
     if reverse:
         return [FIRTransmissibility(sender, (f"v{target}",), d=d, r=r, ridge=ridge, max_lag=max_lag)]
+    if hold:
+        sender = f"h{target}"
     lag_input = sender if lag else None
     turn = f"{yaw_signal}{target}"
     speed_inputs = (sender, turn) if yaw else (sender,)
@@ -251,12 +284,14 @@ def _robot_operators(target: int, d: int, r: int, ridge: float, lag: bool, yaw: 
 def extended_expert(classes: Sequence[str], robots: int = 3, d: int = 10, r: int = 10, ridge: float = 1e-6,
                     window: int = 100, max_lag: int = 40, track: float = 0.235, *, locate: bool = True,
                     yaw: bool = True, lag: bool = True, holding: Sequence[str] = ("delay",),
+                    dropping: Sequence[str] = ("dos",),
                     targets: Mapping[str, Sequence[int]] | None = None,
                     reverse_detectors: Sequence[int] = (), yaw_signal: str = "w") -> TransmissibilityExpert:
     """The extended expert (module docstring): locate the faulty robot, then a per-class bank at that robot.
 
     ``locate``, ``yaw`` and ``lag`` switch its three additions off one by one (for the ablation); ``holding``
-    names the classes whose faults hold messages back, which get the lag-aware operator. Yaw-rate norms
+    names the classes whose faults hold messages back, which get the lag-aware operator; ``dropping``, those whose
+    faults lose messages, which get operators on held speeds (:mod:`qbot_lab.diagnosis.holds`). Yaw-rate norms
     are weighted by ``track / 2`` (m), which turns rad/s into the m/s of the wheel-speed difference that
     causes them, so speed and yaw channels add up on one scale. ``targets`` lists, per class, the robots its
     fault can enter (default: every follower); :func:`fault_targets` reads them off training runs.
@@ -268,7 +303,8 @@ def extended_expert(classes: Sequence[str], robots: int = 3, d: int = 10, r: int
     every = range(2, robots + 1)
     where = {label: list(targets[label]) if targets else list(every) for label in classes}
     hypotheses = [Hypothesis(label, target, _robot_operators(target, d, r, ridge, lag and label in holding, yaw,
-                                                             max_lag, yaw_signal=yaw_signal), weights)
+                                                             max_lag, yaw_signal=yaw_signal,
+                                                             hold=label in dropping), weights)
                   for label in classes for target in where[label]]
     watched = sorted({t for ts in where.values() for t in ts})
     detectors = [Hypothesis("healthy", target, _robot_operators(target, d, r, ridge, False, yaw, max_lag,

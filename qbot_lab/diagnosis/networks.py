@@ -52,17 +52,21 @@ class EnsembleMLP(nn.Module):
             self.register_buffer(name, torch.zeros(shape, dtype=torch.float32) if "mean" in name
                                  else torch.ones(shape, dtype=torch.float32))
 
-    def forward(self, x: torch.Tensor) -> torch.Tensor:
-        """(G, B, F) inputs in physical units -> (G, B) outputs in physical units."""
-        scaled = h = (x - self.x_mean) / self.x_std
+    def forward(self, x: torch.Tensor, networks: torch.Tensor | None = None) -> torch.Tensor:
+        """(G, B, F) inputs in physical units -> (G, B) outputs in physical units; with ``networks`` (indices),
+        only those G networks run."""
+        def pick(t: torch.Tensor) -> torch.Tensor:
+            return t if networks is None else t[networks]
+
+        scaled = h = (x - pick(self.x_mean)) / pick(self.x_std)
         last = len(self.weights) - 1
         for i, (w, b) in enumerate(zip(self.weights, self.biases)):
-            h = torch.baddbmm(b, h, w)
+            h = torch.baddbmm(pick(b), h, pick(w))
             if i < last:
                 h = torch.tanh(h)
         if self.linear is not None:
-            h = torch.baddbmm(h, scaled, self.linear)
-        return (h * self.y_std + self.y_mean)[..., 0]
+            h = torch.baddbmm(h, scaled, pick(self.linear))
+        return (h * pick(self.y_std) + pick(self.y_mean))[..., 0]
 
     def set_scaling(self, x: np.ndarray, y: np.ndarray) -> None:
         """Learn input and output scaling from training data x (G, S, F) and targets y (G, S) (NaN: absent)."""
@@ -125,8 +129,9 @@ class EnsembleMLP(nn.Module):
                 getattr(self, name)[here] = getattr(source, name)[there]
 
     @torch.no_grad()
-    def predict(self, x: np.ndarray, batch: int = 8192) -> np.ndarray:
-        """Outputs for inputs (G, S, F), as numpy (G, S)."""
+    def predict(self, x: np.ndarray, batch: int = 8192, networks: Sequence[int] | None = None) -> np.ndarray:
+        """Outputs for inputs (G, S, F), as numpy (G, S): of every network, or of the G ``networks`` (indices)."""
         xt = torch.from_numpy(np.ascontiguousarray(x, dtype=np.float32))
-        out = torch.cat([self(xt[:, i : i + batch]) for i in range(0, xt.shape[1], batch)], dim=1)
+        index = None if networks is None else torch.as_tensor(list(networks), dtype=torch.long)
+        out = torch.cat([self(xt[:, i : i + batch], index) for i in range(0, xt.shape[1], batch)], dim=1)
         return out.numpy().astype(np.float64)

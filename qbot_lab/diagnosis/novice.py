@@ -21,6 +21,7 @@ from typing import Any
 import numpy as np
 
 from qbot_lab.diagnosis.expert import Site, TransmissibilityExpert, fault_target
+from qbot_lab.diagnosis.holds import hold_open
 from qbot_lab.diagnosis.transmissibility import check_runs, signal
 from qbot_lab.errors import QbotLabError
 from qbot_lab.runs import Run, write_bytes
@@ -38,7 +39,8 @@ class OperatorSpec:
     """One network: which expert operator it imitates.
 
     ``group`` names the hypothesis (``class@member``) or detector (``healthy@member``) it belongs to, for people;
-    the code finds a network's hypothesis by its :attr:`site`.
+    the code finds a network's hypothesis by its :attr:`site`. ``hold_gate``: its hypothesis' gate
+    (:attr:`qbot_lab.diagnosis.expert.Hypothesis.hold_gate`), None for an ungated one.
     """
 
     group: str
@@ -47,6 +49,7 @@ class OperatorSpec:
     output: str
     inputs: tuple[str, ...]
     weight: float
+    hold_gate: int | None = None
 
     @property
     def site(self) -> Site:
@@ -60,7 +63,7 @@ def operator_specs(expert: TransmissibilityExpert) -> list[OperatorSpec]:
     for hypothesis in [*expert.hypotheses, *expert.detectors]:
         for operator, weight in zip(hypothesis.operators, hypothesis.weights):
             specs.append(OperatorSpec(hypothesis.name, hypothesis.label, hypothesis.target, operator.output,
-                                      operator.inputs, float(weight)))
+                                      operator.inputs, float(weight), hypothesis.hold_gate))
     return specs
 
 
@@ -142,16 +145,21 @@ class Novice:
         """The robot each detector watches, in :attr:`detectors` order."""
         return [d.target for d in self.detectors]
 
-    def estimates(self, run: Run) -> np.ndarray:
-        """Every network's causal estimate over the run, shape (networks, N)."""
+    def estimates(self, run: Run, networks: Sequence[int] | None = None) -> np.ndarray:
+        """Every network's causal estimate over the run, shape (networks, N); or only those of ``networks``
+        (indices into :attr:`specs`)."""
         check_runs([run], need=1)
-        return self.net.predict(causal_windows(run, self.specs, self.params.history))
+        specs = self.specs if networks is None else [self.specs[i] for i in networks]
+        return self.net.predict(causal_windows(run, specs, self.params.history), networks=networks)
 
-    def group_norms(self, run: Run, estimates: np.ndarray | None = None) -> dict[Site, np.ndarray]:
-        """Causal residual norm per hypothesis and detector over time (weights as the expert's)."""
-        estimates = self.estimates(run) if estimates is None else estimates
+    def group_norms(self, run: Run, estimates: np.ndarray | None = None,
+                    networks: Sequence[int] | None = None) -> dict[Site, np.ndarray]:
+        """Causal residual norm per hypothesis and detector over time (weights as the expert's), from every
+        network or from ``networks`` alone (then only their groups are in it)."""
+        estimates = self.estimates(run, networks) if estimates is None else estimates
+        specs = self.specs if networks is None else [self.specs[i] for i in networks]
         norms: dict[str, np.ndarray] = {}
-        for spec, estimate in zip(self.specs, estimates):
+        for spec, estimate in zip(specs, estimates):
             norm = spec.weight * causal_norm(signal(run, spec.output) - estimate, self.params.window)
             norms[spec.site] = norms.get(spec.site, 0.0) + norm
         return norms
@@ -161,11 +169,26 @@ class Novice:
         (at most ``most`` of them, evenly spread: a median needs no more)."""
         runs = list(runs)
         runs = runs[:: max(1, len(runs) // most)]
+        detecting = [i for i, spec in enumerate(self.specs) if spec.label == "healthy"]  # only these run
+        norms = [self.group_norms(run, networks=detecting) for run in runs]
         levels = []
         for detector, target in zip(self.detectors, self.detector_targets):
-            healthy = [run for run in runs if fault_target(run) != target]
-            levels.append(float(np.median([np.mean(self.group_norms(run)[detector]) for run in healthy])))
+            levels.append(float(np.median([np.mean(n[detector]) for n, run in zip(norms, runs)
+                                           if fault_target(run) != target])))
         self.detector_levels_ = levels
+
+    @property
+    def gates(self) -> dict[Site, int]:
+        """The gated hypotheses (those reading held speeds) and their gates in samples."""
+        return {s.site: s.hold_gate for s in self.specs if s.hold_gate is not None}
+
+    def _gated(self, run: Run, norms: dict[Site, np.ndarray], per_sample: bool) -> dict[Site, np.ndarray]:
+        """``norms`` with each gated hypothesis' norm infinite where it is closed: per sample, or over the run."""
+        norms = dict(norms)
+        for site, gate in self.gates.items():
+            opened = hold_open(run.msg_seq, site.target, gate, self.params.window)
+            norms[site] = np.where(opened if per_sample else opened.any(), norms[site], np.inf)
+        return norms
 
     def _located_class_norms(self, norms: dict[Site, np.ndarray], per_sample: bool) -> np.ndarray:
         """Class norms at the located robot, (classes, N); located per sample or once per run."""
@@ -181,7 +204,7 @@ class Novice:
 
     def class_norms(self, run: Run, per_sample: bool = True) -> np.ndarray:
         """Per class, the causal residual norm at the located robot, shape (classes, N)."""
-        return self._located_class_norms(self.group_norms(run), per_sample)
+        return self._located_class_norms(self._gated(run, self.group_norms(run), per_sample), per_sample)
 
     def decisions(self, run: Run) -> np.ndarray:
         """The online decision at every sample (index into :attr:`classes_`), from the past alone."""

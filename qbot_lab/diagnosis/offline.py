@@ -71,21 +71,26 @@ def fit_experts(train: Sequence[Run], classes: Sequence[str], window: int = 100,
     fit, held = validation_split(train, validation, rng)
     platform = platform_of_run(train[0])  # its yaw channel, its delaying classes, its FIR order grid
     yaw, turn = platform.yaw, yaw_signal
-    where = {"robots": train[0].robots, "targets": fault_targets(train), "holding": platform.holding()}
+    where = {"robots": train[0].robots, "targets": fault_targets(train), "holding": platform.holding(),
+             "dropping": platform.dropping()}
     if not yaw:
         where["reverse_detectors"] = reversed_detectors(fit, held, sorted({t for ts in where["targets"].values()
                                                                            for t in ts}))
+    plain = {**where, "dropping": ()}  # the rows before the held-speed operator's
     ablation = {
         "paper operator": lambda: paper_expert(classes, window=window),
         "bank (class x robot), speed only": lambda: extended_expert(classes, window=window, locate=False,
-                                                                     yaw=False, lag=False, **where),
-        "+ fault localisation": lambda: extended_expert(classes, window=window, yaw=False, lag=False, **where),
+                                                                     yaw=False, lag=False, **plain),
+        "+ fault localisation": lambda: extended_expert(classes, window=window, yaw=False, lag=False, **plain),
     }
     if yaw:
         ablation["+ yaw-rate operators"] = lambda: extended_expert(classes, window=window, lag=False,
-                                                                   yaw_signal=turn, **where)
+                                                                   yaw_signal=turn, **plain)
     ablation["+ lag-aware delay operator"] = lambda: extended_expert(classes, window=window, yaw=yaw,
-                                                                     yaw_signal=turn, **where)
+                                                                     yaw_signal=turn, **plain)
+    if set(classes) & set(where["dropping"]):
+        ablation["+ held-speed operator (lost messages)"] = lambda: extended_expert(classes, window=window, yaw=yaw,
+                                                                                    yaw_signal=turn, **where)
     _, ablation_rows = select(ablation, fit, held, classes)
     chosen, experts, order_rows, fit_s = {}, {}, {}, {}
     makers = (("transmissibility", paper_expert),

@@ -12,6 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from qbot_lab.diagnosis.expert import Site
+from qbot_lab.diagnosis.holds import HoldReader
 from qbot_lab.errors import QbotLabError
 from qbot_lab.diagnosis.novice import Novice
 
@@ -69,8 +70,11 @@ class OnlineClassifier:
         # per (network, run), flattened: every per-network array below is 1-D, as contiguous as for one run
         self._y_mean = np.repeat(net.y_mean.numpy()[:, 0, 0].astype(np.float64), runs)
         self._y_std = np.repeat(net.y_std.numpy()[:, 0, 0].astype(np.float64), runs)
-        index = {f"{kind}{i + 1}": k * robots + i for k, kind in enumerate("vwg") for i in range(robots)}
+        # the channels: speeds, encoders' and gyro's yaw rates, held speeds (row "h1" unused: qbot1 holds none)
+        index = {f"{kind}{i + 1}": k * robots + i for k, kind in enumerate("vwgh") for i in range(robots)}
         self.needs_gyro = any(name[0] == "g" for spec in novice.specs for name in (spec.output, *spec.inputs))
+        #: whether :meth:`step` needs the message sequence numbers (the model reads held speeds)
+        self.needs_seq = any(name[0] == "h" for spec in novice.specs for name in spec.inputs) or bool(novice.gates)
         inputs = np.array([[index[name] for name in spec.inputs] for spec in novice.specs])
         outputs = np.array([index[spec.output] for spec in novice.specs])
         networks, history = len(outputs), self.history
@@ -98,50 +102,68 @@ class OnlineClassifier:
         self._levels = np.asarray(novice.detector_levels_, dtype=float)[:, None]
         self._anomaly = np.zeros((len(self._detector_rows), runs))
         self._class_rows = np.array([[groups.index(Site(c, t)) for t in self._targets] for c in self.classes])
-        self._ring = np.zeros((3 * robots, 2 * history, runs), dtype=f32)
+        self._ring = np.zeros((4 * robots, 2 * history, runs), dtype=f32)
         self._ring_flat = self._ring.reshape(-1)
-        self._latest = np.zeros((3 * robots, runs))
+        self._latest = np.zeros((4 * robots, runs))
         self._latest_flat = self._latest.reshape(-1)
         self._squares = np.zeros((networks * runs, self.window + 1))
         self._columns = np.arange(runs)
+        self._holds = HoldReader((robots - 1, runs))
+        self._excess = np.zeros((self.window + 1, robots - 1, runs))  # the window's excess ages, a ring
+        gated = list(novice.gates.items())  # a gated hypothesis' row, its link (0-based) and its gate
+        self._gated_rows = np.array([groups.index(site) for site, _ in gated], dtype=int)
+        self._gated_links = np.array([site.target - 2 for site, _ in gated], dtype=int)
+        self._gates = np.array([gate for _, gate in gated], dtype=float)[:, None]
         self.reset()
 
     def reset(self) -> None:
         """Forget everything: the platoon starts at rest."""
         self._ring[...] = 0.0
         self._squares[...] = 0.0
+        self._holds.reset()
+        self._excess[...] = 0.0
         self._k = 0
 
-    def step(self, v: np.ndarray, yaw_rate: np.ndarray, gyro: np.ndarray | None = None) -> OnlineDecision:
+    def step(self, v: np.ndarray, yaw_rate: np.ndarray, gyro: np.ndarray | None = None,
+             seq: np.ndarray | None = None) -> OnlineDecision:
         """Take one sample of one run (forward speeds in m/s, the encoders' and the gyro's yaw rates in rad/s, one
-        per robot) and decide. ``gyro`` may be left out by a model whose networks do not read it."""
+        per robot; the sequence numbers of the messages the followers hold, one per follower, as
+        :attr:`qbot_lab.runs.Run.msg_seq`) and decide. ``gyro`` may be left out by a model whose networks do not
+        read it, ``seq`` by one that does not read held speeds (:attr:`needs_seq`)."""
         if self.runs != 1:
             raise QbotLabError(f"this classifier steps {self.runs} runs together: use step_runs")
-        self._forward(v, yaw_rate, gyro)
+        self._forward(v, yaw_rate, gyro, seq)
         located = int(np.argmax(self._anomaly.reshape(-1)))
         class_norms = self._norms.reshape(-1)[self._class_rows[:, located]]
         index = int(np.argmin(class_norms))
         return OnlineDecision(self.classes[index], index, class_norms, int(self._targets[located]))
 
-    def step_runs(self, v: np.ndarray, yaw_rate: np.ndarray,
-                  gyro: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Take one sample of every run (arrays (runs, robots), or (robots,) for one run) and decide: the class
-        indices (runs,), the located robots (runs,) and the class norms (classes, runs)."""
-        self._forward(v, yaw_rate, gyro)
+    def step_runs(self, v: np.ndarray, yaw_rate: np.ndarray, gyro: np.ndarray | None = None,
+                  seq: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Take one sample of every run (arrays (runs, robots), ``seq`` (runs, robots - 1); or (robots,) and
+        (robots - 1,) for one run) and decide: the class indices (runs,), the located robots (runs,) and the class
+        norms (classes, runs)."""
+        self._forward(v, yaw_rate, gyro, seq)
         located = np.argmax(self._anomaly, axis=0)
         class_norms = self._norms[self._class_rows[:, located], self._columns]
         return np.argmin(class_norms, axis=0), self._targets[located], class_norms
 
-    def _forward(self, v: np.ndarray, yaw_rate: np.ndarray, gyro: np.ndarray | None) -> None:
+    def _forward(self, v: np.ndarray, yaw_rate: np.ndarray, gyro: np.ndarray | None,
+                 seq: np.ndarray | None) -> None:
         """Write the sample, run the networks and update every norm and anomaly score, in place."""
         robots, history = self.robots, self.history
         phase = self._k % history
         latest = self._latest
         latest[:robots], latest[robots : 2 * robots] = np.atleast_2d(v).T, np.atleast_2d(yaw_rate).T
         if gyro is not None:
-            latest[2 * robots :] = np.atleast_2d(gyro).T
+            latest[2 * robots : 3 * robots] = np.atleast_2d(gyro).T
         elif self.needs_gyro:
             raise QbotLabError("this model's networks read the gyro: pass step(v, yaw_rate, gyro)")
+        if seq is not None:
+            latest[3 * robots + 1 :] = self._holds.step(latest[: robots - 1], np.atleast_2d(seq).T)
+            self._excess[self._k % (self.window + 1)] = self._holds.excess
+        elif self.needs_seq:
+            raise QbotLabError("this model reads held speeds: pass the followers' message sequence numbers (seq)")
         self._ring[:, phase] = latest
         self._ring[:, phase + history] = latest
         h = self._x
@@ -166,5 +188,8 @@ class OnlineClassifier:
         np.sum(self._squares, axis=1, out=self._sums)
         np.sqrt(self._sums, out=self._sums)
         np.matmul(self._group_of, self._sums_by_run, out=self._norms)
+        if len(self._gated_rows):  # a gated hypothesis is closed where its link showed no hold long enough
+            opened = self._excess.max(axis=0)[self._gated_links] >= self._gates
+            self._norms[self._gated_rows] = np.where(opened, self._norms[self._gated_rows], np.inf)
         np.take(self._norms, self._detector_rows, axis=0, out=self._anomaly, mode="clip")
         np.divide(self._anomaly, self._levels, out=self._anomaly)

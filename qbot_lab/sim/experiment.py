@@ -50,6 +50,8 @@ class Observation:
         message from its predecessor for the others (m/s).
     pose : ndarray, shape (runs, robots, 3)
         True x, y (m) and heading (rad).
+    msg_seq : ndarray, shape (runs, robots - 1)
+        Sequence number of the V2V message each follower holds (as :attr:`qbot_lab.runs.Run.msg_seq`).
     depth : ndarray, shape (runs, robots), optional
         Each robot's forward depth reading in m (NaN: nothing in range), with ``range.enabled``.
     """
@@ -60,6 +62,7 @@ class Observation:
     v_ref: np.ndarray
     received: np.ndarray
     pose: np.ndarray
+    msg_seq: np.ndarray | None = None
     depth: np.ndarray | None = None
 
 
@@ -235,7 +238,7 @@ class Experiment:
         if self.done:
             self._log["v_des"][:, :, k] = received
         return Observation(time=m.time, v=m.v, yaw_rate=m.yaw_rate, v_ref=self.v_ref[:, k],
-                           received=received, pose=m.pose, depth=depth)
+                           received=received, pose=m.pose, msg_seq=self._log["msg_seq"][:, :, k], depth=depth)
 
     def records(self) -> list[Run]:
         """The finished runs as :class:`Run` records (one per seed)."""

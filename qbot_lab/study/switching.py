@@ -31,7 +31,7 @@ def follow(novice: Novice, run: Run) -> dict[str, Any]:
     and the time from the switch to a correct decision that then holds for ``HOLD`` s."""
     online = OnlineClassifier(novice, run.robots)
     gyro = run.gyro if run.gyro is not None else np.zeros_like(run.yaw_rate)  # a CAV run has none, nor needs it
-    steps = [online.step(run.v[:, k], run.yaw_rate[:, k], gyro[:, k]) for k in range(run.samples)]
+    steps = [online.step(run.v[:, k], run.yaw_rate[:, k], gyro[:, k], run.msg_seq[:, k]) for k in range(run.samples)]
     decisions = np.array([s.index for s in steps])
     norms = np.stack([s.norms for s in steps], axis=1)
     dt = run.t[1] - run.t[0]

@@ -121,11 +121,14 @@ class Fault:
     decorate with :func:`register`.
 
     ``holds_messages``: the fault holds V2V messages back in time (an expert's lag-aware operator is for it).
+    ``drops_messages``: the fault loses V2V messages, so receivers hold old ones (an expert's operator on held
+    speeds is for it, :mod:`qbot_lab.diagnosis.holds`).
     """
 
     name: ClassVar[str]
     Settings: ClassVar[type | None] = None
     holds_messages: ClassVar[bool] = False
+    drops_messages: ClassVar[bool] = False
 
     def realize(self, rng: np.random.Generator, config: ExperimentConfig, grid: TimeGrid) -> FaultRealization:
         """Draw this run's fault (location, frequency, amplitude, delay, signal) from ``rng``."""

@@ -42,6 +42,7 @@ class DosFault(Fault):
 
     name = "dos"
     Settings = DosFaultConfig
+    drops_messages = True
 
     def realize(self, rng, config, grid):
         settings = config.fault.dos

@@ -1,0 +1,120 @@
+"""The predecessor's speed as a follower holds it: what explains bursty message loss (the dos class).
+
+A follower drives on the newest V2V message it holds; while a burst drops messages, it holds the last one. Its
+recorded sequence numbers (``Run.msg_seq``: the held message's sample index) show the hold: the held message's
+age grows by one sample per sample. A link's usual age (its latency, or a constant delay) is not a hold: the
+least age seen so far is taken off, so a delayed link reads as the predecessor's speed itself, and only what a
+burst adds stays:
+
+    a(k) = k - s(k),   m(k) = min_{j <= k} a(j),   h(k) = x(s(k_c) + m(k_c))
+
+where ``s`` is the held sequence number, ``x`` the predecessor's measured speed and ``k_c`` the last sample at
+which ``s`` changed (the value is read when a message arrives, then held; at most ``HOLD_REACH`` samples back).
+Before the first message, h(k) = x(k). Causal: h(k) reads nothing after k, so a novice's network can take it as
+an input, fed online by :class:`HoldReader`; :func:`held_speed` is the same for a whole run.
+
+Where a link shows no hold, the held speed is the speed itself and an operator on it is the healthy operator: it
+matches any fault that leaves the messages alone as well as that fault's own operator does. So a hypothesis of
+lost messages is open only where the receiver's record shows a hold: e(k) = a(k) - m(k), the excess age, reached
+its ``gate`` (samples; learnt from the training runs, :func:`hold_gate`) within the residual window
+(:func:`longest_hold`).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+
+__all__ = ["HOLD_REACH", "held_speed", "excess_age", "longest_hold", "hold_gate", "hold_open", "HoldReader"]
+
+#: Samples back a newly arrived message's value is read from (a message this stale beyond the link's usual age
+#: is read at this reach instead).
+HOLD_REACH = 64
+
+
+def held_speed(speed: np.ndarray, seq: np.ndarray, reach: int = HOLD_REACH) -> np.ndarray:
+    """h(k) of the module docstring for one link over a run: ``speed`` (N,) the sender's measured speed in m/s,
+    ``seq`` (N,) the receiver's held sequence numbers (-1 before the first message)."""
+    seq = np.asarray(seq).astype(np.int64)
+    k = np.arange(len(seq))
+    valid = seq >= 0
+    best = np.minimum.accumulate(np.where(valid, k - seq, len(seq)))
+    changed = valid & (seq != np.concatenate([[-1], seq[:-1]]))
+    source = np.clip(seq + best, k - reach + 1, k)
+    anchor = np.maximum.accumulate(np.where(changed, k, 0))
+    return np.asarray(speed)[np.where(valid, source[anchor], k)]
+
+
+def excess_age(seq: np.ndarray) -> np.ndarray:
+    """e(k) = a(k) - m(k) in samples over a run (0 before the first message), shape of ``seq``."""
+    seq = np.asarray(seq).astype(np.int64)
+    k = np.arange(len(seq))
+    valid = seq >= 0
+    age = np.where(valid, k - seq, len(seq))
+    return np.where(valid, age - np.minimum.accumulate(age), 0)
+
+
+def longest_hold(seq: np.ndarray, window: int) -> np.ndarray:
+    """The largest excess age over samples k - ``window`` .. k, for every k (samples)."""
+    excess = np.concatenate([np.zeros(window, dtype=np.int64), excess_age(seq)])
+    return np.lib.stride_tricks.sliding_window_view(excess, window + 1).max(axis=1)
+
+
+def hold_gate(own: Sequence[np.ndarray], others: Sequence[np.ndarray], target: int) -> int:
+    """The gate of a hypothesis of lost messages at follower ``target``, from the ``Run.msg_seq`` arrays of its
+    own training runs and of the other classes': halfway between the longest excess age on that link in
+    ``others`` and the shortest run's longest in ``own`` (the widest margin between them, so holds a little
+    longer than the training channel's, such as a real link's occasional loss, stay closed), and at least one
+    sample above ``others``'."""
+    def longest(seq):
+        return int(excess_age(seq[target - 2]).max())
+
+    theirs = max((longest(seq) for seq in others), default=0)
+    ours = min((longest(seq) for seq in own), default=theirs + 1)
+    return max(theirs + 1, -(-(theirs + ours) // 2))
+
+
+def hold_open(msg_seq: np.ndarray, target: int, gate: int, window: int) -> np.ndarray:
+    """Per sample of a run (its ``Run.msg_seq``), whether follower ``target``'s link showed a hold of ``gate``
+    samples or more within the last ``window`` + 1 samples, shape (N,)."""
+    return longest_hold(msg_seq[target - 2], window) >= gate
+
+
+class HoldReader:
+    """:func:`held_speed` one sample at a time, for arrays of links (any shape), with no allocation but the
+    arithmetic's temporaries."""
+
+    def __init__(self, shape: tuple[int, ...], reach: int = HOLD_REACH):
+        self.shape, self.reach = tuple(shape), reach
+        self._ring = np.zeros((reach, *self.shape))
+        self._best = np.zeros(self.shape)
+        self._last = np.zeros(self.shape)
+        self._held = np.zeros(self.shape)
+        self.excess = np.zeros(self.shape)  # e(k) of the last step, samples
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget every message: no link has delivered one yet."""
+        self._ring[...] = 0.0
+        self._best[...] = np.inf
+        self._last[...] = -1.0
+        self._held[...] = 0.0
+        self.excess[...] = 0.0
+        self._k = 0
+
+    def step(self, speed: np.ndarray, seq: np.ndarray) -> np.ndarray:
+        """Take sample k's sender speeds (m/s) and held sequence numbers; returns h(k) (a view, valid until the
+        next step) and sets :attr:`excess` to e(k)."""
+        k, reach = self._k, self.reach
+        self._ring[k % reach] = speed
+        valid = seq >= 0
+        np.minimum(self._best, np.where(valid, k - seq, np.inf), out=self._best)
+        changed = valid & (seq != self._last)
+        source = np.clip(seq + np.where(valid, self._best, 0), k - reach + 1, k).astype(np.int64) % reach
+        arrived = np.take_along_axis(self._ring.reshape(reach, -1), source.reshape(1, -1), axis=0)
+        self._held[...] = np.where(changed, arrived.reshape(self.shape), np.where(valid, self._held, speed))
+        self.excess[...] = np.where(valid, k - seq - self._best, 0.0)
+        self._last[...] = seq
+        self._k += 1
+        return self._held
