@@ -209,6 +209,7 @@ def test_training_configs_load_and_refuse_unknown_keys(tmp_path):
     cav, cav_paper = load_training_config("cav"), load_training_config("cav_paper")
     assert cav.linear and cav_paper.linear and cav_paper.history == cav.history
     assert (cav_paper.dagger_epochs, cav_paper.rollouts) == (40, 100)
+    assert cav_paper.replay > 0 and cav.replay == paper.replay == 0  # replay measured at the CAV paper scale only
     bad = tmp_path / "t.toml"
     bad.write_text("[training]\nepochz = 3\n")
     with pytest.raises(QbotLabError, match="unknown configuration key"):
@@ -248,3 +249,20 @@ def test_a_fourth_class_joins_a_trained_model(trained, config, tmp_path):
     streamed = [online.step(run.v[:, k], run.yaw_rate[:, k], run.gyro[:, k], run.msg_seq[:, k]).index
                 for k in range(run.samples)]
     assert np.array_equal(streamed, four.decisions(run)), "online decisions equal the offline ones"
+
+
+def test_replay_retrains_on_the_new_samples_and_a_fixed_draw_of_the_rest():
+    from qbot_lab.diagnosis.dagger import retraining_set
+
+    x0, xa = np.arange(2 * 50 * 3).reshape(2, 50, 3), 1000 + np.arange(2 * 30 * 3).reshape(2, 30, 3)
+    y0, ya = x0[..., 0].astype(float), xa[..., 0].astype(float)
+    x, y = retraining_set(x0, y0, xa, ya, 10, 0, np.random.default_rng(0))
+    assert x.shape == (2, 80, 3) and np.array_equal(y, np.concatenate([y0, ya], axis=1))  # all of D
+    x, y = retraining_set(x0, y0, xa, ya, 10, 25, np.random.default_rng(1))
+    assert x.shape == (2, 35, 3) and np.array_equal(x[:, -10:], xa[:, -10:]), "every new sample"
+    old = {tuple(row) for row in x[0, :25]}
+    assert len(old) == 25 and old <= {tuple(row) for row in np.concatenate([x0, xa[:, :20]], axis=1)[0]}
+    again, _ = retraining_set(x0, y0, xa, ya, 10, 25, np.random.default_rng(1))
+    assert np.array_equal(x, again) and np.array_equal(y[:, :25], x[..., 0][:, :25])
+    with pytest.raises(QbotLabError, match="replay"):
+        TrainingConfig(replay=-1)

@@ -171,7 +171,8 @@ def dagger_epochs(state: DaggerRun, last: int) -> int:
             record_aggregate(s.out, epoch, runs, masks)
         with watch("retrain"):
             s.xa, s.ya = np.concatenate([s.xa, xn], axis=1), np.concatenate([s.ya, yn], axis=1)
-            x, y = np.concatenate([s.x0, s.xa], axis=1), np.concatenate([s.y0, s.ya], axis=1)
+            x, y = retraining_set(s.x0, s.y0, s.xa, s.ya, xn.shape[1], settings.replay,
+                                  np.random.default_rng([settings.seed, 13, epoch]))
             losses = novice.net.fit(x, y, epochs=settings.retrain_epochs, batch=settings.batch, lr=settings.lr,
                                     seed=settings.seed + epoch)
         updates += len(novice.specs) * x.shape[1] * settings.retrain_epochs
@@ -189,6 +190,20 @@ def dagger_epochs(state: DaggerRun, last: int) -> int:
         s.say(f"DAgger epoch {epoch}/{settings.dagger_epochs}: disagreement {100 * entry['disagreement_rate']:.1f} %, "
               f"+{entry['samples_aggregated']} samples, validation {100 * entry['validation']['accuracy']:.1f} %")
     return updates
+
+
+def retraining_set(x0: np.ndarray, y0: np.ndarray, xa: np.ndarray, ya: np.ndarray, new: int, replay: int,
+                   rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+    """What an epoch retrains on: all of D (D0 ``x0``/``y0`` and the aggregate ``xa``/``ya``, whose last ``new``
+    samples are this epoch's), or with ``replay`` > 0 the new samples and ``replay`` others drawn from the rest."""
+    older = x0.shape[1] + xa.shape[1] - new
+    if replay == 0 or older <= replay:
+        return np.concatenate([x0, xa], axis=1), np.concatenate([y0, ya], axis=1)
+    pick = np.sort(rng.choice(older, replay, replace=False))
+    from_d0, from_aggregate = pick[pick < x0.shape[1]], pick[pick >= x0.shape[1]] - x0.shape[1]
+    fresh = slice(xa.shape[1] - new, None)
+    return (np.concatenate([x0[:, from_d0], xa[:, from_aggregate], xa[:, fresh]], axis=1),
+            np.concatenate([y0[:, from_d0], ya[:, from_aggregate], ya[:, fresh]], axis=1))
 
 
 def plot_log(entries: list[dict], path: Path) -> None:

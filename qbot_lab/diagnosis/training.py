@@ -47,6 +47,10 @@ class TrainingConfig:
         K_r, fresh simulated runs per epoch (paper: 100).
     retrain_epochs : int
         Passes over the aggregate D at the end of each DAgger epoch.
+    replay : int
+        0: each DAgger epoch retrains on all of D, D0 included (Algorithm 1's "train on D"). N > 0: on the epoch's
+        new samples plus N samples drawn afresh from the rest of D (per network-input sample, without
+        replacement), an approximation that keeps an epoch's retraining cost fixed as D grows.
     validation_per_class : int
         Fresh simulated runs per class scored after every epoch.
     batch, lr : int, float
@@ -82,6 +86,7 @@ class TrainingConfig:
     dagger_epochs: int = 4
     rollouts: int = 30
     retrain_epochs: int = 2
+    replay: int = 0
     validation_per_class: int = 10
     batch: int = 256
     lr: float = 1e-3
@@ -97,7 +102,7 @@ class TrainingConfig:
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value < 1:
                 raise QbotLabError(f"training.{name} must be a positive whole number, got {value!r}")
-        for name in ("dagger_epochs", "rollouts", "retrain_epochs", "seed"):
+        for name in ("dagger_epochs", "rollouts", "retrain_epochs", "replay", "seed"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value < 0:
                 raise QbotLabError(f"training.{name} must be a whole number >= 0, got {value!r}")
