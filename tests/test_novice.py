@@ -209,7 +209,7 @@ def test_training_configs_load_and_refuse_unknown_keys(tmp_path):
     cav, cav_paper = load_training_config("cav"), load_training_config("cav_paper")
     assert cav.linear and cav_paper.linear and cav_paper.history == cav.history
     assert (cav_paper.dagger_epochs, cav_paper.rollouts) == (40, 100)
-    assert cav_paper.replay > 0 and cav.replay == paper.replay == 0  # replay measured at the CAV paper scale only
+    assert cav_paper.replay > 0 and paper.replay > 0 and cav.replay == 0  # replay: at the paper scales only
     bad = tmp_path / "t.toml"
     bad.write_text("[training]\nepochz = 3\n")
     with pytest.raises(QbotLabError, match="unknown configuration key"):

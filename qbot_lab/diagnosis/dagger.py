@@ -183,7 +183,8 @@ def dagger_epochs(state: DaggerRun, last: int) -> int:
         with watch("validation"):
             scored = validate(expert, novice, s.validation)
         entry = {"epoch": epoch, "loss": losses[-1] if losses else None, "samples_aggregated": int(xn.shape[1]),
-                 "aggregate_size": int(x.shape[1]), "disagreement_rate": differ / max(decided, 1),
+                 "aggregate_size": int(s.x0.shape[1] + s.xa.shape[1]), "retrained_on": int(x.shape[1]),
+                 "disagreement_rate": differ / max(decided, 1),
                  "beta": beta(epoch - 1), "train_s": time.perf_counter() - t0, "validation": scored,
                  "timings_s": watch.split()}
         s.log.add(entry, s.header)
