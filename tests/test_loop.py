@@ -140,7 +140,7 @@ def test_the_loop_is_causal(model):
 class _Scripted:
     """A stand-in classifier of one run: returns the classes of ``script`` in turn, located at robot 2."""
 
-    classes, window, needs_gyro, needs_seq = ("motor", "fdi", "delay"), 5, False, False
+    classes, window, needs_gyro = ("motor", "fdi", "delay"), 5, False
 
     def __init__(self, script, runs=1):
         self.script = iter(script)

@@ -33,19 +33,6 @@ __all__ = ["HOLD_REACH", "held_speed", "excess_age", "longest_hold", "hold_gate"
 HOLD_REACH = 64
 
 
-def held_speed(speed: np.ndarray, seq: np.ndarray, reach: int = HOLD_REACH) -> np.ndarray:
-    """h(k) of the module docstring for one link over a run: ``speed`` (N,) the sender's measured speed in m/s,
-    ``seq`` (N,) the receiver's held sequence numbers (-1 before the first message)."""
-    seq = np.asarray(seq).astype(np.int64)
-    k = np.arange(len(seq))
-    valid = seq >= 0
-    best = np.minimum.accumulate(np.where(valid, k - seq, len(seq)))
-    changed = valid & (seq != np.concatenate([[-1], seq[:-1]]))
-    source = np.clip(seq + best, k - reach + 1, k)
-    anchor = np.maximum.accumulate(np.where(changed, k, 0))
-    return np.asarray(speed)[np.where(valid, source[anchor], k)]
-
-
 def excess_age(seq: np.ndarray) -> np.ndarray:
     """e(k) = a(k) - m(k) in samples over a run (0 before the first message), shape of ``seq``."""
     seq = np.asarray(seq).astype(np.int64)
@@ -53,6 +40,18 @@ def excess_age(seq: np.ndarray) -> np.ndarray:
     valid = seq >= 0
     age = np.where(valid, k - seq, len(seq))
     return np.where(valid, age - np.minimum.accumulate(age), 0)
+
+
+def held_speed(speed: np.ndarray, seq: np.ndarray, reach: int = HOLD_REACH) -> np.ndarray:
+    """h(k) of the module docstring for one link over a run: ``speed`` (N,) the sender's measured speed in m/s,
+    ``seq`` (N,) the receiver's held sequence numbers (-1 before the first message)."""
+    seq = np.asarray(seq).astype(np.int64)
+    k = np.arange(len(seq))
+    valid = seq >= 0
+    changed = valid & (seq != np.concatenate([[-1], seq[:-1]]))
+    source = k - np.minimum(excess_age(seq), reach - 1)  # s(k) + m(k) = k - e(k), at most reach - 1 back
+    anchor = np.maximum.accumulate(np.where(changed, k, 0))
+    return np.asarray(speed)[np.where(valid, source[anchor], k)]
 
 
 def longest_hold(seq: np.ndarray, window: int) -> np.ndarray:
@@ -110,11 +109,11 @@ class HoldReader:
         self._ring[k % reach] = speed
         valid = seq >= 0
         np.minimum(self._best, np.where(valid, k - seq, np.inf), out=self._best)
+        self.excess[...] = np.where(valid, k - seq - self._best, 0.0)
         changed = valid & (seq != self._last)
-        source = np.clip(seq + np.where(valid, self._best, 0), k - reach + 1, k).astype(np.int64) % reach
+        source = (k - np.minimum(self.excess, reach - 1)).astype(np.int64) % reach  # as in held_speed
         arrived = np.take_along_axis(self._ring.reshape(reach, -1), source.reshape(1, -1), axis=0)
         self._held[...] = np.where(changed, arrived.reshape(self.shape), np.where(valid, self._held, speed))
-        self.excess[...] = np.where(valid, k - seq - self._best, 0.0)
         self._last[...] = seq
         self._k += 1
         return self._held

@@ -129,7 +129,7 @@ class OnlineClassifier:
         """Take one sample of one run (forward speeds in m/s, the encoders' and the gyro's yaw rates in rad/s, one
         per robot; the sequence numbers of the messages the followers hold, one per follower, as
         :attr:`qbot_lab.runs.Run.msg_seq`) and decide. ``gyro`` may be left out by a model whose networks do not
-        read it, ``seq`` by one that does not read held speeds (:attr:`needs_seq`)."""
+        read it, ``seq`` by one that does not read held speeds (:attr:`needs_seq`; it is ignored there)."""
         if self.runs != 1:
             raise QbotLabError(f"this classifier steps {self.runs} runs together: use step_runs")
         self._forward(v, yaw_rate, gyro, seq)
@@ -159,11 +159,11 @@ class OnlineClassifier:
             latest[2 * robots : 3 * robots] = np.atleast_2d(gyro).T
         elif self.needs_gyro:
             raise QbotLabError("this model's networks read the gyro: pass step(v, yaw_rate, gyro)")
-        if seq is not None:
+        if self.needs_seq:
+            if seq is None:
+                raise QbotLabError("this model reads held speeds: pass the followers' message sequence numbers (seq)")
             latest[3 * robots + 1 :] = self._holds.step(latest[: robots - 1], np.atleast_2d(seq).T)
             self._excess[self._k % (self.window + 1)] = self._holds.excess
-        elif self.needs_seq:
-            raise QbotLabError("this model reads held speeds: pass the followers' message sequence numbers (seq)")
         self._ring[:, phase] = latest
         self._ring[:, phase + history] = latest
         h = self._x

@@ -86,8 +86,8 @@ class ClassifierDriver(Driver):
         ``online(runs=n)`` gives a fresh streaming classifier of ``n`` runs, such as
         ``functools.partial(OnlineClassifier, novice, robots)``
         (:class:`~qbot_lab.diagnosis.online.OnlineClassifier`): ``step_runs(v, yaw_rate, seq=...)``, ``classes``,
-        ``window`` (samples), ``needs_gyro`` (the loop feeds the encoders' yaw rate, no gyro) and ``needs_seq``
-        (the loop feeds the followers' message sequence numbers where the model reads them). It is called at
+        ``window`` (samples), ``needs_gyro`` (the loop feeds the encoders' yaw rate, no gyro, and the followers'
+        message sequence numbers as ``seq``). It is called at
         every :meth:`reset`, so a novice in training is used with its weights of the moment.
     name : str
         The driver's name in results (``novice_d0``, ``dagger``).
@@ -115,8 +115,7 @@ class ClassifierDriver(Driver):
         self._streak = np.zeros(runs, dtype=int)
 
     def decide(self, observation):
-        seq = observation.msg_seq if self._online.needs_seq else None
-        index, robot, _ = self._online.step_runs(observation.v, observation.yaw_rate, seq=seq)
+        index, robot, _ = self._online.step_runs(observation.v, observation.yaw_rate, seq=observation.msg_seq)
         self._k += 1
         same = (index == self._candidate) & (robot == self._candidate_robot)
         self._streak = np.where(same, self._streak + 1, 1)
