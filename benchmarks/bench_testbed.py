@@ -4,7 +4,8 @@
 
 Prints, per batch size, simulated seconds per wall second on one core (``nthread=1``) and the ratio to a bare
 Python loop of ``mujoco.mj_step`` on the same model and timestep (the floor the testbed cannot beat on one
-core), as medians of ``--repeats`` alternating measurements.
+core), as medians of ``--repeats`` alternating measurements; beside it the ratio with the wheel loop in numpy
+between steps (``compiled=False``) instead of compiled into MuJoCo's step. Targets: one run >= 0.8, 64 >= 0.9.
 """
 
 from __future__ import annotations
@@ -31,9 +32,9 @@ def bare_mj_step(model: mujoco.MjModel, sim_seconds: float) -> float:
     return sim_seconds / (time.perf_counter() - start)
 
 
-def testbed(config: ExperimentConfig, runs: int) -> float:
+def testbed(config: ExperimentConfig, runs: int, compiled: bool = True) -> float:
     """Simulated seconds per wall second (summed over the batch) of full platoon runs, controllers included."""
-    experiment = Experiment(config, runs=runs, threads=1)
+    experiment = Experiment(config, runs=runs, threads=1, compiled=compiled)
     start = time.perf_counter()
     experiment.reset(list(range(runs)))
     while not experiment.done:
@@ -51,16 +52,18 @@ def main() -> None:
     model = Experiment(config).testbed.model
     print(f"model: {model.nbody - 1} bodies, nv={model.nv}, nu={model.nu}, dt={model.opt.timestep} s, "
           f"mujoco {mujoco.__version__}; medians of {args.repeats}")
-    print(f"{'runs at once':>12}{'testbed sim-s/s':>17}{'bare mj_step sim-s/s':>22}{'ratio':>8}")
+    print(f"{'runs at once':>12}{'testbed sim-s/s':>17}{'bare mj_step sim-s/s':>22}{'ratio':>8}"
+          f"{'numpy-loop ratio':>18}")
     for runs in args.batch:
-        ratios, ours, bare = [], [], []
+        ratios, ours, bare, numpy_ratios = [], [], [], []
         sim_total = args.seconds * runs
         for _ in range(args.repeats):
             ours.append(testbed(config, runs))
             bare.append(bare_mj_step(model, min(sim_total, 200.0)))
             ratios.append(ours[-1] / bare[-1])
+            numpy_ratios.append(testbed(config, runs, compiled=False) / bare_mj_step(model, min(sim_total, 200.0)))
         print(f"{runs:>12}{statistics.median(ours):>17.1f}{statistics.median(bare):>22.1f}"
-              f"{statistics.median(ratios):>8.3f}")
+              f"{statistics.median(ratios):>8.3f}{statistics.median(numpy_ratios):>18.3f}")
     spread = np.ptp(ratios) / statistics.median(ratios)
     print(f"(last row's ratio spread over repeats: {spread:.1%})")
 

@@ -17,10 +17,11 @@ def run_channel(config: ChannelConfig, delay: float = 0.0, seed: int = 0):
     """Send payload = sequence number on one link; return what the receiver holds at every 10 ms tick."""
     channel = Channel(config, [np.random.default_rng(seed)], TIMES, np.full((1, 1, K), delay),
                       np.zeros((1, 1, K), dtype=bool))
+    channel.listen(np.arange((K - 1) * 10) * 0.01)
     values, seqs = [], []
     for k in range(K - 1):
         channel.send(k, np.array([[float(k)]]))
-        v, s = channel.receive(k, TIMES[k] + np.arange(10) * 0.01)
+        v, s = channel.receive(slice(10 * k, 10 * k + 10))
         values.append(v[:, 0, 0])
         seqs.append(s[:, 0, 0])
     return channel, np.concatenate(values), np.concatenate(seqs)

@@ -7,8 +7,10 @@ each message's arrival time when it is sent (latency, jitter, a fault's extra de
 exponential latency tail and a Gilbert-Elliott chain whose bad state loses messages and delays the rest. The
 receiver checks for arrivals at every controller tick, keeps the newest message it has and never goes back to
 an older one: a message that arrives after a newer one is discarded, and so is every duplicate. Before its first
-message a receiver holds 0 m/s (the platoon starts at rest). With the lab's reference link the computer's
-messages to qbot1 travel the same way, as one more link ahead of the V2V ones.
+message a receiver holds 0 m/s (the platoon starts at rest). Since every arrival is drawn when its message is
+sent, which message a receiver holds at each time it looks is fixed before the run (:meth:`Channel.listen`);
+only the payloads come from the run. With the lab's reference link the computer's messages to qbot1 travel the
+same way, as one more link ahead of the V2V ones.
 
 Everything is vectorised over runs and links: arrays have shape (runs, links, samples).
 """
@@ -76,24 +78,25 @@ class Channel:
             lost = lost | (self.bad & (burst_lost < config.burst_loss))
         self.arrival = np.where(lost | link_drop, np.inf, arrival)
         self.duplicate_arrival = np.where(duplicated < config.duplication, self.arrival + period * second, np.inf)
-        self.payload = np.zeros((runs, links, samples))
+        self._buffers(runs, links, samples)
+
+    def _buffers(self, runs: int, links: int, samples: int) -> None:
+        # the payloads behind one column of zeros, which a receiver holds before its first message
+        self._padded = np.zeros((runs, links, samples + 1))
+        self.payload = self._padded[:, :, 1:]
+        self._padded_flat = self._padded.reshape(-1)  # a view, which receive() indexes
         self.sent = -1  # index of the last sample whose messages were sent
-        self.held_seq = np.full((runs, links), -1)
-        self.held = np.zeros((runs, links))
-        delays = self.arrival - send_times
-        longest = float(delays[np.isfinite(delays)].max(initial=0.0))
-        # messages older than this many samples can no longer arrive for the first time
-        self._window = int(np.ceil(longest / period)) + 1 if period > 0 else samples
+        self._newest = self._flat = None
 
     @classmethod
     def joined(cls, channels: list[Channel]) -> Channel:
         """One channel holding the links of ``channels`` side by side (same runs and send times), so that one
         :meth:`receive` serves them all; each keeps the arrivals it drew."""
         joined = cls.__new__(cls)
-        for name in ("arrival", "duplicate_arrival", "payload", "bad", "held_seq", "held"):
+        for name in ("arrival", "duplicate_arrival", "bad"):
             setattr(joined, name, np.concatenate([getattr(c, name) for c in channels], axis=1))
-        joined.send_times, joined.sent = channels[0].send_times, -1
-        joined._window = max(c._window for c in channels)
+        joined.send_times = channels[0].send_times
+        joined._buffers(*joined.arrival.shape)
         return joined
 
     def send(self, k: int, payload: np.ndarray) -> None:
@@ -101,21 +104,33 @@ class Channel:
         self.payload[:, :, k] = payload
         self.sent = k
 
-    def receive(self, k: int, times: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """What each receiver holds at ``times`` (between sample ``k`` and the next), as (values, seqs).
+    def listen(self, times: np.ndarray) -> None:
+        """Fix the times (s) at which the receivers look for messages; :meth:`receive` reads them by index.
 
-        Both have shape (len(times), runs, links); ``seqs`` is -1 before the first message.
+        A receiver holds at time t the newest message that has arrived by then (it never goes back), found per
+        link with one search over the earliest arrival of each message or any newer one (a non-decreasing
+        sequence). Arrivals are never earlier than sends, so no message is held before it is sent.
         """
-        first = max(0, k - self._window)
-        arrival = self.arrival[:, :, first : k + 1]  # only messages sent so far can have arrived
-        seq = np.arange(first, k + 1)
-        arrived = arrival[None] <= np.asarray(times)[:, None, None, None] + _EPS
-        newest = np.where(arrived, seq, -1).max(axis=-1)  # (times, runs, links)
-        newest = np.maximum.accumulate(np.maximum(newest, self.held_seq[None]), axis=0)
-        values = np.where(newest >= 0, np.take_along_axis(self.payload[None], np.maximum(newest, 0)[..., None],
-                                                          axis=-1)[..., 0], self.held[None])
-        self.held_seq, self.held = newest[-1], values[-1]
-        return values, newest
+        times = np.asarray(times, dtype=float) + _EPS
+        runs, links, samples = self.arrival.shape
+        earliest = np.minimum.accumulate(self.arrival[..., ::-1], axis=-1)[..., ::-1]
+        newest = np.empty((len(times), runs, links), dtype=np.int64)
+        for run in range(runs):
+            for link in range(links):
+                newest[:, run, link] = np.searchsorted(earliest[run, link], times, side="right") - 1
+        self._newest = newest
+        rows = np.arange(runs * links).reshape(runs, links) * (samples + 1)
+        self._flat = rows + newest + 1  # into the padded payloads: column 0 is the 0 m/s held before any message
+
+    def receive(self, at: slice | int) -> tuple[np.ndarray, np.ndarray]:
+        """What each receiver holds at the :meth:`listen` times ``at`` (an index or a slice), as (values, seqs).
+
+        Both have shape (times, runs, links) for a slice, (runs, links) for an index; ``seqs`` is -1 before the
+        first message. The messages held must have been sent (:meth:`send`).
+        """
+        if self._newest is None:
+            raise RuntimeError("call listen() with the receivers' times before receive()")
+        return self._padded_flat[self._flat[at]], self._newest[at]
 
     def messages(self, run: int, link: int) -> list[Message]:
         """The messages link ``link`` (1-based) of run ``run`` has sent so far."""

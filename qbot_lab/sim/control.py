@@ -13,7 +13,6 @@ from qbot_lab.sim.scene import RobotGeometry
 __all__ = [
     "COUNTS_PER_WHEEL_TURN",
     "wheel_setpoints",
-    "body_speeds",
     "encoder_counts",
     "counts_to_speed",
     "WheelSpeedPI",
@@ -23,19 +22,18 @@ __all__ = [
 COUNTS_PER_WHEEL_TURN = 52 * 6545 / 132
 
 
-def wheel_setpoints(geometry: RobotGeometry, v: np.ndarray, omega: np.ndarray) -> np.ndarray:
+def wheel_setpoints(geometry: RobotGeometry, v: np.ndarray, omega: np.ndarray, out: np.ndarray | None = None
+                    ) -> np.ndarray:
     """Inverse kinematics: wheel speeds (left, right) in rad/s for forward speed ``v`` (m/s) and turn rate
-    ``omega`` (rad/s, positive counter-clockwise). Returns shape ``v.shape + (2,)``."""
-    v, omega = np.asarray(v, dtype=float), np.asarray(omega, dtype=float)
-    half = 0.5 * geometry.track * omega
-    return np.stack([(v - half), (v + half)], axis=-1) / geometry.wheel_radius
-
-
-def body_speeds(geometry: RobotGeometry, wheel_speeds: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Forward kinematics: (forward speed in m/s, turn rate in rad/s) from wheel speeds (left, right) in rad/s."""
-    left, right = wheel_speeds[..., 0], wheel_speeds[..., 1]
-    r = geometry.wheel_radius
-    return 0.5 * r * (right + left), r * (right - left) / geometry.track
+    ``omega`` (rad/s, positive counter-clockwise). Returns shape ``broadcast(v, omega).shape + (2,)``, written
+    into ``out`` if given (of a shape both broadcast to)."""
+    half = 0.5 * geometry.track * (omega if isinstance(omega, float) else np.asarray(omega, dtype=float))
+    v = np.asarray(v, dtype=float)
+    if out is None:
+        out = np.empty(np.broadcast_shapes(v.shape, half.shape) + (2,))
+    np.subtract(v, half, out=out[..., 0])
+    np.add(v, half, out=out[..., 1])
+    return np.divide(out, geometry.wheel_radius, out=out)
 
 
 def encoder_counts(wheel_angle: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:

@@ -32,7 +32,7 @@ from qbot_lab.sim.testbed import Measurement, Testbed
 __all__ = ["Observation", "Experiment", "simulate"]
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, slots=True)
 class Observation:
     """What the platoon shows at one sample, for ``runs`` runs.
 
@@ -79,12 +79,15 @@ class Experiment:
         MuJoCo batch threads; any count gives the same bits.
     robot_xml : Path, optional
         A robot MJCF to use instead of the packaged QBot 2e.
+    compiled : bool
+        Run the design tier's wheel loop compiled inside MuJoCo's step (the default) or in numpy; same bits.
     """
 
-    def __init__(self, config: ExperimentConfig, runs: int = 1, threads: int = 1, robot_xml: Path | None = None):
+    def __init__(self, config: ExperimentConfig, runs: int = 1, threads: int = 1, robot_xml: Path | None = None,
+                 compiled: bool = True):
         self.config = config
         self.robot_xml = Path(robot_xml) if robot_xml is not None else asset_path(ROBOT_XML)
-        self.testbed = Testbed(config, runs=runs, threads=threads, robot_xml=self.robot_xml)
+        self.testbed = Testbed(config, runs=runs, threads=threads, robot_xml=self.robot_xml, compiled=compiled)
         self.fault = get_fault(config.fault.name)
         self.grid = TimeGrid.of(config)
         self.samples = config.sim.samples
@@ -131,7 +134,8 @@ class Experiment:
         effects = [f.effects for f in realizations]
         ticks = cfg.ticks_per_sample
         wheel = np.stack([e.wheel_offset for e in effects], axis=1)  # (T, runs, robots, 2)
-        self._wheel_offset = wheel.reshape((self.samples - 1, ticks) + wheel.shape[1:])
+        # the motor faults' wheel commands (None when no run of the batch has any)
+        self._wheel_offset = wheel.reshape((self.samples - 1, ticks) + wheel.shape[1:]) if wheel.any() else None
         self._payload_offset = np.stack([e.payload_offset for e in effects])
         wifi = [r["wifi"] for r in rngs]
         self.channel = Channel(cfg.channel, [r["channel"] for r in rngs], self.times,
@@ -145,6 +149,10 @@ class Experiment:
                                 wifi_rngs=wifi)
             self.channel = Channel.joined([reference, self.channel])
         self._tick_times = self.grid.ticks.reshape(self.samples - 1, ticks)
+        # the receivers look at every controller tick, then once more at each sample (the observation's)
+        self.channel.listen(np.concatenate([self.grid.ticks, self.times]))
+        self._ticks_per_sample = ticks
+        self._commands = np.zeros((ticks, self.runs, self.testbed.robots))  # the platoon law's, per tick
         shape = (self.runs, self.testbed.robots, self.samples)
         links = (self.runs, self.testbed.robots - 1, self.samples)
         self._log = {"v": np.zeros(shape), "yaw_rate": np.zeros(shape), "gyro": np.zeros(shape),
@@ -174,19 +182,21 @@ class Experiment:
             raise ValueError("a mitigation needs range.enabled = true (the followers' range law)")
         ranged = self._range_command(mitigation)
         if v_des is None:
-            held, seq = self.channel.receive(k, self._tick_times[k])  # (ticks, runs, links)
+            ticks = self._ticks_per_sample
+            held, seq = self.channel.receive(slice(k * ticks, (k + 1) * ticks))  # (ticks, runs, links)
+            v = self._commands
             if self._reference_link:
-                v = held
+                v[...] = held
             else:
-                leader = np.broadcast_to(self.v_ref[None, :, k, None], held.shape[:2] + (1,))
-                v = np.concatenate([leader, held], axis=-1)
+                v[:, :, 0], v[:, :, 1:] = self.v_ref[:, k], held
             if mitigation is not None:
                 v = self._mitigate(v, seq[..., -(self.testbed.robots - 1):], ranged, mitigation, k)
         else:
             v = np.broadcast_to(np.asarray(v_des, dtype=float), self._received.shape)
         omega = 0.0 if omega_des is None else np.broadcast_to(np.asarray(omega_des, dtype=float), self._received.shape)
         self._log["v_des"][:, :, k] = v[0] if v.ndim == 3 else v
-        measurement = self.testbed.advance(v, omega, self._wheel_offset[k])
+        offset = None if self._wheel_offset is None else self._wheel_offset[k]
+        measurement = self.testbed.advance(v, omega, offset)
         self._k += 1
         return self._observe(measurement)
 
@@ -231,9 +241,9 @@ class Experiment:
         if self._reference_link:  # and the computer sends qbot1 its reference, over its own link
             payload = np.concatenate([reference, payload], axis=-1)
         self.channel.send(k, payload)
-        held, seq = self.channel.receive(k, self.times[k : k + 1])
-        received = held[0] if self._reference_link else np.concatenate([reference, held[0]], axis=-1)
-        self._log["msg_seq"][:, :, k] = seq[0, :, 1:] if self._reference_link else seq[0]  # the V2V links
+        held, seq = self.channel.receive(self._ticks_per_sample * (self.samples - 1) + k)
+        received = held if self._reference_link else np.concatenate([reference, held], axis=-1)
+        self._log["msg_seq"][:, :, k] = seq[:, 1:] if self._reference_link else seq  # the V2V links
         self._received = received
         if self.done:
             self._log["v_des"][:, :, k] = received

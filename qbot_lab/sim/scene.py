@@ -40,7 +40,7 @@ def file_digest(path: Path) -> str:
 
 def compose_platoon(
     robots: int, spacing: float, timestep: float, robot_xml: Path | None = None,
-    edit: Callable[[mujoco.MjSpec], None] | None = None,
+    edit: Callable[[mujoco.MjSpec], None] | None = None, userdata: int = 0,
 ) -> mujoco.MjModel:
     """The platoon scene: ``robots`` copies of the robot on the arena floor, in a line along +x.
 
@@ -56,6 +56,8 @@ def compose_platoon(
         A robot MJCF to use instead of the packaged QBot 2e (same joint and actuator names).
     edit : callable, optional
         Called with each robot's spec before it is attached (the lab tier's changes to the robot).
+    userdata : int
+        Doubles of ``mjData.userdata`` per simulation (the compiled wheel loop's state).
     """
     robot_path = Path(robot_xml) if robot_xml is not None else asset_path(ROBOT_XML)
     world = load_spec(asset_path(ARENA_XML))
@@ -63,6 +65,7 @@ def compose_platoon(
     # world.attach does not carry the robot's <option>: the parent sets it, from the robot file.
     world.option.integrator = first.option.integrator
     world.option.timestep = timestep
+    world.nuserdata = userdata
     for index in range(robots):
         spec = first if index == 0 else load_spec(robot_path)  # a body can be attached from one spec only once
         if edit is not None:

@@ -3,7 +3,9 @@
 One :class:`Testbed` holds ``runs`` copies of the composed platoon in a :class:`mujoco.batch.Batch` and runs each
 robot's wheel-speed loop, vectorised over runs, robots and wheels, at the controller rate. It knows nothing of
 references, messages or faults: it takes desired (v, omega) per robot and returns encoder measurements, one
-logging sample at a time. The platoon logic lives in :mod:`qbot_lab.sim.experiment`.
+logging sample at a time. The platoon logic lives in :mod:`qbot_lab.sim.experiment`. In the design tier the
+wheel loop runs compiled inside MuJoCo's step, a whole sample per call (:mod:`qbot_lab.sim.kernels`); its numpy
+version, which gives the same bits, stays as the reference (``compiled=False``).
 
 In the lab tier (:mod:`qbot_lab.sim.lab`) the same loop runs through a :class:`~qbot_lab.sim.drivetrain.DriveTrain`
 (drive-train friction, backlash, loop jitter, battery supply, driver dead band), reads its encoders at the
@@ -22,11 +24,12 @@ import numpy as np
 
 from qbot_lab.errors import ConfigError, SimulationError
 from qbot_lab.sim.config import ExperimentConfig
-from qbot_lab.sim.control import WheelSpeedPI, body_speeds, counts_to_speed, encoder_counts, wheel_setpoints
+from qbot_lab.sim.control import WheelSpeedPI, counts_to_speed, encoder_counts, wheel_setpoints
 from qbot_lab.sim.drivetrain import DriveTrain
 from qbot_lab.sim.lab import LabConfig, LabState
 from qbot_lab.sim.rangefinder import RAYS, add_rangefinders
 from qbot_lab.sim.scene import compose_platoon, robot_geometry, robot_prefix
+from qbot_lab.sim.kernels import WheelKernel, planar_poses, sample_measurement, userdata_size
 
 __all__ = ["Measurement", "Testbed"]
 
@@ -36,7 +39,7 @@ CASTERS = ("front_caster", "back_caster")
 _TOLERANCED = ("body_mass", "body_inertia", "geom_size", "geom_rbound", "geom_aabb", "actuator_gainprm")
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, slots=True)
 class Measurement:
     """What the robots measure at one logging sample, plus the true pose for the record.
 
@@ -93,9 +96,13 @@ class Testbed:
         MuJoCo batch threads (results are bit-identical for any count).
     robot_xml : Path, optional
         Robot MJCF to use instead of the packaged QBot 2e.
+    compiled : bool
+        Run the design tier's wheel loop inside MuJoCo's step (:mod:`qbot_lab.sim.kernels`) rather than in
+        numpy between steps; the bits are the same.
     """
 
-    def __init__(self, config: ExperimentConfig, runs: int = 1, threads: int = 1, robot_xml: Path | None = None):
+    def __init__(self, config: ExperimentConfig, runs: int = 1, threads: int = 1, robot_xml: Path | None = None,
+                 compiled: bool = True):
         if runs < 1:
             raise ValueError(f"runs must be at least 1, got {runs}")
         self.config = config
@@ -103,8 +110,10 @@ class Testbed:
         self.robots = config.platoon.robots
         self.lab = config.lab if config.lab.enabled else None
         frame_rate = config.range.frame_rate if config.range.enabled else None
+        compiled = compiled and self.lab is None
+        userdata = userdata_size(2 * self.robots, config.ticks_per_sample) if compiled else 0
         self.model = compose_platoon(self.robots, config.platoon.spacing, config.sim.timestep, robot_xml,
-                                     edit=_robot_edit(self.lab, frame_rate))
+                                     edit=_robot_edit(self.lab, frame_rate), userdata=userdata)
         # The controller's kinematic constants are the nominal robot's, as in the robot's own software.
         self.geometry = robot_geometry(self.model, robot_prefix(0))
         names = [[f"{robot_prefix(i)}{wheel}" for wheel in WHEELS] for i in range(self.robots)]
@@ -134,11 +143,20 @@ class Testbed:
         self.wheel_loop = WheelSpeedPI(
             config.controller.kp, config.controller.ki, config.controller.period, voltage_limit, shape
         )
+        self._kernel = None
+        if compiled:
+            self._kernel = WheelKernel(self.batch, self._wheel_qpos, self._actuators, voltage_limit,
+                                       config.controller.kp, config.controller.ki, config.controller.period,
+                                       config.substeps, config.ticks_per_sample)
+        # a sample's wheel set-points, per tick (with the compiled loop, where it reads them)
+        self._setpoint = np.zeros((config.ticks_per_sample,) + shape) if self._kernel is None else \
+            self._kernel.setpoints(self.robots)
         self._tick_counts = np.zeros(shape)
         self._counts_buffer, self._measured_buffer = np.zeros(shape), np.zeros(shape)
         self._angles = np.zeros(shape)
         self._sample_counts = np.zeros(shape)
         self._ticks = 0
+        self._period, self._ticks_per_sample = config.controller.period, config.ticks_per_sample  # (read per sample)
         self._nominal = {name: getattr(self.model, name).copy() for name in _TOLERANCED}
         prefixes = [robot_prefix(i) for i in range(self.robots)]
         self._robot_bodies = [[b for b in range(self.model.nbody) if self.model.body(b).name.startswith(p)]
@@ -152,7 +170,7 @@ class Testbed:
     @property
     def time(self) -> float:
         """Simulation time in s."""
-        return self._ticks * self.config.controller.period
+        return self._ticks * self._period
 
     def set_tolerances(self, mass: np.ndarray, wheel_radius: np.ndarray, motor_constant: np.ndarray) -> None:
         """Give every run its own robots: relative scales of masses and inertias (runs, robots), wheel radii
@@ -215,9 +233,11 @@ class Testbed:
             self._drive.reset()
             self._measured = np.zeros_like(self._tick_counts)
         self._tick_counts[...] = self._sample_counts[...] = self._counts()
+        if self._kernel is not None:
+            self._kernel.reset(self._tick_counts)
         if self.config.range.enabled:
             self.batch.forward()  # the sensors of the starting state
-        return self._measure()
+        return self._measure()[0]
 
     def advance(self, v_des: np.ndarray, omega_des: np.ndarray, wheel_offset: np.ndarray | None = None) -> Measurement:
         """Run one logging sample period and return the measurement at its end.
@@ -230,22 +250,24 @@ class Testbed:
         wheel_offset : ndarray, shape (runs, robots, 2) or (ticks, runs, robots, 2), optional
             Added to the wheel-speed commands (left, right) in m/s; motor faults use the right wheel.
         """
-        ticks = self.config.ticks_per_sample
-        shape = (ticks, self.runs, self.robots)
-        setpoint = wheel_setpoints(self.geometry, np.broadcast_to(v_des, shape), np.broadcast_to(omega_des, shape))
+        ticks, period = self._ticks_per_sample, self._period
+        setpoint = wheel_setpoints(self.geometry, v_des, omega_des, out=self._setpoint)
         if wheel_offset is not None:
-            setpoint = setpoint + np.broadcast_to(wheel_offset, shape + (2,)) / self.geometry.wheel_radius
-        period = self.config.controller.period
+            np.add(setpoint, np.divide(wheel_offset, self.geometry.wheel_radius), out=setpoint)
         if self._drive is not None:
             self._advance_lab(setpoint, period)
+        elif self._kernel is not None:
+            self._kernel.step()
+            self._ticks += ticks
         else:
             self._advance_design(setpoint, period)
-        self._check()
-        return self._measure()
+        measurement, finite = self._measure()
+        self._check(finite)
+        return measurement
 
     def _advance_design(self, setpoint: np.ndarray, period: float) -> None:
-        """The design tier's wheel loop: exact encoder counts at every tick, a fixed supply, written into
-        preallocated arrays (it is the testbed's innermost Python loop)."""
+        """The design tier's wheel loop in numpy: exact encoder counts at every tick, a fixed supply, written into
+        preallocated arrays (the reference of :class:`~qbot_lab.sim.kernels.WheelKernel`, ``compiled=False``)."""
         counts, measured, angles = self._counts_buffer, self._measured_buffer, self._angles
         substeps, step = self.config.substeps, self.batch.step
         for row in setpoint:
@@ -282,13 +304,13 @@ class Testbed:
             return self._drive.counts(self._ticks, self._qpos[:, self._wheel_qpos], self._qvel[:, self._wheel_dof])
         return encoder_counts(self._qpos[:, self._wheel_qpos])
 
-    def _measure(self) -> Measurement:
-        counts = self._counts()
-        wheel_speed = counts_to_speed(counts - self._sample_counts, self.config.sim.sample_time)
-        self._sample_counts = counts
-        v, yaw_rate = body_speeds(self.geometry, wheel_speed)
-        return Measurement(time=self.time, v=v, yaw_rate=yaw_rate, pose=self.poses(),
-                           true_yaw_rate=self._qvel[:, self._yaw_dof].copy())
+    def _measure(self) -> tuple[Measurement, bool]:
+        """The sample's measurement, and whether the state is finite."""
+        counts = None if self._drive is None else self._counts()  # None: the exact counts, taken in the kernel
+        self._sample_counts, v, yaw_rate, pose, true_yaw_rate, finite = sample_measurement(
+            self._qpos, self._qvel, counts, self._sample_counts, self._wheel_qpos, self._root_qpos, self._yaw_dof,
+            self.config.sim.sample_time, self.geometry)
+        return Measurement(time=self.time, v=v, yaw_rate=yaw_rate, pose=pose, true_yaw_rate=true_yaw_rate), finite
 
     def ray_distances(self) -> np.ndarray:
         """Each robot's depth rays: distance in m to the nearest surface along each ray (-1: nothing), shape
@@ -297,13 +319,13 @@ class Testbed:
 
     def poses(self) -> np.ndarray:
         """True planar poses (x, y, heading), shape (runs, robots, 3)."""
-        root = self._qpos[:, self._root_qpos[:, None] + np.arange(7)]
-        w, x, y, z = root[..., 3], root[..., 4], root[..., 5], root[..., 6]
-        heading = np.arctan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
-        return np.stack([root[..., 0], root[..., 1], heading], axis=-1)
+        return planar_poses(self._qpos, self._root_qpos)
 
-    def _check(self) -> None:
-        """Raise if MuJoCo warned or the state went non-finite in any run: a bad run is never logged."""
+    def _check(self, finite: bool) -> None:
+        """Raise if MuJoCo warned or the state went non-finite (``finite`` False) in any run: a bad run is never
+        logged."""
+        if finite and not self.batch.warning[..., 1].any():  # (a failed MuJoCo call has raised already)
+            return
         warned = np.flatnonzero(self.batch.warning[..., 1].sum(axis=1))
         bad = np.flatnonzero(~np.isfinite(self._qpos).all(axis=1))
         if warned.size or bad.size or np.any(self.batch.status):
