@@ -83,7 +83,8 @@ def test_measurement_kernel_matches_the_numpy_formulas():
                                   testbed._yaw_dof, 0.1, testbed.geometry)[-1]
 
 
-def test_a_blown_up_state_is_refused():
+def test_a_blown_up_state_is_refused(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)  # MuJoCo logs its warning to MUJOCO_LOG.TXT in the working directory
     testbed = Platoon(ExperimentConfig())
     testbed.reset()
     testbed._qpos[0, 0] = np.nan
