@@ -7,7 +7,8 @@ import numpy as np
 import pytest
 
 from qbot_lab.errors import SimulationError
-from qbot_lab.sim.config import ExperimentConfig
+from qbot_lab.sim.config import ExperimentConfig, load_config
+from qbot_lab.sim.experiment import Experiment
 from qbot_lab.sim.control import counts_to_speed, encoder_counts
 from qbot_lab.sim.kernels import data_offsets, planar_poses, sample_measurement
 from qbot_lab.sim.testbed import Testbed as Platoon  # (not collected as a test class)
@@ -90,3 +91,22 @@ def test_a_blown_up_state_is_refused(tmp_path, monkeypatch):
     testbed._qpos[0, 0] = np.nan
     with pytest.raises(SimulationError, match="physics failed"):
         testbed.advance(np.full((1, 3), 0.3), 0.0)
+
+
+def test_compiled_lab_tier_loop_gives_the_numpy_loops_bits():
+    """The lab's drive train in the callback: encoders every sensor packet, late and across the gear gap, the
+    battery's sag, friction and dead band (and, without them, no band at all)."""
+    lab = load_config("lab").replace(sim={"duration": 8.0}, fault={"name": "motor"})
+    for departures in ({}, {"drive_friction": 0.0, "dead_zone": 0.0, "backlash": 0.0}):
+        config = lab.replace(lab=departures)
+        records = []
+        for compiled in (False, True):
+            experiment = Experiment(config, runs=2, threads=2 if compiled else 1, compiled=compiled)
+            assert (experiment.testbed._kernel is not None) == compiled
+            experiment.reset([3, 4])
+            while not experiment.done:
+                experiment.step()
+            records.append(experiment.records())
+        for a, b in zip(*records):
+            for name in ("v", "yaw_rate", "gyro", "pose", "v_des", "msg_seq"):
+                assert np.array_equal(getattr(a, name), getattr(b, name)), name

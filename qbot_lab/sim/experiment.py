@@ -80,7 +80,7 @@ class Experiment:
     robot_xml : Path, optional
         A robot MJCF to use instead of the packaged QBot 2e.
     compiled : bool
-        Run the design tier's wheel loop compiled inside MuJoCo's step (the default) or in numpy; same bits.
+        Run the wheel loop compiled inside MuJoCo's step (the default) or in numpy; the same bits.
     """
 
     def __init__(self, config: ExperimentConfig, runs: int = 1, threads: int = 1, robot_xml: Path | None = None,

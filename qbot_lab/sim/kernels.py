@@ -1,18 +1,21 @@
-"""The testbed's innermost loops, compiled with numba: the design tier's wheel loop inside MuJoCo's step, and the
-measurement at the end of each sample.
+"""The testbed's innermost loops, compiled with numba: the wheel loop inside MuJoCo's step, and the measurement at
+the end of each sample.
 
 :class:`WheelKernel`: :class:`~qbot_lab.sim.testbed.Testbed` steps every run's 10 controller ticks of a sample
 (two physics steps each) in one ``Batch.step`` call. At the first physics step of each tick MuJoCo calls
-``mjcb_control``, here a numba ``cfunc``, which does what ``Testbed._advance_design`` does in numpy, operation for
-operation (so the bits are the same): read the wheel angles, quantise them to encoder counts, take the speed from
-the difference over the tick, run the PI loop with its clamp and back-calculation, and write the motor voltages.
-Its state (the integrators, the last tick's counts) and the sample's set-points live in each run's
-``mjData.userdata``, which the batch keeps with the rest of the state, so any number of threads gives the same
-bits. The callback is installed only for the duration of :meth:`WheelKernel.step` and does nothing unless the
-userdata's flag holds its mark (set by :meth:`WheelKernel.step`, cleared by the callback at the call's last
-step). ``mjData``'s layout is MuJoCo's build's own: the offsets of its ``qpos``, ``ctrl`` and ``userdata``
-pointers are found once per process by looking for the addresses of a fresh ``MjData``'s arrays in its struct
-(:func:`data_offsets`).
+``mjcb_control``, here a numba ``cfunc``, which does what the testbed's numpy loops do, operation for operation
+(so the bits are the same): read the wheel angles, quantise them to encoder counts, take the speed from the
+difference over the tick, run the PI loop with its clamp and back-calculation, and write the motor voltages; in
+the lab tier, as :class:`~qbot_lab.sim.drivetrain.DriveTrain` does, read the encoders only at the base's sensor
+packets, late by the tick's jitter and across the gear gap, and drive through the friction and dead band, on
+the battery's supply (computed in numpy once a sample). Its state (the integrators, the last counts and speeds,
+the friction's side) and the sample's set-points and jitter live in each run's ``mjData.userdata``, which the
+batch keeps with the rest of the state, so any number of threads gives the same bits. The callback is installed
+only for the duration of :meth:`WheelKernel.step` and does nothing unless the userdata's flag holds its mark
+(set by :meth:`WheelKernel.step`, cleared by the callback at the call's last step). ``mjData``'s layout is
+MuJoCo's build's own: the offsets of its ``qpos``, ``ctrl`` and ``userdata`` pointers are found once per process
+by looking for the addresses of a fresh ``MjData``'s arrays in its struct (:func:`data_offsets`; ``qvel``'s
+pointer follows ``qpos``'s).
 
 :func:`sample_measurement`: the measurement at each sample (the encoders' counts and speeds, the true poses and
 turn rates) in one call instead of some twenty numpy operations, in the numpy version's order of operations.
@@ -29,18 +32,19 @@ import numpy as np
 
 __all__ = ["HEADER", "WheelKernel", "data_offsets", "planar_poses", "sample_measurement", "userdata_size"]
 
-# userdata layout (float64): the header, then six blocks of one entry per wheel, then the sample's set-points
-# (ticks x wheels)
-_FLAG, _STEP, _SUBSTEPS, _TICKS, _WHEELS, _KP, _KIDT, _PERIOD, _TO_COUNTS, _TO_RAD, _NQ, _NU = range(12)
-HEADER = 12
-_QPOS_ADR, _CTRL_ADR, _HIGH, _LOW, _INTEGRAL, _TICK_COUNTS = range(6)
-_BLOCKS = 6
+# userdata layout (float64): the header, then blocks of one entry per wheel, then the sample's set-points
+# (ticks x wheels) and, in the lab tier, each tick's loop jitter (ticks x robots)
+(_FLAG, _STEP, _SUBSTEPS, _TICKS, _WHEELS, _KP, _KIDT, _PERIOD, _TO_COUNTS, _TO_RAD, _NQ, _NV, _NU, _LAB, _HOLD,
+ _TICK0, _SENSE_INTERVAL, _FRICTION_VOLTS, _DEAD_ZONE, _HALF_PLAY, _BANDED) = range(21)
+HEADER = 21
+(_QPOS_ADR, _QVEL_ADR, _CTRL_ADR, _HIGH, _LOW, _INTEGRAL, _TICK_COUNTS, _MEASURED, _OFFSET, _BAND) = range(10)
+_BLOCKS = 10
 _ACTIVE = 334599.0  # the flag's mark while a step runs the loop: no stray value of another model's userdata
 
 
 def userdata_size(wheels: int, ticks: int) -> int:
     """Doubles of userdata a model needs for ``wheels`` wheels and ``ticks`` controller ticks a sample."""
-    return HEADER + _BLOCKS * wheels + ticks * wheels
+    return HEADER + _BLOCKS * wheels + ticks * wheels + ticks * (wheels // 2)
 
 
 @functools.cache
@@ -81,6 +85,11 @@ def _callback():
             return builder.inttoptr(args[0], cgutils.voidptr_t)
         return types.voidptr(address), codegen
 
+    @numba.njit(inline="always")
+    def _sign(x):
+        """numpy's sign of a float: -1, 0 or 1 (+0 for either zero), NaN for NaN."""
+        return 1.0 if x > 0.0 else (-1.0 if x < 0.0 else (0.0 if x == 0.0 else x))
+
     qpos_offset, ctrl_offset, userdata_offset = data_offsets()
     words = max(qpos_offset, ctrl_offset, userdata_offset) // 8 + 1
 
@@ -99,19 +108,40 @@ def _callback():
             u[_FLAG] = 0.0
         if step % substeps != 0:  # the controller acts at a tick's first physics step only
             return
-        u = numba.carray(as_pointer(address), HEADER + _BLOCKS * wheels + ticks * wheels, np.float64)
+        u = numba.carray(as_pointer(address), HEADER + _BLOCKS * wheels + ticks * wheels + ticks * (wheels // 2),
+                         np.float64)
         qpos = numba.carray(as_pointer(fields[qpos_offset // 8]), int(u[_NQ]), np.float64)
+        qvel = numba.carray(as_pointer(fields[qpos_offset // 8 + 1]), int(u[_NV]), np.float64)
         ctrl = numba.carray(as_pointer(fields[ctrl_offset // 8]), int(u[_NU]), np.float64)
-        kp, kidt, period, to_counts, to_rad = u[_KP], u[_KIDT], u[_PERIOD], u[_TO_COUNTS], u[_TO_RAD]
-        setpoints = HEADER + _BLOCKS * wheels + (step // substeps) * wheels
+        kp, kidt, to_counts, to_rad = u[_KP], u[_KIDT], u[_TO_COUNTS], u[_TO_RAD]
+        tick = step // substeps
+        setpoints = HEADER + _BLOCKS * wheels + tick * wheels
+        lab = u[_LAB] == 1.0
+        # the design tier reads exact counts every tick; the lab's base reports them every HOLD ticks, late
+        sensed = (not lab) or (int(u[_TICK0]) + tick) % int(u[_HOLD]) == 0
+        interval = u[_SENSE_INTERVAL] if lab else u[_PERIOD]
+        jitter = HEADER + _BLOCKS * wheels + ticks * wheels + tick * (wheels // 2)
         for w in range(wheels):
-            # encoder_counts, counts_to_speed, then WheelSpeedPI.__call__, in their order of operations
-            counts = math.floor(qpos[int(u[HEADER + _QPOS_ADR * wheels + w])] * to_counts)
-            previous = HEADER + _TICK_COUNTS * wheels + w
-            measured = ((counts - u[previous]) * to_rad) / period
-            u[previous] = counts
+            measured = HEADER + _MEASURED * wheels + w
+            out = int(u[HEADER + _CTRL_ADR * wheels + w])
+            if sensed:
+                # encoder_counts / DriveTrain.counts, counts_to_speed, DriveTrain.sense, in their operations' order
+                angle = qpos[int(u[HEADER + _QPOS_ADR * wheels + w])]
+                if lab:
+                    angle = angle + qvel[int(u[HEADER + _QVEL_ADR * wheels + w])] * u[jitter + w // 2]
+                    if u[_HALF_PLAY] != 0.0:
+                        angle = angle + u[_HALF_PLAY] * _sign(ctrl[out])
+                counts = math.floor(angle * to_counts)
+                previous = HEADER + _TICK_COUNTS * wheels + w
+                u[measured] = ((counts - u[previous]) * to_rad) / interval
+                u[previous] = counts
+                if lab and u[_FRICTION_VOLTS] != 0.0:
+                    offset = u[_FRICTION_VOLTS] * _sign(u[measured])
+                    u[HEADER + _OFFSET * wheels + w] = offset
+                    u[HEADER + _BAND * wheels + w] = (u[_DEAD_ZONE] + u[_FRICTION_VOLTS]) - abs(offset)
+            # WheelSpeedPI.__call__
             integral = HEADER + _INTEGRAL * wheels + w
-            error = u[setpoints + w] - measured
+            error = u[setpoints + w] - u[measured]
             u[integral] = u[integral] + kidt * error
             proportional = kp * error
             raw = proportional + u[integral]
@@ -119,7 +149,10 @@ def _callback():
             voltage = min(voltage, u[HEADER + _HIGH * wheels + w])
             if voltage != raw:
                 u[integral] = voltage - proportional
-            ctrl[int(u[HEADER + _CTRL_ADR * wheels + w])] = voltage
+            if u[_BANDED] == 1.0:  # DriveTrain.drive: the dead band (and stiction), less the friction voltage
+                band = u[HEADER + _BAND * wheels + w]
+                voltage = (voltage - u[HEADER + _OFFSET * wheels + w]) * (1.0 if abs(voltage) >= band else 0.0)
+            ctrl[out] = voltage
 
     return control
 
@@ -131,10 +164,10 @@ class WheelKernel:
     ----------
     batch : mujoco.batch.Batch
         The runs.
-    qpos_adr, ctrl_adr : ndarray of int, shape (robots, 2)
-        Each wheel's joint angle in ``qpos`` and its motor's index in ``ctrl``.
+    qpos_adr, qvel_adr, ctrl_adr : ndarray of int, shape (robots, 2)
+        Each wheel's joint angle in ``qpos``, its speed in ``qvel`` and its motor's index in ``ctrl``.
     voltage_limit : ndarray, shape (robots, 2)
-        Supply voltage per wheel in V.
+        Supply voltage per wheel in V (the lab's battery replaces it every sample).
     kp, ki : float
         PI gains in V per rad/s and V per rad.
     period : float
@@ -143,8 +176,8 @@ class WheelKernel:
         Physics steps per controller tick, controller ticks per :meth:`step`.
     """
 
-    def __init__(self, batch, qpos_adr: np.ndarray, ctrl_adr: np.ndarray, voltage_limit: np.ndarray, kp: float,
-                 ki: float, period: float, substeps: int, ticks: int):
+    def __init__(self, batch, qpos_adr: np.ndarray, qvel_adr: np.ndarray, ctrl_adr: np.ndarray,
+                 voltage_limit: np.ndarray, kp: float, ki: float, period: float, substeps: int, ticks: int):
         from qbot_lab.sim.control import COUNTS_PER_WHEEL_TURN
 
         self.batch, self.ticks, self.substeps = batch, ticks, substeps
@@ -153,23 +186,46 @@ class WheelKernel:
         if self.userdata.shape[1] < userdata_size(self.wheels, ticks):
             raise ValueError(f"the model has {self.userdata.shape[1]} doubles of userdata; the wheel loop needs "
                              f"{userdata_size(self.wheels, ticks)}")
-        header = np.zeros(HEADER)
-        header[[_SUBSTEPS, _TICKS, _WHEELS, _NQ, _NU]] = substeps, ticks, self.wheels, batch.model.nq, batch.model.nu
+        self._header = np.zeros(HEADER)
+        model = batch.model
+        self._header[[_SUBSTEPS, _TICKS, _WHEELS, _NQ, _NV, _NU]] = (substeps, ticks, self.wheels, model.nq,
+                                                                     model.nv, model.nu)
         # the constants as the numpy loop computes them (the same doubles)
-        header[[_KP, _KIDT, _PERIOD]] = kp, ki * period, period
-        header[[_TO_COUNTS, _TO_RAD]] = COUNTS_PER_WHEEL_TURN / (2.0 * np.pi), 2.0 * np.pi / COUNTS_PER_WHEEL_TURN
-        limit = np.asarray(voltage_limit, dtype=float).ravel()
-        blocks = {_QPOS_ADR: qpos_adr.ravel(), _CTRL_ADR: ctrl_adr.ravel(), _HIGH: limit, _LOW: -limit}
-        self._constant = np.concatenate([header] + [blocks[k] for k in sorted(blocks)])
-        self._state = slice(len(self._constant), len(self._constant) + 2 * self.wheels)  # integrals, tick counts
-        self._setpoints = slice(self._state.stop, self._state.stop + ticks * self.wheels)
+        self._header[[_KP, _KIDT, _PERIOD]] = kp, ki * period, period
+        self._header[[_TO_COUNTS, _TO_RAD]] = (COUNTS_PER_WHEEL_TURN / (2.0 * np.pi),
+                                               2.0 * np.pi / COUNTS_PER_WHEEL_TURN)
+        self._addresses = [qpos_adr.ravel(), qvel_adr.ravel(), ctrl_adr.ravel()]
+        self._limit = np.asarray(voltage_limit, dtype=float).ravel()
+        self._band = 0.0  # the lab's dead band (and stiction) at rest
+        w, end = self.wheels, HEADER + _BLOCKS * self.wheels
+        self._block = {name: slice(HEADER + name * w, HEADER + (name + 1) * w) for name in range(_BLOCKS)}
+        self._setpoints = slice(end, end + ticks * w)
+        self._jitter = slice(end + ticks * w, end + ticks * w + ticks * (w // 2))
         self._callback = _callback().ctypes
 
+    def set_drive(self, drive, sensor_ticks: int) -> None:
+        """Run the lab tier's loop: its :class:`~qbot_lab.sim.drivetrain.DriveTrain`'s encoders, read every
+        ``sensor_ticks`` ticks with backlash and jitter, its friction and dead band (the battery comes with
+        each :meth:`step`)."""
+        period = self._header[_PERIOD]
+        self._header[[_LAB, _HOLD, _SENSE_INTERVAL]] = 1.0, sensor_ticks, sensor_ticks * period
+        self._header[[_FRICTION_VOLTS, _DEAD_ZONE, _HALF_PLAY]] = drive.friction_volts, drive.dead_zone, \
+            drive.half_play
+        self._header[_BANDED] = 1.0 if (drive.dead_zone or drive.friction_volts) else 0.0
+        self._band = drive.dead_zone + drive.friction_volts
+
     def reset(self, counts: np.ndarray) -> None:
-        """After the batch's reset: the constants, zero integrators and the encoders' ``counts`` (runs, robots, 2)."""
-        self.userdata[:, : len(self._constant)] = self._constant
-        self.userdata[:, self._state] = np.concatenate([np.zeros((len(counts), self.wheels)),
-                                                        counts.reshape(len(counts), -1)], axis=1)
+        """After the batch's reset: the constants, zero integrators, speeds and friction, the encoders' ``counts``
+        (runs, robots, 2)."""
+        u, b, runs = self.userdata, self._block, len(counts)
+        u[:, :HEADER] = self._header
+        for name, values in zip((_QPOS_ADR, _QVEL_ADR, _CTRL_ADR), self._addresses):
+            u[:, b[name]] = values
+        u[:, b[_HIGH]], u[:, b[_LOW]] = self._limit, -self._limit
+        for name in (_INTEGRAL, _MEASURED, _OFFSET):
+            u[:, b[name]] = 0.0
+        u[:, b[_TICK_COUNTS]] = counts.reshape(runs, -1)
+        u[:, b[_BAND]] = self._band
 
     def setpoints(self, robots: int) -> np.ndarray:
         """The sample's wheel set-points in rad/s, (ticks, runs, robots, 2): a view of the userdata to write
@@ -180,9 +236,22 @@ class WheelKernel:
             raise RuntimeError("the set-points are not a view of the batch's userdata")
         return view
 
-    def step(self) -> None:
-        """Run ``ticks`` controller ticks on the set-points written into :meth:`setpoints`."""
-        self.userdata[:, _FLAG : _STEP + 1] = (_ACTIVE, 0.0)
+    def measured(self) -> np.ndarray:
+        """The wheel speeds the loop last measured, rad/s (runs, robots, 2)."""
+        return self.userdata[:, self._block[_MEASURED]].reshape(len(self.userdata), -1, 2)
+
+    def step(self, tick: int = 0, jitter: np.ndarray | None = None, supply: np.ndarray | None = None) -> None:
+        """Run ``ticks`` controller ticks on the set-points written into :meth:`setpoints`, from controller tick
+        ``tick`` of the run; in the lab tier with each tick's loop ``jitter`` (ticks, runs, robots) in s and the
+        battery's ``supply`` (runs, robots, 1) in V."""
+        u = self.userdata
+        if jitter is not None:
+            runs = len(u)
+            u[:, self._jitter] = jitter.transpose(1, 0, 2).reshape(runs, -1)
+            supply = np.broadcast_to(supply, (runs, self.wheels // 2, 2)).reshape(runs, -1)
+            u[:, self._block[_HIGH]], u[:, self._block[_LOW]] = supply, -supply
+        u[:, _FLAG : _STEP + 1] = (_ACTIVE, 0.0)
+        u[:, _TICK0] = tick
         previous = mujoco.get_mjcb_control()
         mujoco.set_mjcb_control(self._callback)
         try:

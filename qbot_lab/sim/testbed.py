@@ -3,9 +3,9 @@
 One :class:`Testbed` holds ``runs`` copies of the composed platoon in a :class:`mujoco.batch.Batch` and runs each
 robot's wheel-speed loop, vectorised over runs, robots and wheels, at the controller rate. It knows nothing of
 references, messages or faults: it takes desired (v, omega) per robot and returns encoder measurements, one
-logging sample at a time. The platoon logic lives in :mod:`qbot_lab.sim.experiment`. In the design tier the
-wheel loop runs compiled inside MuJoCo's step, a whole sample per call (:mod:`qbot_lab.sim.kernels`); its numpy
-version, which gives the same bits, stays as the reference (``compiled=False``).
+logging sample at a time. The platoon logic lives in :mod:`qbot_lab.sim.experiment`. The wheel loop runs
+compiled inside MuJoCo's step, a whole sample per call (:mod:`qbot_lab.sim.kernels`); its numpy version, which
+gives the same bits, stays as the reference (``compiled=False``).
 
 In the lab tier (:mod:`qbot_lab.sim.lab`) the same loop runs through a :class:`~qbot_lab.sim.drivetrain.DriveTrain`
 (drive-train friction, backlash, loop jitter, battery supply, driver dead band), reads its encoders at the
@@ -97,8 +97,8 @@ class Testbed:
     robot_xml : Path, optional
         Robot MJCF to use instead of the packaged QBot 2e.
     compiled : bool
-        Run the design tier's wheel loop inside MuJoCo's step (:mod:`qbot_lab.sim.kernels`) rather than in
-        numpy between steps; the bits are the same.
+        Run the wheel loop inside MuJoCo's step (:mod:`qbot_lab.sim.kernels`) rather than in numpy between
+        steps; the bits are the same.
     """
 
     def __init__(self, config: ExperimentConfig, runs: int = 1, threads: int = 1, robot_xml: Path | None = None,
@@ -110,7 +110,6 @@ class Testbed:
         self.robots = config.platoon.robots
         self.lab = config.lab if config.lab.enabled else None
         frame_rate = config.range.frame_rate if config.range.enabled else None
-        compiled = compiled and self.lab is None
         userdata = userdata_size(2 * self.robots, config.ticks_per_sample) if compiled else 0
         self.model = compose_platoon(self.robots, config.platoon.spacing, config.sim.timestep, robot_xml,
                                      edit=_robot_edit(self.lab, frame_rate), userdata=userdata)
@@ -145,7 +144,7 @@ class Testbed:
         )
         self._kernel = None
         if compiled:
-            self._kernel = WheelKernel(self.batch, self._wheel_qpos, self._actuators, voltage_limit,
+            self._kernel = WheelKernel(self.batch, self._wheel_qpos, self._wheel_dof, self._actuators, voltage_limit,
                                        config.controller.kp, config.controller.ki, config.controller.period,
                                        config.substeps, config.ticks_per_sample)
         # a sample's wheel set-points, per tick (with the compiled loop, where it reads them)
@@ -221,6 +220,8 @@ class Testbed:
         resistance, constant = self.model.actuator_gainprm[first, :2]
         motor = (float(constant), float(self.model.actuator_gear[first, 0]), float(resistance))
         self._drive = DriveTrain(self.lab, (self.runs, self.robots, 2), np.array(supply), jitter, motor)
+        if self._kernel is not None:
+            self._kernel.set_drive(self._drive, self._sensor_ticks)
 
     def reset(self) -> Measurement:
         """Put every run back at the start (robots at rest in a line) and return the first sample."""
@@ -254,16 +255,28 @@ class Testbed:
         setpoint = wheel_setpoints(self.geometry, v_des, omega_des, out=self._setpoint)
         if wheel_offset is not None:
             np.add(setpoint, np.divide(wheel_offset, self.geometry.wheel_radius), out=setpoint)
-        if self._drive is not None:
+        if self._kernel is not None:
+            self._advance_compiled(ticks)
+        elif self._drive is not None:
             self._advance_lab(setpoint, period)
-        elif self._kernel is not None:
-            self._kernel.step()
-            self._ticks += ticks
         else:
             self._advance_design(setpoint, period)
         measurement, finite = self._measure()
         self._check(finite)
         return measurement
+
+    def _advance_compiled(self, ticks: int) -> None:
+        """A sample's ticks in one MuJoCo call, the wheel loop in its control callback (the lab's battery, as
+        :meth:`_advance_lab` takes it, once a sample)."""
+        drive = self._drive
+        if drive is None:
+            self._kernel.step()
+        else:
+            supply = drive.supply(self.time, self._kernel.measured())
+            self._kernel.step(self._ticks, drive.jitter[self._ticks : self._ticks + ticks, ..., 0], supply)
+            # the last voltages, which decide the gear gap's side at the sample's encoder read
+            drive.voltage = self._wheel_ctrl[:, self._wheel_actuators].reshape(self.runs, self.robots, 2).copy()
+        self._ticks += ticks
 
     def _advance_design(self, setpoint: np.ndarray, period: float) -> None:
         """The design tier's wheel loop in numpy: exact encoder counts at every tick, a fixed supply, written into
@@ -285,7 +298,8 @@ class Testbed:
         self._wheel_ctrl[:, self._wheel_actuators] = voltage.reshape(self.runs, -1)
 
     def _advance_lab(self, setpoint: np.ndarray, period: float) -> None:
-        """The lab's wheel loop: encoders at the sensor rate, read late; battery supply; dead band."""
+        """The lab's wheel loop in numpy: encoders at the sensor rate, read late; battery supply; dead band (the
+        reference of the compiled loop's lab tier, ``compiled=False``)."""
         drive, hold = self._drive, self._sensor_ticks
         # the battery under the motors' current, once a sample (it changes at the platoon's pace)
         self.wheel_loop.voltage_limit = drive.supply(self.time, self._measured)
