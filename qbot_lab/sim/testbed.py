@@ -9,8 +9,7 @@ gives the same bits, stays as the reference (``compiled=False``).
 
 In the lab tier (:mod:`qbot_lab.sim.lab`) the same loop runs through a :class:`~qbot_lab.sim.drivetrain.DriveTrain`
 (drive-train friction, backlash, loop jitter, battery supply, driver dead band), reads its encoders at the
-base's sensor rate, and the floor and casters take per-run friction; the design tier's path is the one it
-always was.
+base's sensor rate, and the floor and casters take per-run friction.
 """
 
 from __future__ import annotations
@@ -26,10 +25,10 @@ from qbot_lab.errors import ConfigError, SimulationError
 from qbot_lab.sim.config import ExperimentConfig
 from qbot_lab.sim.control import WheelSpeedPI, counts_to_speed, encoder_counts, wheel_setpoints
 from qbot_lab.sim.drivetrain import DriveTrain
+from qbot_lab.sim.kernels import WheelKernel, planar_poses, sample_measurement, userdata_size
 from qbot_lab.sim.lab import LabConfig, LabState
 from qbot_lab.sim.rangefinder import RAYS, add_rangefinders
 from qbot_lab.sim.scene import compose_platoon, robot_geometry, robot_prefix
-from qbot_lab.sim.kernels import WheelKernel, planar_poses, sample_measurement, userdata_size
 
 __all__ = ["Measurement", "Testbed"]
 
