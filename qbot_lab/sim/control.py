@@ -30,7 +30,7 @@ def wheel_setpoints(geometry: RobotGeometry, v: np.ndarray, omega: np.ndarray, o
     half = 0.5 * geometry.track * (omega if isinstance(omega, float) else np.asarray(omega, dtype=float))
     v = np.asarray(v, dtype=float)
     if out is None:
-        out = np.empty(np.broadcast_shapes(v.shape, half.shape) + (2,))
+        out = np.empty(np.broadcast_shapes(v.shape, np.shape(half)) + (2,))
     np.subtract(v, half, out=out[..., 0])
     np.add(v, half, out=out[..., 1])
     return np.divide(out, geometry.wheel_radius, out=out)

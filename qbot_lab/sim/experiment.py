@@ -241,7 +241,7 @@ class Experiment:
         if self._reference_link:  # and the computer sends qbot1 its reference, over its own link
             payload = np.concatenate([reference, payload], axis=-1)
         self.channel.send(k, payload)
-        held, seq = self.channel.receive(self._ticks_per_sample * (self.samples - 1) + k)
+        held, seq = self.channel.receive(len(self.grid.ticks) + k)  # the sample's row, after every tick's
         received = held if self._reference_link else np.concatenate([reference, held], axis=-1)
         self._log["msg_seq"][:, :, k] = seq[:, 1:] if self._reference_link else seq  # the V2V links
         self._received = received

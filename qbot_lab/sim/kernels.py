@@ -34,9 +34,9 @@ __all__ = ["HEADER", "WheelKernel", "data_offsets", "planar_poses", "sample_meas
 
 # userdata layout (float64): the header, then blocks of one entry per wheel, then the sample's set-points
 # (ticks x wheels) and, in the lab tier, each tick's loop jitter (ticks x robots)
-(_FLAG, _STEP, _SUBSTEPS, _TICKS, _WHEELS, _KP, _KIDT, _PERIOD, _TO_COUNTS, _TO_RAD, _NQ, _NV, _NU, _LAB, _HOLD,
- _TICK0, _SENSE_INTERVAL, _FRICTION_VOLTS, _DEAD_ZONE, _HALF_PLAY, _BANDED) = range(21)
-HEADER = 21
+(_FLAG, _STEP, _SUBSTEPS, _TICKS, _WHEELS, _KP, _KIDT, _TO_COUNTS, _TO_RAD, _NQ, _NV, _NU, _LAB, _HOLD, _TICK0,
+ _SENSE_INTERVAL, _FRICTION_VOLTS, _DEAD_ZONE, _HALF_PLAY, _BANDED) = range(20)
+HEADER = 20
 (_QPOS_ADR, _QVEL_ADR, _CTRL_ADR, _HIGH, _LOW, _INTEGRAL, _TICK_COUNTS, _MEASURED, _OFFSET, _BAND) = range(10)
 _BLOCKS = 10
 _ACTIVE = 334599.0  # the flag's mark while a step runs the loop: no stray value of another model's userdata
@@ -117,9 +117,9 @@ def _callback():
         tick = step // substeps
         setpoints = HEADER + _BLOCKS * wheels + tick * wheels
         lab = u[_LAB] == 1.0
-        # the design tier reads exact counts every tick; the lab's base reports them every HOLD ticks, late
-        sensed = (not lab) or (int(u[_TICK0]) + tick) % int(u[_HOLD]) == 0
-        interval = u[_SENSE_INTERVAL] if lab else u[_PERIOD]
+        # encoders read every HOLD ticks (the design tier: every tick, exactly; the lab's base: late)
+        sensed = (int(u[_TICK0]) + tick) % int(u[_HOLD]) == 0
+        interval = u[_SENSE_INTERVAL]
         jitter = HEADER + _BLOCKS * wheels + ticks * wheels + tick * (wheels // 2)
         for w in range(wheels):
             measured = HEADER + _MEASURED * wheels + w
@@ -190,8 +190,9 @@ class WheelKernel:
         model = batch.model
         self._header[[_SUBSTEPS, _TICKS, _WHEELS, _NQ, _NV, _NU]] = (substeps, ticks, self.wheels, model.nq,
                                                                      model.nv, model.nu)
-        # the constants as the numpy loop computes them (the same doubles)
-        self._header[[_KP, _KIDT, _PERIOD]] = kp, ki * period, period
+        # the constants as the numpy loop computes them (the same doubles); the design tier reads every tick
+        self._header[[_KP, _KIDT, _HOLD, _SENSE_INTERVAL]] = kp, ki * period, 1, period
+        self._period = period
         self._header[[_TO_COUNTS, _TO_RAD]] = (COUNTS_PER_WHEEL_TURN / (2.0 * np.pi),
                                                2.0 * np.pi / COUNTS_PER_WHEEL_TURN)
         self._addresses = [qpos_adr.ravel(), qvel_adr.ravel(), ctrl_adr.ravel()]
@@ -207,8 +208,7 @@ class WheelKernel:
         """Run the lab tier's loop: its :class:`~qbot_lab.sim.drivetrain.DriveTrain`'s encoders, read every
         ``sensor_ticks`` ticks with backlash and jitter, its friction and dead band (the battery comes with
         each :meth:`step`)."""
-        period = self._header[_PERIOD]
-        self._header[[_LAB, _HOLD, _SENSE_INTERVAL]] = 1.0, sensor_ticks, sensor_ticks * period
+        self._header[[_LAB, _HOLD, _SENSE_INTERVAL]] = 1.0, sensor_ticks, sensor_ticks * self._period
         self._header[[_FRICTION_VOLTS, _DEAD_ZONE, _HALF_PLAY]] = drive.friction_volts, drive.dead_zone, \
             drive.half_play
         self._header[_BANDED] = 1.0 if (drive.dead_zone or drive.friction_volts) else 0.0
