@@ -129,3 +129,74 @@ def test_cav_dataset_expert_and_the_section_7_example(tmp_path):
 def test_bad_cav_configuration_is_refused(change, message):
     with pytest.raises(ConfigError, match=message):
         CAVConfig().replace(**change)
+
+
+def test_rational_operator_holds_the_slow_mode_and_finds_the_delay():
+    from qbot_lab.diagnosis.rational import RationalTransmissibility
+    from qbot_lab.diagnosis.transmissibility import operator_from_json, operator_to_json
+
+    cfg = CAVConfig().replace(fault={"delay": [2.0, 2.0001], "delay_senders": [4]})  # 2 s into vehicle 5
+    healthy = simulate(cfg.replace(fault={"name": "none"}), list(range(8)))
+    delayed = simulate(cfg.replace(fault={"name": "delay"}), list(range(8, 14)))
+    operator = RationalTransmissibility("v5", ("v4",), na=6, nb=6).fit(healthy[:6])
+    for run in healthy[6:]:  # vehicle 5 (model 2, a 17 s mode) from vehicle 4, on runs it was not fitted on
+        estimate, _ = operator.predict(run)
+        assert np.sqrt(np.mean((estimate - run.v[4]) ** 2)) < 0.01 * np.sqrt(np.mean(run.v[4] ** 2))
+    lagged = RationalTransmissibility("v5", ("v4",), na=6, nb=6, lag_input="v4").fit(healthy[:6])
+    lagged.learn_lags(delayed[:3])
+    assert lagged.lag_range_ == (20, 20)  # the 2 s delay, in samples
+    again = operator_from_json(operator_to_json(lagged))
+    for run in delayed[3:]:
+        aligned, _ = again.predict(run)
+        unaligned, _ = operator.predict(run)
+        error = np.sqrt(np.mean((aligned - run.v[4]) ** 2))
+        assert error < 0.1 * np.sqrt(np.mean((unaligned - run.v[4]) ** 2))
+        assert np.array_equal(aligned, lagged.predict(run)[0])
+
+
+@pytest.fixture(scope="module")
+def rational(tmp_path_factory):
+    """A CAV D0 of 90 runs, 45 held-out runs of another seed, and the experts fitted on the D0."""
+    from qbot_lab.diagnosis.offline import fit_experts
+
+    root = tmp_path_factory.mktemp("cav")
+    generate(root / "d", DatasetSpec(CAVConfig(), per_class=30, seed=0), InlineExecutor(), chunk_size=30)
+    generate(root / "t", DatasetSpec(CAVConfig(), per_class=15, seed=1), InlineExecutor(), chunk_size=45)
+    train, held = list(Dataset(root / "d")), list(Dataset(root / "t"))
+    return train, held, fit_experts(train, ["motor", "fdi", "delay"], rng=np.random.default_rng(0))
+
+
+def test_rational_expert_tells_fdi_from_delay_on_held_out_runs(rational):
+    _, held, fitted = rational
+    expert, orders = fitted["experts"]["transmissibility_extended"], fitted["orders"]["transmissibility_extended"]
+    assert orders["rational"] in (2, 4, 6, 8) and orders["healthy_relation"] == ["fdi", "delay"]
+    assert expert.lag_weight == orders["lag_weight"]
+    priced = [h.name for h in expert.hypotheses if h.priced]
+    assert priced and all(name.startswith("delay@") for name in priced)
+    correct = sum(decided == run.label for decided, run in zip(expert.predict(held), held))
+    assert correct >= 43, (correct, orders)  # of 45; the FIR bank of the previous release lost FDI runs to delay
+
+
+def test_a_novice_sets_its_own_lag_price_and_streams_it_online(rational, tmp_path):
+    from qbot_lab.diagnosis.novice import Novice, NoviceParams, causal_windows, expert_targets, operator_specs
+    from qbot_lab.diagnosis.expert import LAG_WEIGHTS
+    from qbot_lab.diagnosis.online import OnlineClassifier
+
+    train, held, fitted = rational
+    expert = fitted["experts"]["transmissibility_extended"]
+    novice = Novice(operator_specs(expert), expert.classes_, NoviceParams(history=20, hidden=(8,), linear=True))
+    for spec, hypothesis in zip(novice.specs, expert.hypotheses):  # the expert's price is left out of the specs
+        assert spec.priced == hypothesis.priced
+        assert spec.weight * (expert.lag_weight if spec.priced else 1.0) == hypothesis.weights[0]
+    x = np.concatenate([causal_windows(run, novice.specs, 20) for run in train[::10]], axis=1)
+    novice.net.set_scaling(x, np.concatenate([expert_targets(expert, run) for run in train[::10]], axis=1))
+    novice.calibrate(train)
+    assert novice.lag_weight_ in LAG_WEIGHTS
+    novice.lag_weight_ = 4.0
+    novice.save(tmp_path, "novice")
+    back, meta = Novice.load(tmp_path, "novice")
+    assert meta["lag_weight"] == back.lag_weight_ == 4.0
+    run = held[-1]
+    online = OnlineClassifier(back, run.robots)
+    streamed = [online.step(run.v[:, k], run.yaw_rate[:, k], None).index for k in range(run.samples)]
+    assert np.array_equal(streamed, novice.decisions(run))

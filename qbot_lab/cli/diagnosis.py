@@ -67,8 +67,13 @@ def expert_command(args: argparse.Namespace) -> None:
     for row in results["ablation_on_validation"]:
         print(f"  {row['candidate']:<36} accuracy {100 * row['accuracy']:5.1f} %   mean log-margin "
               f"{row['mean_margin']:+.2f}")
-    orders = ", ".join(f"{k}: d={v['d']} r={v['r']}" for k, v in results["orders"].items())
-    print(f"FIR orders chosen by validation: {orders}\n")
+    for row in results["order_search"]["transmissibility_extended"]:
+        if row["candidate"].startswith("rational"):
+            print(f"  {row['candidate']:<36} accuracy {100 * row['accuracy']:5.1f} %   mean log-margin "
+                  f"{row['mean_margin']:+.2f}, worst {row['worst_margin']:+.2f}")
+    orders = ", ".join(f"{k}: " + " ".join(f"{name}={value}" for name, value in v.items() if name != "healthy_relation")
+                       for k, v in results["orders"].items())
+    print(f"orders chosen by validation: {orders}\n")
     print(format_scores({key: results[key] for key in ("transmissibility", "transmissibility_extended")}))
     t = results["timings"]
     print(f"\nfit on {len(train)} runs: {t['transmissibility_fit_s']:.2f} s (paper), "

@@ -45,6 +45,13 @@ class Platform:
         operator on the speeds the receivers hold).
     switching : callable
         ``switching(config, sequence, segment) -> config``: a run of ``segment`` s of each class in ``sequence``.
+    rational_orders : tuple of int
+        Where not empty, the extended expert's hypotheses use rational operators (noise-free runs, where the
+        equation-error fit is unbiased) and validation picks their order from these
+        (:mod:`qbot_lab.diagnosis.rational`); empty: FIRs of ``order_grid``.
+    healthy_relation : tuple of str
+        The classes whose faults change no dynamics, so that their hypotheses use the healthy relation (with
+        ``rational_orders`` only: on FIRs, which cannot hold vehicle 5's healthy relation, it measured worse).
     check : callable
         ``check(config)``: raise :class:`~qbot_lab.errors.ConfigError` where the configuration does not fit the
         simulator's model (what the configuration alone cannot know), before any work starts.
@@ -60,6 +67,8 @@ class Platform:
     holding: Callable[[], tuple[str, ...]]
     dropping: Callable[[], tuple[str, ...]]
     switching: Callable[[Any, Sequence[str], float], Any]
+    rational_orders: tuple[int, ...] = ()
+    healthy_relation: tuple[str, ...] = ()
     check: Callable[[Any], None] = lambda config: None
 
     def member_name(self, index: int) -> str:
@@ -97,13 +106,15 @@ def _cav() -> Platform:
                               fault={"name": "switching", "switching_sequence": list(sequence),
                                      "switching_segment": segment})
 
-    # the vehicles have modes of 4-17 s (models 2 and 3): causal parts of 5-20 s are tried (a 5 s part leaves the
-    # 17 s mode to a lag-aware operator, whose realignment reaches further back, and FDI at vehicle 5 reads as delay)
+    # the vehicles have modes of 4-17 s (models 2 and 3): the paper's operator and the detectors try causal parts
+    # of 5-20 s; the extended expert's hypotheses are rational (poles hold the 17 s mode that a 20 s FIR cannot),
+    # and FDI and delay, which change no car's dynamics, use the healthy relation
     return Platform(
         name="cav", config_class=CAVConfig, run=lambda config, seeds, threads: simulate(config, seeds),
         faults=lambda: CAV_FAULTS, member="vehicle",
         order_grid=tuple((d, r) for d in (0, 5) for r in (50, 100, 150, 200)), yaw=False,
-        holding=lambda: ("delay",), dropping=lambda: (), switching=switching)
+        holding=lambda: ("delay",), dropping=lambda: (), switching=switching, rational_orders=(2, 4, 6, 8),
+        healthy_relation=("fdi", "delay"))
 
 
 #: The registered platforms: name -> a maker, called once on first use (so no simulator is imported before).

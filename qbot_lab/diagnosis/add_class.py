@@ -51,6 +51,9 @@ def add_class(model: Path, new: Sequence[Run], old: Sequence[Run], config: Any, 
     if any(run.label != label for run in new) or label in trained.classes_:
         raise QbotLabError(f"give runs of one new class; the model already knows {', '.join(trained.classes_)}")
     template = expert.hypotheses[0].operators[0]
+    if not hasattr(template, "d"):
+        raise QbotLabError(f"{model}'s expert uses rational operators (a CAV model); adding a class to it is not "
+                           "supported: train the classes together (qbot-lab train)")
     platform = get_platform(saved.get("platform", "qbot"))  # its yaw channel; whether the class holds messages
     lag, hold = label in platform.holding(), label in platform.dropping()
     # the new class's operators read the yaw channel the model's do (models made before the gyro read "w")

@@ -24,6 +24,12 @@ Two experts are built here:
   loses messages (dos) reads the predecessor's speed as the robot holds it, from the sequence numbers it
   records (:mod:`qbot_lab.diagnosis.holds`), and is open only where those show a hold: without one its
   operators are the healthy ones, which match FDI's as closely as FDI's own.
+
+On noise-free runs whose relations have modes longer than a FIR can hold (the CAV platoon), the bank's operators
+are rational (:mod:`qbot_lab.diagnosis.rational`), and the classes whose faults change no dynamics (FDI, delay)
+use the healthy relation itself: FDI's residual is then the injected signal's response, delay's the healthy
+relation's with the predecessor's speed realigned by the lag that explains the run best. That lag is fitted to
+each run, so the delay hypothesis' norm carries a price (a weight chosen by validation).
 """
 
 from __future__ import annotations
@@ -47,7 +53,11 @@ from qbot_lab.errors import QbotLabError
 from qbot_lab.runs import Run, fault_member
 
 __all__ = ["Site", "Hypothesis", "TransmissibilityExpert", "paper_expert", "extended_expert", "fault_target",
-           "fault_targets"]
+           "fault_targets", "LAG_WEIGHTS"]
+
+#: The prices a lag-aware hypothesis' norm may carry (:func:`extended_expert`'s ``lag_weight``), for validation
+#: to choose from: 1 to 16 in steps of 2^(1/4), since a novice's best price lies closer to 1 than an expert's.
+LAG_WEIGHTS = tuple(round(2 ** (k / 4), 3) for k in range(17))
 
 
 def fault_target(run: Run) -> int | None:
@@ -73,14 +83,17 @@ class Hypothesis:
 
     ``weights`` scale each operator's norm before they are added (default 1 each). A hypothesis whose operators
     read held speeds (lost messages) is open only where the receiver's record shows a hold of ``hold_gate``
-    samples or more (:mod:`qbot_lab.diagnosis.holds`; learnt by :meth:`fit`).
+    samples or more (:mod:`qbot_lab.diagnosis.holds`; learnt by :meth:`fit`). ``healthy_relation``: the fault
+    changes no dynamics (a message falsified or delayed), so the operators are the healthy relation at the
+    target, fitted where it is healthy; a delay-aware one learns only its lags on the hypothesis' own runs.
     """
 
     label: str
     target: int | None
-    operators: list[FIRTransmissibility]
+    operators: list
     weights: list[float] | None = None
     hold_gate: int | None = None
+    healthy_relation: bool = False
 
     def __post_init__(self) -> None:
         if self.weights is None:
@@ -101,16 +114,25 @@ class Hypothesis:
         return str(self.site)
 
     @property
+    def priced(self) -> bool:
+        """Whether its norm carries a lag's price: a healthy relation realigned by a lag fitted to each run
+        (:func:`extended_expert`'s ``lag_weight``)."""
+        return self.healthy_relation and any(op.lag_input is not None for op in self.operators)
+
+    @property
     def reads_holds(self) -> bool:
         """Whether its operators read held speeds (``"h<i>"``), so that it is gated by the holds seen."""
         return any(name[0] == "h" for op in self.operators for name in op.inputs)
 
-    def fit(self, runs: Sequence[Run], others: Sequence[Run] = ()) -> None:
-        """Identify the operators on ``runs`` (this hypothesis' own); a hypothesis that reads held speeds also
-        learns its gate from the holds on its link in ``runs`` and in ``others`` (runs of the other classes,
+    def fit(self, runs: Sequence[Run], others: Sequence[Run] = (), healthy: Sequence[Run] = ()) -> None:
+        """Identify the operators on ``runs`` (this hypothesis' own), or, with ``healthy_relation``, on
+        ``healthy`` (runs in which the target is healthy); a hypothesis that reads held speeds also learns its
+        gate from the holds on its link in ``runs`` and in ``others`` (runs of the other classes,
         :func:`qbot_lab.diagnosis.holds.hold_gate`)."""
         for operator in self.operators:
-            operator.fit(runs)
+            operator.fit(healthy if self.healthy_relation else runs)
+            if self.healthy_relation and operator.lag_input is not None:
+                operator.learn_lags(runs)
         if self.reads_holds:
             self.hold_gate = hold_gate([run.msg_seq for run in runs], [run.msg_seq for run in others], self.target)
 
@@ -125,6 +147,9 @@ class Hypothesis:
         """Weighted sum of the operators' windowed residual norms, shape (N,)."""
         total = np.zeros(run.samples)
         for operator, weight in zip(self.operators, self.weights):
+            if hasattr(operator, "windowed_norm"):  # a rational operator realigns each window for itself
+                total = total + weight * operator.windowed_norm(run, window)
+                continue
             estimate, _ = operator.predict(run)
             total = total + weight * windowed_norm(signal(run, operator.output) - estimate, window)
         return total
@@ -143,10 +168,15 @@ class TransmissibilityExpert:
         One healthy hypothesis per candidate robot (label ``"healthy"``, its ``target`` set): when given, the
         fault is first located at the robot whose healthy norm is largest relative to its healthy level, and
         only the hypotheses at that robot compete.
+    lag_weight : float
+        The price in the weights of its rational lag-aware hypotheses (:func:`extended_expert`), recorded so a
+        novice can set its own in its place.
     """
 
-    def __init__(self, hypotheses: list[Hypothesis], window: int = 100, detectors: list[Hypothesis] | None = None):
+    def __init__(self, hypotheses: list[Hypothesis], window: int = 100, detectors: list[Hypothesis] | None = None,
+                 lag_weight: float = 1.0):
         self.hypotheses, self.window, self.detectors = hypotheses, window, detectors or []
+        self.lag_weight = lag_weight
 
     @property
     def classes_(self) -> list[str]:
@@ -161,7 +191,8 @@ class TransmissibilityExpert:
             own = [run for run in runs if hypothesis.matches(run)]
             if not own:
                 raise QbotLabError(f"no training runs of {hypothesis.name}")
-            hypothesis.fit(own, [run for run in runs if run.label != hypothesis.label])
+            healthy = [run for run in runs if fault_target(run) != hypothesis.target]
+            hypothesis.fit(own, [run for run in runs if run.label != hypothesis.label], healthy)
         self.detector_levels_ = []
         for detector in self.detectors:
             healthy = [run for run in runs if fault_target(run) != detector.target]
@@ -183,9 +214,10 @@ class TransmissibilityExpert:
         """The fitted expert as JSON values: every operator's taps, the detectors' levels."""
         def hyp(h: Hypothesis) -> dict:
             return {"label": h.label, "target": h.target, "weights": h.weights, "hold_gate": h.hold_gate,
-                    "operators": [operator_to_json(op) for op in h.operators]}
+                    "healthy_relation": h.healthy_relation, "operators": [operator_to_json(op) for op in h.operators]}
 
-        return {"kind": "qbot_lab.expert", "window": self.window, "hypotheses": [hyp(h) for h in self.hypotheses],
+        return {"kind": "qbot_lab.expert", "window": self.window, "lag_weight": self.lag_weight,
+                "hypotheses": [hyp(h) for h in self.hypotheses],
                 "detectors": [hyp(h) for h in self.detectors],
                 "detector_levels": getattr(self, "detector_levels_", []), "samples": getattr(self, "samples_", None)}
 
@@ -194,11 +226,11 @@ class TransmissibilityExpert:
         """The inverse of :meth:`to_json`."""
         def hyp(h: dict) -> Hypothesis:
             return Hypothesis(h["label"], h["target"], [operator_from_json(o) for o in h["operators"]], h["weights"],
-                              h.get("hold_gate"))
+                              h.get("hold_gate"), bool(h.get("healthy_relation", False)))
 
         try:
             expert = cls([hyp(h) for h in data["hypotheses"]], window=int(data["window"]),
-                         detectors=[hyp(h) for h in data["detectors"]])
+                         detectors=[hyp(h) for h in data["detectors"]], lag_weight=float(data.get("lag_weight", 1.0)))
             expert.detector_levels_ = [float(x) for x in data["detector_levels"]]
             if data["samples"] is not None:
                 expert.samples_ = int(data["samples"])
@@ -258,13 +290,14 @@ def paper_expert(classes: Sequence[str], d: int = 10, r: int = 10, ridge: float 
 
 
 def _robot_operators(target: int, d: int, r: int, ridge: float, lag: bool, yaw: bool, max_lag: int,
-                     reverse: bool = False, yaw_signal: str = "w", hold: bool = False):
+                     reverse: bool = False, yaw_signal: str = "w", hold: bool = False, rational: int = 0):
     """The operators at a follower robot: its speed from its predecessor's (and its own yaw rate), and, with
     ``yaw``, its yaw rate from both speeds. ``reverse``: the predecessor's speed from the robot's instead (the
     inverse relation; better where the robot's own dynamics are slower than its zeros, see :func:`fit_experts`).
     ``yaw_signal``: the yaw channel, ``"w"`` (the encoders) or ``"g"`` (the gyro). ``hold``: the predecessor's
     speed as the robot holds it from its messages (``"h<target>"``, :mod:`qbot_lab.diagnosis.holds`) in place of
-    the speed itself, for faults that drop messages."""
+    the speed itself, for faults that drop messages. ``rational`` > 0: rational operators of that order
+    (:mod:`qbot_lab.diagnosis.rational`, poles and zeros) in place of the FIRs (not for ``reverse``)."""
     sender = f"v{target - 1}"
     if reverse:
         return [FIRTransmissibility(sender, (f"v{target}",), d=d, r=r, ridge=ridge, max_lag=max_lag)]
@@ -273,6 +306,12 @@ def _robot_operators(target: int, d: int, r: int, ridge: float, lag: bool, yaw: 
     lag_input = sender if lag else None
     turn = f"{yaw_signal}{target}"
     speed_inputs = (sender, turn) if yaw else (sender,)
+    if rational:
+        from qbot_lab.diagnosis.rational import RationalTransmissibility
+
+        return [RationalTransmissibility(output, inputs, na=rational, nb=rational, lag_input=lag_input,
+                                         max_lag=max_lag)
+                for output, inputs in [(f"v{target}", speed_inputs), *([(turn, (sender, f"v{target}"))] * yaw)]]
     operators = [FIRTransmissibility(f"v{target}", speed_inputs, d=d, r=r, ridge=ridge, lag_input=lag_input,
                                      max_lag=max_lag)]
     if yaw:
@@ -286,7 +325,8 @@ def extended_expert(classes: Sequence[str], robots: int = 3, d: int = 10, r: int
                     yaw: bool = True, lag: bool = True, holding: Sequence[str] = ("delay",),
                     dropping: Sequence[str] = ("dos",),
                     targets: Mapping[str, Sequence[int]] | None = None,
-                    reverse_detectors: Sequence[int] = (), yaw_signal: str = "w") -> TransmissibilityExpert:
+                    reverse_detectors: Sequence[int] = (), yaw_signal: str = "w", rational: int = 0,
+                    healthy_relation: Sequence[str] = (), lag_weight: float = 1.0) -> TransmissibilityExpert:
     """The extended expert (module docstring): locate the faulty robot, then a per-class bank at that robot.
 
     ``locate``, ``yaw`` and ``lag`` switch its three additions off one by one (for the ablation); ``holding``
@@ -297,22 +337,31 @@ def extended_expert(classes: Sequence[str], robots: int = 3, d: int = 10, r: int
     fault can enter (default: every follower); :func:`fault_targets` reads them off training runs.
     ``reverse_detectors``: robots whose healthy detector runs the inverse relation (speed only). ``yaw_signal``
     names the yaw channel the operators use (``"w"``: the encoders, ``"g"``: the gyro; see
-    :class:`qbot_lab.data.platforms.Platform`).
+    :class:`qbot_lab.data.platforms.Platform`). ``rational`` > 0: the hypotheses' operators are rational, of that
+    order (:mod:`qbot_lab.diagnosis.rational`); ``healthy_relation`` names the classes whose faults change no
+    dynamics (their operators are the healthy relation, :class:`Hypothesis`); ``lag_weight`` multiplies the norm
+    of such a hypothesis if it is lag-aware (:attr:`Hypothesis.priced`): its lag is fitted to each run, which
+    lowers its residual on other classes' runs too, and the weight is that freedom's price (chosen by
+    validation: :func:`~qbot_lab.diagnosis.offline.fit_experts`).
     """
     weights = [1.0, track / 2] if yaw else [1.0]
     every = range(2, robots + 1)
     where = {label: list(targets[label]) if targets else list(every) for label in classes}
     hypotheses = [Hypothesis(label, target, _robot_operators(target, d, r, ridge, lag and label in holding, yaw,
-                                                             max_lag, yaw_signal=yaw_signal,
-                                                             hold=label in dropping), weights)
+                                                             max_lag, yaw_signal=yaw_signal, hold=label in dropping,
+                                                             rational=rational),
+                             weights, healthy_relation=label in healthy_relation)
                   for label in classes for target in where[label]]
+    for hypothesis in hypotheses:
+        if hypothesis.priced:
+            hypothesis.weights = [w * lag_weight for w in weights]
     watched = sorted({t for ts in where.values() for t in ts})
     detectors = [Hypothesis("healthy", target, _robot_operators(target, d, r, ridge, False, yaw, max_lag,
                                                                 reverse=target in reverse_detectors,
                                                                 yaw_signal=yaw_signal),
                             [1.0] if target in reverse_detectors else weights)
                  for target in watched] if locate else None
-    return TransmissibilityExpert(hypotheses, window=window, detectors=detectors)
+    return TransmissibilityExpert(hypotheses, window=window, detectors=detectors, lag_weight=lag_weight)
 
 
 def fault_targets(runs: Sequence[Run]) -> dict[str, list[int]]:

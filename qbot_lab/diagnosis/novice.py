@@ -20,7 +20,7 @@ from typing import Any
 
 import numpy as np
 
-from qbot_lab.diagnosis.expert import Site, TransmissibilityExpert, fault_target
+from qbot_lab.diagnosis.expert import LAG_WEIGHTS, Site, TransmissibilityExpert, fault_target
 from qbot_lab.diagnosis.holds import hold_open
 from qbot_lab.diagnosis.transmissibility import check_runs, signal
 from qbot_lab.errors import QbotLabError
@@ -40,7 +40,9 @@ class OperatorSpec:
 
     ``group`` names the hypothesis (``class@member``) or detector (``healthy@member``) it belongs to, for people;
     the code finds a network's hypothesis by its :attr:`site`. ``hold_gate``: its hypothesis' gate
-    (:attr:`qbot_lab.diagnosis.expert.Hypothesis.hold_gate`), None for an ungated one.
+    (:attr:`qbot_lab.diagnosis.expert.Hypothesis.hold_gate`), None for an ungated one. ``priced``: its
+    hypothesis' norm carries a lag's price (the expert's rational lag-aware hypotheses, whose ``weight`` here
+    leaves it out): the novice sets its own (:meth:`Novice.calibrate`), since it cannot fit a lag per run.
     """
 
     group: str
@@ -50,6 +52,7 @@ class OperatorSpec:
     inputs: tuple[str, ...]
     weight: float
     hold_gate: int | None = None
+    priced: bool = False
 
     @property
     def site(self) -> Site:
@@ -61,9 +64,11 @@ def operator_specs(expert: TransmissibilityExpert) -> list[OperatorSpec]:
     """The networks a novice needs to imitate ``expert`` (its hypotheses, then its detectors)."""
     specs = []
     for hypothesis in [*expert.hypotheses, *expert.detectors]:
+        priced = hypothesis.priced
+        price = expert.lag_weight if priced else 1.0
         for operator, weight in zip(hypothesis.operators, hypothesis.weights):
             specs.append(OperatorSpec(hypothesis.name, hypothesis.label, hypothesis.target, operator.output,
-                                      operator.inputs, float(weight), hypothesis.hold_gate))
+                                      operator.inputs, float(weight) / price, hypothesis.hold_gate, priced))
     return specs
 
 
@@ -129,6 +134,12 @@ class Novice:
             raise QbotLabError("every operator must have the same number of inputs")
         self.net = EnsembleMLP(len(self.specs), width.pop() * params.history, params.hidden, linear=params.linear)
         self.detector_levels_: list[float] = []
+        self.lag_weight_ = 1.0
+
+    @property
+    def weights(self) -> np.ndarray:
+        """Each network's weight in its hypothesis' norm (the lag's price included), shape (networks,)."""
+        return np.array([s.weight * (self.lag_weight_ if s.priced else 1.0) for s in self.specs])
 
     @property
     def hypotheses(self) -> list[Site]:
@@ -158,24 +169,51 @@ class Novice:
         network or from ``networks`` alone (then only their groups are in it)."""
         estimates = self.estimates(run, networks) if estimates is None else estimates
         specs = self.specs if networks is None else [self.specs[i] for i in networks]
+        weights = self.weights if networks is None else self.weights[list(networks)]
         norms: dict[str, np.ndarray] = {}
-        for spec, estimate in zip(specs, estimates):
-            norm = spec.weight * causal_norm(signal(run, spec.output) - estimate, self.params.window)
+        for spec, weight, estimate in zip(specs, weights, estimates):
+            norm = weight * causal_norm(signal(run, spec.output) - estimate, self.params.window)
             norms[spec.site] = norms.get(spec.site, 0.0) + norm
         return norms
 
     def calibrate(self, runs: Sequence[Run], most: int = 300) -> None:
         """Learn each detector's healthy level: its median mean norm on runs where its robot is healthy
-        (at most ``most`` of them, evenly spread: a median needs no more)."""
+        (at most ``most`` of them, evenly spread: a median needs no more); a novice with priced networks
+        then sets its lag's price on the same runs (:meth:`_price_lag`)."""
         runs = list(runs)
         runs = runs[:: max(1, len(runs) // most)]
-        detecting = [i for i, spec in enumerate(self.specs) if spec.label == "healthy"]  # only these run
+        priced = any(spec.priced for spec in self.specs)
+        detecting = None if priced else [i for i, spec in enumerate(self.specs) if spec.label == "healthy"]
+        self.lag_weight_ = 1.0
         norms = [self.group_norms(run, networks=detecting) for run in runs]
         levels = []
         for detector, target in zip(self.detectors, self.detector_targets):
             levels.append(float(np.median([np.mean(n[detector]) for n, run in zip(norms, runs)
                                            if fault_target(run) != target])))
         self.detector_levels_ = levels
+        if priced:
+            self._price_lag(runs, norms)
+
+    def _price_lag(self, runs: Sequence[Run], norms: Sequence[dict[Site, np.ndarray]]) -> None:
+        """The lag's price as the expert's is chosen (:func:`qbot_lab.diagnosis.offline.fit_experts`): of
+        :data:`~qbot_lab.diagnosis.expert.LAG_WEIGHTS`, the one with the most ``runs`` right, then the largest
+        worst margin; ``norms`` are their group norms at price 1."""
+        from qbot_lab.diagnosis.selection import margin
+
+        sites = {spec.site for spec in self.specs if spec.priced}
+        best = None
+        for price in LAG_WEIGHTS:
+            right, worst = 0, np.inf
+            for run, n in zip(runs, norms):
+                priced = {site: norm * price if site in sites else norm for site, norm in n.items()}
+                scores = self._located_class_norms(self._gated(run, priced, False), False)[:, self.params.window:]
+                scores = scores.mean(axis=1)
+                truth = self.classes_.index(run.label)
+                right += int(np.argmin(scores) == truth)
+                worst = min(worst, margin(scores, truth))
+            if best is None or (right, worst) > best[:2]:
+                best = (right, worst, price)
+        self.lag_weight_ = float(best[2])
 
     @property
     def gates(self) -> dict[Site, int]:
@@ -231,7 +269,7 @@ class Novice:
         torch.save(self.net.state_dict(), buffer)
         meta = {"kind": "qbot_lab.novice", "schema_version": 1, "classes": self.classes_,
                 "params": asdict(self.params), "specs": [asdict(s) for s in self.specs],
-                "detector_levels": self.detector_levels_, **(extra or {})}
+                "detector_levels": self.detector_levels_, "lag_weight": self.lag_weight_, **(extra or {})}
         write_bytes(folder / f"{name}.pt", buffer.getvalue())
         write_bytes(folder / f"{name}.json", json.dumps(meta, indent=1).encode())
 
@@ -254,6 +292,7 @@ class Novice:
                          meta["classes"], NoviceParams(params["history"], tuple(params["hidden"]), params["window"],
                                                        bool(params.get("linear", False))))
             novice.detector_levels_ = [float(x) for x in meta["detector_levels"]]
+            novice.lag_weight_ = float(meta.get("lag_weight", 1.0))
         except (json.JSONDecodeError, UnicodeDecodeError, KeyError, TypeError, ValueError) as exc:
             raise CheckpointError(f"{meta_path} is corrupt: {exc}") from None
         try:

@@ -8,7 +8,7 @@ from typing import Any
 
 import numpy as np
 
-from qbot_lab.diagnosis.expert import extended_expert, fault_targets, paper_expert
+from qbot_lab.diagnosis.expert import LAG_WEIGHTS, extended_expert, fault_targets, paper_expert
 from qbot_lab.diagnosis.scoring import score
 from qbot_lab.diagnosis.selection import select, validation_split
 from qbot_lab.diagnosis.transmissibility import check_runs
@@ -101,12 +101,33 @@ def fit_experts(train: Sequence[Run], classes: Sequence[str], window: int = 100,
                 for d, r in platform.order_grid}
         best, order_rows[key] = select(grid, fit, held, classes)
         d, r = (int(part.split("=")[1]) for part in best.split())
-        chosen[key] = {"d": d, "r": r}
+        chosen[key], extra = {"d": d, "r": r}, {}
+        if key == "transmissibility_extended" and platform.rational_orders:
+            extra, rows = _rational_settings(make, classes, d, r, window, platform.healthy_relation,
+                                             platform.rational_orders, fit, held)
+            chosen[key].update(extra)
+            order_rows[key] += rows
         start = time.perf_counter()
-        experts[key] = make(classes, d=d, r=r, window=window).fit(train)
+        experts[key] = make(classes, d=d, r=r, window=window, **extra).fit(train)
         fit_s[key] = time.perf_counter() - start
     return {"experts": experts, "orders": chosen, "order_search": order_rows, "ablation": ablation_rows,
             "validation_runs": len(held), "fit_s": fit_s}
+
+
+def _rational_settings(make, classes: Sequence[str], d: int, r: int, window: int, healthy: Sequence[str],
+                       orders: Sequence[int], fit: Sequence[Run], held: Sequence[Run]) -> tuple[dict, list[dict]]:
+    """The rational hypotheses' order (highest validation accuracy, then mean margin), then the lag-aware
+    hypothesis' weight (highest accuracy, then worst margin: the weight moves the boundary between the delay
+    and the other classes), with the detectors' FIR orders ``d``, ``r`` fixed. Returns them and the rows."""
+    def candidate(**kw):
+        return lambda: make(classes, d=d, r=r, window=window, healthy_relation=healthy, **kw)
+
+    best, rows = select({f"rational n={n}": candidate(rational=n) for n in orders}, fit, held, classes)
+    n = int(best.split("=")[1])
+    best, weighed = select({f"rational n={n} lag weight {w:g}": candidate(rational=n, lag_weight=w)
+                            for w in LAG_WEIGHTS}, fit, held, classes, tie="worst")
+    settings = {"rational": n, "healthy_relation": list(healthy), "lag_weight": float(best.split()[-1])}
+    return settings, rows + weighed
 
 
 def evaluate_experts(train: Sequence[Run], test: Sequence[Run], window: int = 100,

@@ -94,14 +94,17 @@ class OnlineClassifier:
         self._sums_by_run = self._sums.reshape(networks, runs)
         groups = list(dict.fromkeys(spec.site for spec in novice.specs))
         self._group_of = np.zeros((len(groups), networks))
-        for g, spec in enumerate(novice.specs):
-            self._group_of[groups.index(spec.site), g] = spec.weight
-        self._norms = np.zeros((len(groups), runs))
+        for g, (spec, weight) in enumerate(zip(novice.specs, novice.weights)):
+            self._group_of[groups.index(spec.site), g] = weight
+        self._norms = np.zeros((len(groups) + 1, runs))  # and a last row, infinite: a class that never
+        self._norms[-1] = np.inf  # enters a robot (the CAV platoon's motor fault, but at vehicle 2)
+        self._group_norms = self._norms[:-1]
         self._targets = np.asarray(novice.detector_targets)
         self._detector_rows = np.array([groups.index(d) for d in novice.detectors])
         self._levels = np.asarray(novice.detector_levels_, dtype=float)[:, None]
         self._anomaly = np.zeros((len(self._detector_rows), runs))
-        self._class_rows = np.array([[groups.index(Site(c, t)) for t in self._targets] for c in self.classes])
+        self._class_rows = np.array([[groups.index(Site(c, t)) if Site(c, t) in groups else len(groups)
+                                      for t in self._targets] for c in self.classes])
         self._ring = np.zeros((4 * robots, 2 * history, runs), dtype=f32)
         self._ring_flat = self._ring.reshape(-1)
         self._latest = np.zeros((4 * robots, runs))
@@ -187,7 +190,7 @@ class OnlineClassifier:
         self._k += 1
         np.sum(self._squares, axis=1, out=self._sums)
         np.sqrt(self._sums, out=self._sums)
-        np.matmul(self._group_of, self._sums_by_run, out=self._norms)
+        np.matmul(self._group_of, self._sums_by_run, out=self._group_norms)
         if len(self._gated_rows):  # a gated hypothesis is closed where its link showed no hold long enough
             opened = self._excess.max(axis=0)[self._gated_links] >= self._gates
             self._norms[self._gated_rows] = np.where(opened, self._norms[self._gated_rows], np.inf)

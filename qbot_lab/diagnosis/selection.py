@@ -49,9 +49,12 @@ def select(
     fit_runs: Sequence[Run],
     validation_runs: Sequence[Run],
     classes: Sequence[str],
+    tie: str = "mean",
 ) -> tuple[str, list[dict[str, Any]]]:
     """Fit every candidate expert on ``fit_runs``, score it on ``validation_runs``; the best has the highest
-    accuracy, then the highest mean margin. Returns its name and a row per candidate."""
+    accuracy, then the highest mean margin (``tie="mean"``) or the highest worst margin (``tie="worst"``: for a
+    setting that moves a boundary between classes, where the mean gains on one side what it loses on the
+    other). Returns its name and a row per candidate."""
     rows = []
     truth = [run.label for run in validation_runs]
     for name, make in candidates.items():
@@ -61,6 +64,6 @@ def select(
         result = score(truth, predicted, classes)
         margins = [margin(s, expert.classes_.index(t)) for s, t in zip(scores, truth)]
         rows.append({"candidate": name, "accuracy": result["accuracy"], "mean_margin": float(np.mean(margins)),
-                     "per_class": result["per_class"]})
-    best = max(rows, key=lambda row: (row["accuracy"], row["mean_margin"]))
+                     "worst_margin": float(np.min(margins)), "per_class": result["per_class"]})
+    best = max(rows, key=lambda row: (row["accuracy"], row[f"{tie}_margin"]))
     return best["candidate"], rows

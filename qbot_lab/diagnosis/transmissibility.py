@@ -20,7 +20,7 @@ from qbot_lab.data.metrics import best_lag
 from qbot_lab.errors import QbotLabError
 from qbot_lab.runs import Run
 
-__all__ = ["signal", "check_runs", "FIRTransmissibility", "windowed_norm", "operator_to_json",
+__all__ = ["signal", "check_runs", "shift", "FIRTransmissibility", "windowed_norm", "operator_to_json",
            "operator_from_json"]
 
 
@@ -60,7 +60,7 @@ def check_runs(runs: Sequence[Run], need: int = 1) -> int:
     return samples
 
 
-def _shift(x: np.ndarray, lag: int) -> np.ndarray:
+def shift(x: np.ndarray, lag: int) -> np.ndarray:
     """``x`` delayed by ``lag`` samples, the start padded with the first value."""
     if lag == 0:
         return x
@@ -121,7 +121,7 @@ class FIRTransmissibility:
             low, high = getattr(self, "lag_range_", (0, self.max_lag))
             lag = low + best_lag(signal(run, self.lag_input)[: run.samples - low],
                                      signal(run, self.lag_reference)[low:], high - low)
-            channels = [_shift(x, lag) if name == self.lag_input else x for x, name in zip(channels, self.inputs)]
+            channels = [shift(x, lag) if name == self.lag_input else x for x, name in zip(channels, self.inputs)]
         return np.stack(channels), lag
 
     def _design(self, run: Run) -> tuple[np.ndarray, slice]:
@@ -171,8 +171,11 @@ class FIRTransmissibility:
         return estimate, valid
 
 
-def operator_to_json(op: FIRTransmissibility) -> dict:
-    """A fitted operator as JSON values (settings and taps)."""
+def operator_to_json(op) -> dict:
+    """A fitted operator (FIR, or rational: :mod:`qbot_lab.diagnosis.rational`) as JSON values (settings and
+    coefficients)."""
+    if not isinstance(op, FIRTransmissibility):
+        return op.to_json()
     out = {"output": op.output, "inputs": list(op.inputs), "d": op.d, "r": op.r, "ridge": op.ridge,
            "lag_input": op.lag_input, "lag_reference": op.lag_reference, "max_lag": op.max_lag}
     if hasattr(op, "taps_"):
@@ -182,8 +185,12 @@ def operator_to_json(op: FIRTransmissibility) -> dict:
     return out
 
 
-def operator_from_json(data: dict) -> FIRTransmissibility:
+def operator_from_json(data: dict):
     """The inverse of :func:`operator_to_json`."""
+    if data.get("kind") == "rational":
+        from qbot_lab.diagnosis.rational import RationalTransmissibility
+
+        return RationalTransmissibility.from_json(data)
     op = FIRTransmissibility(data["output"], data["inputs"], d=int(data["d"]), r=int(data["r"]),
                              ridge=float(data["ridge"]), lag_input=data["lag_input"],
                              lag_reference=data["lag_reference"], max_lag=int(data["max_lag"]))
