@@ -133,7 +133,6 @@ def test_bad_cav_configuration_is_refused(change, message):
 
 def test_rational_operator_holds_the_slow_mode_and_finds_the_delay():
     from qbot_lab.diagnosis.rational import RationalTransmissibility
-    from qbot_lab.diagnosis.transmissibility import operator_from_json, operator_to_json
 
     cfg = CAVConfig().replace(fault={"delay": [2.0, 2.0001], "delay_senders": [4]})  # 2 s into vehicle 5
     healthy = simulate(cfg.replace(fault={"name": "none"}), list(range(8)))
@@ -145,7 +144,7 @@ def test_rational_operator_holds_the_slow_mode_and_finds_the_delay():
     lagged = RationalTransmissibility("v5", ("v4",), na=6, nb=6, lag_input="v4").fit(healthy[:6])
     lagged.learn_lags(delayed[:3])
     assert lagged.lag_range_ == (20, 20)  # the 2 s delay, in samples
-    again = operator_from_json(operator_to_json(lagged))
+    again = RationalTransmissibility.from_json(lagged.to_json())
     for run in delayed[3:]:
         aligned, _ = again.predict(run)
         unaligned, _ = operator.predict(run)

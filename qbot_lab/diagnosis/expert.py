@@ -41,6 +41,7 @@ from typing import NamedTuple
 import numpy as np
 
 from qbot_lab.diagnosis.holds import hold_gate, hold_open
+from qbot_lab.diagnosis.rational import RationalTransmissibility
 from qbot_lab.diagnosis.transmissibility import (
     FIRTransmissibility,
     check_runs,
@@ -214,7 +215,7 @@ class TransmissibilityExpert:
         """The fitted expert as JSON values: every operator's taps, the detectors' levels."""
         def hyp(h: Hypothesis) -> dict:
             return {"label": h.label, "target": h.target, "weights": h.weights, "hold_gate": h.hold_gate,
-                    "healthy_relation": h.healthy_relation, "operators": [operator_to_json(op) for op in h.operators]}
+                    "healthy_relation": h.healthy_relation, "operators": [_operator_json(op) for op in h.operators]}
 
         return {"kind": "qbot_lab.expert", "window": self.window, "lag_weight": self.lag_weight,
                 "hypotheses": [hyp(h) for h in self.hypotheses],
@@ -225,7 +226,7 @@ class TransmissibilityExpert:
     def from_json(cls, data: dict) -> TransmissibilityExpert:
         """The inverse of :meth:`to_json`."""
         def hyp(h: dict) -> Hypothesis:
-            return Hypothesis(h["label"], h["target"], [operator_from_json(o) for o in h["operators"]], h["weights"],
+            return Hypothesis(h["label"], h["target"], [_operator(o) for o in h["operators"]], h["weights"],
                               h.get("hold_gate"), bool(h.get("healthy_relation", False)))
 
         try:
@@ -281,6 +282,16 @@ class TransmissibilityExpert:
         return [self.classes_[int(np.argmin(self.run_scores(run)))] for run in runs]
 
 
+def _operator_json(op) -> dict:
+    """A fitted operator, FIR or rational, as JSON values."""
+    return op.to_json() if isinstance(op, RationalTransmissibility) else operator_to_json(op)
+
+
+def _operator(data: dict):
+    """The inverse of :func:`_operator_json`."""
+    return RationalTransmissibility.from_json(data) if data.get("kind") == "rational" else operator_from_json(data)
+
+
 def paper_expert(classes: Sequence[str], d: int = 10, r: int = 10, ridge: float = 0.0,
                  window: int = 100) -> TransmissibilityExpert:
     """The paper's expert: per class, one operator estimating qbot2's speed from qbot1's and qbot3's."""
@@ -307,8 +318,6 @@ def _robot_operators(target: int, d: int, r: int, ridge: float, lag: bool, yaw: 
     turn = f"{yaw_signal}{target}"
     speed_inputs = (sender, turn) if yaw else (sender,)
     if rational:
-        from qbot_lab.diagnosis.rational import RationalTransmissibility
-
         return [RationalTransmissibility(output, inputs, na=rational, nb=rational, lag_input=lag_input,
                                          max_lag=max_lag)
                 for output, inputs in [(f"v{target}", speed_inputs), *([(turn, (sender, f"v{target}"))] * yaw)]]

@@ -171,11 +171,8 @@ class FIRTransmissibility:
         return estimate, valid
 
 
-def operator_to_json(op) -> dict:
-    """A fitted operator (FIR, or rational: :mod:`qbot_lab.diagnosis.rational`) as JSON values (settings and
-    coefficients)."""
-    if not isinstance(op, FIRTransmissibility):
-        return op.to_json()
+def operator_to_json(op: FIRTransmissibility) -> dict:
+    """A fitted operator as JSON values (settings and taps)."""
     out = {"output": op.output, "inputs": list(op.inputs), "d": op.d, "r": op.r, "ridge": op.ridge,
            "lag_input": op.lag_input, "lag_reference": op.lag_reference, "max_lag": op.max_lag}
     if hasattr(op, "taps_"):
@@ -185,12 +182,8 @@ def operator_to_json(op) -> dict:
     return out
 
 
-def operator_from_json(data: dict):
+def operator_from_json(data: dict) -> FIRTransmissibility:
     """The inverse of :func:`operator_to_json`."""
-    if data.get("kind") == "rational":
-        from qbot_lab.diagnosis.rational import RationalTransmissibility
-
-        return RationalTransmissibility.from_json(data)
     op = FIRTransmissibility(data["output"], data["inputs"], d=int(data["d"]), r=int(data["r"]),
                              ridge=float(data["ridge"]), lag_input=data["lag_input"],
                              lag_reference=data["lag_reference"], max_lag=int(data["max_lag"]))
