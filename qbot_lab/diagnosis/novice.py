@@ -205,9 +205,8 @@ class Novice:
         for price in LAG_WEIGHTS:
             right, worst = 0, np.inf
             for run, n in zip(runs, norms):
-                priced = {site: norm * price if site in sites else norm for site, norm in n.items()}
-                scores = self._located_class_norms(self._gated(run, priced, False), False)[:, self.params.window:]
-                scores = scores.mean(axis=1)
+                scores = self._run_scores(run, {site: norm * price if site in sites else norm
+                                                for site, norm in n.items()})
                 truth = self.classes_.index(run.label)
                 right += int(np.argmin(scores) == truth)
                 worst = min(worst, margin(scores, truth))
@@ -250,7 +249,11 @@ class Novice:
 
     def run_scores(self, run: Run) -> np.ndarray:
         """Per class, the mean norm over the run (located once per run): the per-run decision's basis."""
-        return self.class_norms(run, per_sample=False)[:, self.params.window :].mean(axis=1)
+        return self._run_scores(run, self.group_norms(run))
+
+    def _run_scores(self, run: Run, norms: dict[Site, np.ndarray]) -> np.ndarray:
+        located = self._located_class_norms(self._gated(run, norms, per_sample=False), per_sample=False)
+        return located[:, self.params.window :].mean(axis=1)
 
     def predict(self, runs: Sequence[Run]) -> list[str]:
         """Per-run decisions: the class with the lowest mean norm."""
