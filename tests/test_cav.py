@@ -14,7 +14,7 @@ from qbot_lab.data.dataset import Dataset, DatasetSpec, generate
 from qbot_lab.data.executors import InlineExecutor
 from qbot_lab.diagnosis.expert import extended_expert, fault_targets
 from qbot_lab.diagnosis.offline import reversed_detectors
-from qbot_lab.errors import ConfigError
+from qbot_lab.errors import ConfigError, QbotLabError
 from qbot_lab.runs import load_run, save_run
 from qbot_lab.study.cav_example import classify_windows, operator_check, switching_example
 
@@ -144,6 +144,8 @@ def test_rational_operator_holds_the_slow_mode_and_finds_the_delay():
     lagged = RationalTransmissibility("v5", ("v4",), na=6, nb=6, lag_input="v4").fit(healthy[:6])
     lagged.learn_lags(delayed[:3])
     assert lagged.lag_range_ == (20, 20)  # the 2 s delay, in samples
+    with pytest.raises(QbotLabError, match="healthy_relation needs rational"):
+        extended_expert(["fdi", "delay"], robots=5, yaw=False, healthy_relation=["fdi", "delay"])
     again = RationalTransmissibility.from_json(lagged.to_json())
     for run in delayed[3:]:
         aligned, _ = again.predict(run)

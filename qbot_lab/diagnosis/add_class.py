@@ -13,6 +13,7 @@ from qbot_lab.data.platforms import get_platform
 from qbot_lab.diagnosis.dagger import DaggerRun, dagger_epochs, plot_log, validate
 from qbot_lab.diagnosis.expert import Hypothesis, TransmissibilityExpert, _robot_operators
 from qbot_lab.diagnosis.models import TrainingLog, read_expert_file, write_expert_file
+from qbot_lab.diagnosis.rational import RationalTransmissibility
 from qbot_lab.diagnosis.novice import Novice, operator_specs
 from qbot_lab.diagnosis.rollouts import rollouts, training_samples
 from qbot_lab.diagnosis.training import TrainingConfig, rollout_config
@@ -51,7 +52,7 @@ def add_class(model: Path, new: Sequence[Run], old: Sequence[Run], config: Any, 
     if any(run.label != label for run in new) or label in trained.classes_:
         raise QbotLabError(f"give runs of one new class; the model already knows {', '.join(trained.classes_)}")
     template = expert.hypotheses[0].operators[0]
-    if not hasattr(template, "d"):
+    if isinstance(template, RationalTransmissibility):
         raise QbotLabError(f"{model}'s expert uses rational operators (a CAV model); adding a class to it is not "
                            "supported: train the classes together (qbot-lab train)")
     platform = get_platform(saved.get("platform", "qbot"))  # its yaw channel; whether the class holds messages

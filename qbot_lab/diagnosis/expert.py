@@ -47,8 +47,6 @@ from qbot_lab.diagnosis.transmissibility import (
     check_runs,
     operator_from_json,
     operator_to_json,
-    signal,
-    windowed_norm,
 )
 from qbot_lab.errors import QbotLabError
 from qbot_lab.runs import Run, fault_member
@@ -148,11 +146,7 @@ class Hypothesis:
         """Weighted sum of the operators' windowed residual norms, shape (N,)."""
         total = np.zeros(run.samples)
         for operator, weight in zip(self.operators, self.weights):
-            if hasattr(operator, "windowed_norm"):  # a rational operator realigns each window for itself
-                total = total + weight * operator.windowed_norm(run, window)
-                continue
-            estimate, _ = operator.predict(run)
-            total = total + weight * windowed_norm(signal(run, operator.output) - estimate, window)
+            total = total + weight * operator.windowed_norm(run, window)
         return total
 
 
@@ -192,7 +186,8 @@ class TransmissibilityExpert:
             own = [run for run in runs if hypothesis.matches(run)]
             if not own:
                 raise QbotLabError(f"no training runs of {hypothesis.name}")
-            healthy = [run for run in runs if fault_target(run) != hypothesis.target]
+            healthy = [run for run in runs if fault_target(run) != hypothesis.target] \
+                if hypothesis.healthy_relation else ()
             hypothesis.fit(own, [run for run in runs if run.label != hypothesis.label], healthy)
         self.detector_levels_ = []
         for detector in self.detectors:
@@ -353,6 +348,8 @@ def extended_expert(classes: Sequence[str], robots: int = 3, d: int = 10, r: int
     lowers its residual on other classes' runs too, and the weight is that freedom's price (chosen by
     validation: :func:`~qbot_lab.diagnosis.offline.fit_experts`).
     """
+    if healthy_relation and not rational:
+        raise QbotLabError("extended_expert: healthy_relation needs rational operators (rational > 0)")
     weights = [1.0, track / 2] if yaw else [1.0]
     every = range(2, robots + 1)
     where = {label: list(targets[label]) if targets else list(every) for label in classes}

@@ -107,11 +107,14 @@ class RationalTransmissibility:
         lags = [self._best_lag(run, 0, self.max_lag) for run in runs]
         self.lag_range_ = (min(lags), max(lags))
 
-    def predict(self, run: Run) -> tuple[np.ndarray, slice]:
-        """The simulated output and its valid range (the whole run)."""
+    def _check(self, run: Run) -> None:
         if not hasattr(self, "a_"):
             raise QbotLabError("the operator is not fitted")
         check_runs([run], need=self.length + 1)
+
+    def predict(self, run: Run) -> tuple[np.ndarray, slice]:
+        """The simulated output and its valid range (the whole run)."""
+        self._check(run)
         lag = 0
         if self.lag_input is not None:
             lag = self._best_lag(run, *getattr(self, "lag_range_", (0, self.max_lag)))
@@ -120,11 +123,11 @@ class RationalTransmissibility:
     def windowed_norm(self, run: Run, window: int) -> np.ndarray:
         """The residual norm E(k, w) of (5.20) per sample; a delay-aware operator takes, in each window, the lag
         of its range that explains that window best (a delay that starts mid-run is realigned where it acts)."""
+        self._check(run)
         z = signal(run, self.output)
         if self.lag_input is None:
-            return windowed_norm(z - self.predict(run)[0], window)
+            return windowed_norm(z - self._estimate(run, 0), window)
         low, high = getattr(self, "lag_range_", (0, self.max_lag))
-        check_runs([run], need=self.length + 1)
         return np.min([windowed_norm(z - self._estimate(run, lag), window) for lag in range(low, high + 1)], axis=0)
 
     def to_json(self) -> dict:

@@ -170,6 +170,10 @@ class FIRTransmissibility:
         estimate[valid] = rows @ self.taps_.reshape(-1)
         return estimate, valid
 
+    def windowed_norm(self, run: Run, window: int) -> np.ndarray:
+        """The residual norm E(k, w) of (5.20) per sample (NaN where the estimate or a full window is missing)."""
+        return windowed_norm(signal(run, self.output) - self.predict(run)[0], window)
+
 
 def operator_to_json(op: FIRTransmissibility) -> dict:
     """A fitted operator as JSON values (settings and taps)."""
