@@ -185,11 +185,17 @@ def test_a_novice_sets_its_own_lag_price_and_streams_it_online(rational, tmp_pat
 
     train, held, fitted = rational
     expert = fitted["experts"]["transmissibility_extended"]
-    novice = Novice(operator_specs(expert), expert.classes_, NoviceParams(history=20, hidden=(8,), linear=True))
+    params = NoviceParams(history=20, hidden=(8,), linear=True, older=6, older_step=10)
+    novice = Novice(operator_specs(expert), expert.classes_, params)
     for spec, hypothesis in zip(novice.specs, expert.hypotheses):  # the expert's price is left out of the specs
         assert spec.priced == hypothesis.priced
         assert spec.weight * (expert.lag_weight if spec.priced else 1.0) == hypothesis.weights[0]
-    x = np.concatenate([causal_windows(run, novice.specs, 20) for run in train[::10]], axis=1)
+        # the delay networks imitate the relation at lag 0 and search the expert's lags on their own estimates
+        assert spec.lags == (hypothesis.operators[0].lag_range_ if spec.label == "delay" else None)
+    delay = next(i for i, spec in enumerate(novice.specs) if spec.lags is not None)
+    operator = expert.hypotheses[delay].operators[0]
+    assert np.array_equal(expert_targets(expert, held[0])[delay], operator.estimate(held[0]))
+    x = np.concatenate([causal_windows(run, novice.specs, novice.params.ages) for run in train[::10]], axis=1)
     novice.net.set_scaling(x, np.concatenate([expert_targets(expert, run) for run in train[::10]], axis=1))
     novice.calibrate(train)
     assert novice.lag_weight_ in LAG_WEIGHTS
@@ -197,7 +203,27 @@ def test_a_novice_sets_its_own_lag_price_and_streams_it_online(rational, tmp_pat
     novice.save(tmp_path, "novice")
     back, meta = Novice.load(tmp_path, "novice")
     assert meta["lag_weight"] == back.lag_weight_ == 4.0
+    assert back.specs == novice.specs and back.params == params
     run = held[-1]
     online = OnlineClassifier(back, run.robots)
     streamed = [online.step(run.v[:, k], run.yaw_rate[:, k], None).index for k in range(run.samples)]
     assert np.array_equal(streamed, novice.decisions(run))
+
+
+def test_older_inputs_reach_far_back_and_the_realigned_norm_finds_the_lag():
+    from qbot_lab.diagnosis.novice import NoviceParams, causal_norm, causal_windows, realigned_norm
+    from qbot_lab.diagnosis.transmissibility import shift
+
+    params = NoviceParams(history=3, older=2, older_step=10)
+    assert params.ages.tolist() == [22, 12, 2, 1, 0]
+    run = simulate(CAVConfig(), [0])[0]
+    spec = type("Spec", (), {"inputs": ("v1",)})()
+    x = causal_windows(run, [spec], params.ages)[0]  # (N, 5)
+    v1 = run.v[0]
+    assert np.array_equal(x[30], v1[[8, 18, 28, 29, 30]])
+    assert np.array_equal(x[15], [0.0, v1[3], v1[13], v1[14], v1[15]])  # zeros before t = 0
+    estimate = v1 + np.sin(np.arange(run.samples))  # any signal; the output is it, 7 samples later
+    z = shift(estimate, 7)
+    assert np.allclose(realigned_norm(z, estimate, (5, 9), 50), 0.0, atol=1e-9)
+    assert np.all(realigned_norm(z, estimate, (0, 5), 50)[60:] > 0.1)  # the lag outside the range
+    assert np.array_equal(realigned_norm(z, estimate, (7, 7), 50), causal_norm(z - shift(estimate, 7), 50))

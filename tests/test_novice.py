@@ -89,7 +89,7 @@ def _linear_novice(trained):
     novice, _ = Novice.load(root / "model")
     linear = Novice(novice.specs, novice.classes_, dataclasses.replace(novice.params, hidden=(8,), linear=True))
     expert = load_model(root / "model")["transmissibility_extended"]
-    x = np.concatenate([causal_windows(run, linear.specs, linear.params.history) for run in d0[:3]], axis=1)
+    x = np.concatenate([causal_windows(run, linear.specs, linear.params.ages) for run in d0[:3]], axis=1)
     y = np.concatenate([expert_targets(expert, run) for run in d0[:3]], axis=1)
     linear.net.set_scaling(x, y)
     linear.detector_levels_ = novice.detector_levels_
@@ -207,7 +207,7 @@ def test_training_configs_load_and_refuse_unknown_keys(tmp_path):
     paper = load_training_config(training / "paper.toml")
     assert (paper.dagger_epochs, paper.rollouts) == (40, 100)
     cav, cav_paper = load_training_config("cav"), load_training_config("cav_paper")
-    assert cav.linear and cav_paper.linear and cav_paper.history == cav.history
+    assert cav.linear and cav_paper.linear and (cav_paper.history, cav_paper.older) == (cav.history, cav.older)
     assert (cav_paper.dagger_epochs, cav_paper.rollouts) == (40, 100)
     assert cav_paper.replay > 0 and paper.replay > 0 and cav.replay == 0  # replay: at the paper scales only
     bad = tmp_path / "t.toml"

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from qbot_lab.cli.args import Parser, cav_config, class_list, generate_dataset, seed
+from qbot_lab.cli.args import Parser, cav_config, class_list, duration, generate_dataset, seed
 from qbot_lab.errors import QbotLabError
 
 
@@ -20,6 +20,8 @@ def register(commands) -> None:
     cav_data.add_argument("--classes", type=class_list, default=("motor", "fdi", "delay"),
                           help="comma-separated classes (default motor,fdi,delay)")
     cav_data.add_argument("--workers", type=int, default=1, help="parallel workers (default 1)")
+    cav_data.add_argument("--duration", type=duration,
+                          help="run length in s (default: the configuration's, 50 s, the paper's)")
     cav_data.add_argument("--config", type=Path, help="TOML file with CAV configuration overrides")
     cav_data.set_defaults(handler=cav_dataset)
     cav_ops = cav_commands.add_parser("operators", help="model-based transmissibility vs identified FIR operator")
@@ -38,8 +40,10 @@ def cav_dataset(args: argparse.Namespace) -> None:
     from qbot_lab.data.dataset import DatasetSpec
     from qbot_lab.data.executors import make_executor
 
-    spec = DatasetSpec(config=cav_config(args.config), per_class=args.per_class, seed=args.seed,
-                       classes=args.classes)
+    config = cav_config(args.config)
+    if args.duration is not None:
+        config = config.replace(sim={"duration": args.duration})
+    spec = DatasetSpec(config=config, per_class=args.per_class, seed=args.seed, classes=args.classes)
     wall = generate_dataset(args.out, spec, make_executor("process", args.workers), 500, "cav dataset")
     runs = args.per_class * len(spec.classes)
     print(f"{runs} CAV runs ({', '.join(spec.classes)} x {args.per_class}) in {args.out}: {wall:.1f} s "

@@ -93,7 +93,8 @@ def train(d0: Sequence[Run], config: Any, out: Path, settings: TrainingConfig = 
     header = {"settings": asdict(settings), "classes": classes, "d0_runs": len(d0), "expert_orders": fitted["orders"]}
     write_expert_file(out, expert, paper, to_mapping(config), platform_of(config))
     log = TrainingLog(out / "log.json")
-    params = NoviceParams(settings.history, tuple(settings.hidden), settings.window, settings.linear)
+    params = NoviceParams(settings.history, tuple(settings.hidden), settings.window, settings.linear,
+                          settings.older, settings.older_step)
     with watch("validation_runs"):
         validation = rollouts(config, classes, settings.validation_per_class * len(classes), settings.seed, 999)
     done = [e["epoch"] for e in log.entries]

@@ -22,12 +22,12 @@ import numpy as np
 
 from qbot_lab.diagnosis.expert import LAG_WEIGHTS, Site, TransmissibilityExpert, fault_target
 from qbot_lab.diagnosis.holds import hold_open
-from qbot_lab.diagnosis.transmissibility import check_runs, signal
+from qbot_lab.diagnosis.transmissibility import check_runs, shift, signal
 from qbot_lab.errors import QbotLabError
 from qbot_lab.runs import Run, write_bytes
 
-__all__ = ["OperatorSpec", "operator_specs", "expert_targets", "causal_windows", "causal_norm", "Novice",
-           "CheckpointError", "NoviceParams"]
+__all__ = ["OperatorSpec", "operator_specs", "expert_targets", "causal_windows", "causal_norm", "realigned_norm",
+           "Novice", "CheckpointError", "NoviceParams"]
 
 
 class CheckpointError(QbotLabError):
@@ -42,7 +42,10 @@ class OperatorSpec:
     the code finds a network's hypothesis by its :attr:`site`. ``hold_gate``: its hypothesis' gate
     (:attr:`qbot_lab.diagnosis.expert.Hypothesis.hold_gate`), None for an ungated one. ``priced``: its
     hypothesis' norm carries a lag's price (the expert's rational lag-aware hypotheses, whose ``weight`` here
-    leaves it out): the novice sets its own (:meth:`Novice.calibrate`), since it cannot fit a lag per run.
+    leaves it out): the novice sets its own (:meth:`Novice.calibrate`). ``lags``: a delay-aware network
+    (:attr:`~qbot_lab.diagnosis.rational.RationalTransmissibility.realigns_estimate`) imitates its operator at
+    lag 0, and its norm is, per window, the smallest over these lags (low, high; samples) of the residual against
+    its own estimate delayed by the lag (:func:`realigned_norm`), as the expert's; None for any other network.
     """
 
     group: str
@@ -53,6 +56,7 @@ class OperatorSpec:
     weight: float
     hold_gate: int | None = None
     priced: bool = False
+    lags: tuple[int, int] | None = None
 
     @property
     def site(self) -> Site:
@@ -67,29 +71,36 @@ def operator_specs(expert: TransmissibilityExpert) -> list[OperatorSpec]:
         priced = hypothesis.priced
         price = expert.lag_weight if priced else 1.0
         for operator, weight in zip(hypothesis.operators, hypothesis.weights):
+            lags = getattr(operator, "lag_range_", (0, operator.max_lag)) if operator.realigns_estimate else None
             specs.append(OperatorSpec(hypothesis.name, hypothesis.label, hypothesis.target, operator.output,
-                                      operator.inputs, float(weight) / price, hypothesis.hold_gate, priced))
+                                      operator.inputs, float(weight) / price, hypothesis.hold_gate, priced,
+                                      None if lags is None else tuple(int(x) for x in lags)))
     return specs
 
 
 def expert_targets(expert: TransmissibilityExpert, run: Run) -> np.ndarray:
-    """Every operator's estimate on ``run``, shape (networks, N); NaN where the noncausal estimate is undefined."""
+    """Every operator's estimate on ``run``, shape (networks, N), at lag 0 for an operator that realigns its
+    estimate (the network's norm searches the lag); NaN where the noncausal estimate is undefined."""
     rows = []
     for hypothesis in [*expert.hypotheses, *expert.detectors]:
         for operator in hypothesis.operators:
-            rows.append(operator.predict(run)[0])
+            rows.append(operator.estimate(run) if operator.realigns_estimate else operator.predict(run)[0])
     return np.stack(rows)
 
 
-def causal_windows(run: Run, specs: Sequence[OperatorSpec], history: int) -> np.ndarray:
-    """Inputs of every network at every sample: the last ``history`` samples of its input signals, oldest
-    first, zeros before t = 0 (the platoon starts at rest). Shape (networks, N, inputs * history)."""
+def causal_windows(run: Run, specs: Sequence[OperatorSpec], ages: Sequence[int]) -> np.ndarray:
+    """Inputs of every network at every sample: its input signals ``ages`` samples before it (oldest first, as
+    :attr:`NoviceParams.ages`), zeros before t = 0 (the platoon starts at rest). Shape
+    (networks, N, inputs * len(ages))."""
+    ages = np.asarray(ages, dtype=int)
+    span = int(ages.max()) + 1
     out = []
     for spec in specs:
         channels = []
         for name in spec.inputs:
-            padded = np.concatenate([np.zeros(history - 1), signal(run, name)])
-            channels.append(np.lib.stride_tricks.sliding_window_view(padded, history))
+            padded = np.concatenate([np.zeros(span - 1), signal(run, name)])
+            window = np.lib.stride_tricks.sliding_window_view(padded, span)
+            channels.append(window if span == len(ages) else window[:, span - 1 - ages])
         out.append(np.concatenate(channels, axis=1))
     return np.stack(out)
 
@@ -101,15 +112,31 @@ def causal_norm(residual: np.ndarray, window: int) -> np.ndarray:
     return np.sqrt(np.maximum(squares - shifted[..., : squares.shape[-1]], 0.0))
 
 
+def realigned_norm(z: np.ndarray, estimate: np.ndarray, lags: tuple[int, int], window: int) -> np.ndarray:
+    """Per sample, the smallest over lags low..high (samples) of the causal norm of ``z`` against ``estimate``
+    delayed by the lag (its start held at its first value, as :func:`~.transmissibility.shift`)."""
+    low, high = lags
+    return np.min([causal_norm(z - shift(estimate, lag), window) for lag in range(low, high + 1)], axis=0)
+
+
 @dataclass(frozen=True)
 class NoviceParams:
-    """The novice's shape: ``history`` input samples, ``hidden`` layer widths, residual ``window``, and whether
-    each network has a linear path beside its layers (:class:`~qbot_lab.diagnosis.networks.EnsembleMLP`)."""
+    """The novice's shape: ``history`` input samples and ``older`` ones every ``older_step`` before those,
+    ``hidden`` layer widths, residual ``window``, and whether each network has a linear path beside its layers
+    (:class:`~qbot_lab.diagnosis.networks.EnsembleMLP`)."""
 
     history: int = 40
     hidden: tuple[int, ...] = (128,) * 6
     window: int = 100
     linear: bool = False
+    older: int = 0
+    older_step: int = 10
+
+    @property
+    def ages(self) -> np.ndarray:
+        """The input samples' ages (samples before the present), oldest first."""
+        last = self.history - 1
+        return np.concatenate([last + self.older_step * np.arange(self.older, 0, -1), np.arange(last, -1, -1)])
 
 
 class Novice:
@@ -132,7 +159,7 @@ class Novice:
         width = {len(spec.inputs) for spec in self.specs}
         if len(width) != 1:
             raise QbotLabError("every operator must have the same number of inputs")
-        self.net = EnsembleMLP(len(self.specs), width.pop() * params.history, params.hidden, linear=params.linear)
+        self.net = EnsembleMLP(len(self.specs), width.pop() * len(params.ages), params.hidden, linear=params.linear)
         self.detector_levels_: list[float] = []
         self.lag_weight_ = 1.0
 
@@ -161,7 +188,7 @@ class Novice:
         (indices into :attr:`specs`)."""
         check_runs([run], need=1)
         specs = self.specs if networks is None else [self.specs[i] for i in networks]
-        return self.net.predict(causal_windows(run, specs, self.params.history), networks=networks)
+        return self.net.predict(causal_windows(run, specs, self.params.ages), networks=networks)
 
     def group_norms(self, run: Run, estimates: np.ndarray | None = None,
                     networks: Sequence[int] | None = None) -> dict[Site, np.ndarray]:
@@ -172,7 +199,9 @@ class Novice:
         weights = self.weights if networks is None else self.weights[list(networks)]
         norms: dict[str, np.ndarray] = {}
         for spec, weight, estimate in zip(specs, weights, estimates):
-            norm = weight * causal_norm(signal(run, spec.output) - estimate, self.params.window)
+            z = signal(run, spec.output)
+            norm = weight * (causal_norm(z - estimate, self.params.window) if spec.lags is None
+                             else realigned_norm(z, estimate, spec.lags, self.params.window))
             norms[spec.site] = norms.get(spec.site, 0.0) + norm
         return norms
 
@@ -291,9 +320,12 @@ class Novice:
             if meta.get("kind") != "qbot_lab.novice" or meta.get("schema_version") != 1:
                 raise CheckpointError(f"{meta_path} is not a qbot_lab novice checkpoint")
             params = meta["params"]
-            novice = cls([OperatorSpec(**{**s, "inputs": tuple(s["inputs"])}) for s in meta["specs"]],
+            novice = cls([OperatorSpec(**{**s, "inputs": tuple(s["inputs"]),
+                                          "lags": None if s.get("lags") is None else tuple(s["lags"])})
+                          for s in meta["specs"]],
                          meta["classes"], NoviceParams(params["history"], tuple(params["hidden"]), params["window"],
-                                                       bool(params.get("linear", False))))
+                                                       bool(params.get("linear", False)), int(params.get("older", 0)),
+                                                       int(params.get("older_step", 10))))
             novice.detector_levels_ = [float(x) for x in meta["detector_levels"]]
             novice.lag_weight_ = float(meta.get("lag_weight", 1.0))
         except (json.JSONDecodeError, UnicodeDecodeError, KeyError, TypeError, ValueError) as exc:

@@ -1,7 +1,7 @@
 """The online classifier: fed one 0.1 s sample at a time, it returns the current decision and the class norms.
 
-It runs the novice's networks in numpy on ring buffers of the last ``history`` samples and the last
-``window + 1`` squared residuals, so a step costs a handful of small matrix products and never looks at a
+It runs the novice's networks in numpy on ring buffers of the samples they read (back to the oldest) and of the
+last ``window + 1`` squared residuals, so a step costs a handful of small matrix products and never looks at a
 future sample. Its decisions equal :meth:`qbot_lab.diagnosis.novice.Novice.decisions` on the whole run.
 """
 
@@ -32,12 +32,13 @@ class OnlineDecision:
 class OnlineClassifier:
     """Streaming fault classification with a trained :class:`Novice`, for one run or ``runs`` runs at once.
 
-    A step writes the new sample into a doubled ring buffer (so the last ``history`` samples are always one
-    contiguous slice), gathers every network's input window with one precomputed index table per ring phase,
-    runs the ensemble in float32 (the precision it was trained in; its input scaling folded into the first
-    layer) into preallocated layer buffers, and keeps the last ``window + 1`` squared residuals in a ring: no
-    array is allocated per step but the small decision it returns. Runs stepped together share every matrix
-    product (the weights are read once per step for all of them).
+    A step writes the new sample into a doubled ring buffer (so the samples back to the oldest a network reads
+    are always one contiguous slice), gathers every network's inputs with a precomputed index table shifted by
+    the ring's phase, runs the ensemble in float32 (the precision it was trained in; its input scaling folded
+    into the first layer) into preallocated layer buffers, and keeps the last ``window + 1`` squared residuals in
+    a ring (per lag, for a delay-aware network, beside a ring of its past estimates): no array is allocated per
+    step but the small decision it returns. Runs stepped together share every matrix product (the weights are
+    read once per step for all of them).
 
     Parameters
     ----------
@@ -52,7 +53,9 @@ class OnlineClassifier:
     def __init__(self, novice: Novice, robots: int = 3, runs: int = 1):
         net = novice.net
         self.classes = novice.classes_
-        self.history, self.window, self.robots, self.runs = novice.params.history, novice.params.window, robots, runs
+        self.window, self.robots, self.runs = novice.params.window, robots, runs
+        ages = novice.params.ages
+        self.span = span = int(ages.max()) + 1  # the samples the ring holds
         f32 = np.float32
         weights = [w.detach().numpy().astype(np.float64) for w in net.weights]
         biases = [b.detach().numpy().astype(np.float64) for b in net.biases]
@@ -77,18 +80,19 @@ class OnlineClassifier:
         self.needs_seq = any(name[0] == "h" for spec in novice.specs for name in spec.inputs) or bool(novice.gates)
         inputs = np.array([[index[name] for name in spec.inputs] for spec in novice.specs])
         outputs = np.array([index[spec.output] for spec in novice.specs])
-        networks, history = len(outputs), self.history
+        networks = len(outputs)
         self._outputs = (outputs[:, None] * runs + np.arange(runs)).ravel()  # into the latest sample, flattened
-        # ring[c, p, r] and ring[c, p + history, r] both hold run r's sample written at phase p: the window that
-        # ends at phase p is ring[c, p + 1 : p + 1 + history], oldest first, as the networks were trained
-        base = (inputs[:, :, None] * (2 * history) + 1 + np.arange(history)).reshape(networks, -1)
-        phases = base[None] + np.arange(history)[:, None, None]  # (phases, networks, inputs * history)
-        self._gather = phases[:, :, None, :] * runs + np.arange(runs)[None, None, :, None]
+        # ring[c, p, r] and ring[c, p + span, r] both hold run r's sample written at phase p: the samples that
+        # end at phase p are ring[c, p + 1 : p + 1 + span], oldest first; the networks read those of their ages
+        base = (inputs[:, :, None] * (2 * span) + 1 + (span - 1 - ages)).reshape(networks, -1)
+        self._gather = base[:, None, :] * runs + np.arange(runs)[None, :, None]  # at phase 0; phase p adds p * runs
+        self._index = np.zeros_like(self._gather)
         self._x = np.zeros((networks, runs, base.shape[1]), dtype=f32)
         self._layers = [np.zeros((networks, runs, w.shape[2]), dtype=f32) for w in self._weights]
         self._last_layer = self._layers[-1].reshape(-1)  # the estimates, scaled
         self._linear_out = np.zeros_like(self._layers[-1])
         self._estimate = np.zeros(networks * runs)
+        self._observed = np.zeros(networks * runs)
         self._residual = np.zeros(networks * runs)
         self._sums = np.zeros(networks * runs)
         self._sums_by_run = self._sums.reshape(networks, runs)
@@ -105,12 +109,13 @@ class OnlineClassifier:
         self._anomaly = np.zeros((len(self._detector_rows), runs))
         self._class_rows = np.array([[groups.index(Site(c, t)) if Site(c, t) in groups else len(groups)
                                       for t in self._targets] for c in self.classes])
-        self._ring = np.zeros((4 * robots, 2 * history, runs), dtype=f32)
+        self._ring = np.zeros((4 * robots, 2 * span, runs), dtype=f32)
         self._ring_flat = self._ring.reshape(-1)
         self._latest = np.zeros((4 * robots, runs))
         self._latest_flat = self._latest.reshape(-1)
         self._squares = np.zeros((networks * runs, self.window + 1))
         self._columns = np.arange(runs)
+        self._init_realigned(novice.specs, runs)
         self._holds = HoldReader((robots - 1, runs))
         self._excess = np.zeros((self.window + 1, robots - 1, runs))  # the window's excess ages, a ring
         gated = list(novice.gates.items())  # a gated hypothesis' row, its link (0-based) and its gate
@@ -119,10 +124,33 @@ class OnlineClassifier:
         self._gates = np.array([gate for _, gate in gated], dtype=float)[:, None]
         self.reset()
 
+    def _init_realigned(self, specs, runs: int) -> None:
+        """Buffers of the delay-aware networks (:attr:`~qbot_lab.diagnosis.novice.OperatorSpec.lags`): a ring of
+        each one's past estimates, long enough for its longest lag, and a ring of ``window + 1`` squared residuals
+        per lag, so its norm is the smallest over its lags, as :func:`~qbot_lab.diagnosis.novice.realigned_norm`."""
+        lagged = [g for g, spec in enumerate(specs) if spec.lags is not None]
+        self._realigned = (np.array(lagged, dtype=int)[:, None] * runs + np.arange(runs)).ravel()
+        spans = [range(specs[g].lags[0], specs[g].lags[1] + 1) for g in lagged]
+        width = max((len(span) for span in spans), default=0)  # shorter ranges repeat their last lag
+        table = np.array([[span[min(i, len(span) - 1)] for i in range(width)] for span in spans], dtype=int)
+        self._lag_table = np.repeat(table.reshape(len(lagged), width), runs, axis=0)  # (lagged * runs, width)
+        self._past_length = int(self._lag_table.max(initial=0)) + 1
+        self._past = np.zeros((len(self._realigned), self._past_length))
+        self._past_rows = np.arange(len(self._realigned))[:, None] * self._past_length
+        self._past_index = np.zeros_like(self._lag_table)
+        self._delayed = np.zeros(self._lag_table.shape)
+        self._lag_squares = np.zeros(self._lag_table.shape + (self.window + 1,))
+        self._lag_sums = np.zeros(self._lag_table.shape)
+        self._lagged_estimate = np.zeros(len(self._realigned))
+        self._lagged_observed = np.zeros((len(self._realigned), 1))
+        self._lag_norms = np.zeros(len(self._realigned))
+
     def reset(self) -> None:
         """Forget everything: the platoon starts at rest."""
         self._ring[...] = 0.0
         self._squares[...] = 0.0
+        self._past[...] = 0.0
+        self._lag_squares[...] = 0.0
         self._holds.reset()
         self._excess[...] = 0.0
         self._k = 0
@@ -154,8 +182,8 @@ class OnlineClassifier:
     def _forward(self, v: np.ndarray, yaw_rate: np.ndarray, gyro: np.ndarray | None,
                  seq: np.ndarray | None) -> None:
         """Write the sample, run the networks and update every norm and anomaly score, in place."""
-        robots, history = self.robots, self.history
-        phase = self._k % history
+        robots, span = self.robots, self.span
+        phase = self._k % span
         latest = self._latest
         latest[:robots], latest[robots : 2 * robots] = np.atleast_2d(v).T, np.atleast_2d(yaw_rate).T
         if gyro is not None:
@@ -168,9 +196,10 @@ class OnlineClassifier:
             latest[3 * robots + 1 :] = self._holds.step(latest[: robots - 1], np.atleast_2d(seq).T)
             self._excess[self._k % (self.window + 1)] = self._holds.excess
         self._ring[:, phase] = latest
-        self._ring[:, phase + history] = latest
+        self._ring[:, phase + span] = latest
         h = self._x
-        np.take(self._ring_flat, self._gather[phase], out=h, mode="clip")  # "raise" would buffer
+        np.add(self._gather, phase * self.runs, out=self._index)
+        np.take(self._ring_flat, self._index, out=h, mode="clip")  # "raise" would buffer
         last = len(self._weights) - 1
         for i, (w, b, out) in enumerate(zip(self._weights, self._biases, self._layers)):
             np.matmul(h, w, out=out)
@@ -184,15 +213,39 @@ class OnlineClassifier:
         estimate, residual = self._estimate, self._residual
         np.multiply(self._last_layer, self._y_std, out=estimate)
         np.add(estimate, self._y_mean, out=estimate)
-        np.take(self._latest_flat, self._outputs, out=residual, mode="clip")
-        np.subtract(residual, estimate, out=residual)
+        np.take(self._latest_flat, self._outputs, out=self._observed, mode="clip")
+        np.subtract(self._observed, estimate, out=residual)
         np.square(residual, out=self._squares[:, self._k % (self.window + 1)])
-        self._k += 1
         np.sum(self._squares, axis=1, out=self._sums)
         np.sqrt(self._sums, out=self._sums)
+        if len(self._realigned):
+            self._realigned_norms()
+        self._k += 1
         np.matmul(self._group_of, self._sums_by_run, out=self._group_norms)
         if len(self._gated_rows):  # a gated hypothesis is closed where its link showed no hold long enough
             opened = self._excess.max(axis=0)[self._gated_links] >= self._gates
             self._norms[self._gated_rows] = np.where(opened, self._norms[self._gated_rows], np.inf)
         np.take(self._norms, self._detector_rows, axis=0, out=self._anomaly, mode="clip")
         np.divide(self._anomaly, self._levels, out=self._anomaly)
+
+    def _realigned_norms(self) -> None:
+        """The delay-aware networks' norms (into the norms of this step): per lag, the residual against the
+        estimate that many samples back (the first estimate before the run began), windowed; the smallest."""
+        k, length = self._k, self._past_length
+        estimate = self._lagged_estimate
+        np.take(self._estimate, self._realigned, out=estimate)
+        if k == 0:
+            self._past[...] = estimate[:, None]
+        else:
+            self._past[:, k % length] = estimate
+        np.subtract(k, self._lag_table, out=self._past_index)
+        np.mod(self._past_index, length, out=self._past_index)
+        np.add(self._past_index, self._past_rows, out=self._past_index)
+        np.take(self._past, self._past_index, out=self._delayed)
+        np.take(self._observed, self._realigned, out=self._lagged_observed[:, 0])
+        np.subtract(self._lagged_observed, self._delayed, out=self._delayed)
+        np.square(self._delayed, out=self._lag_squares[:, :, k % (self.window + 1)])
+        np.sum(self._lag_squares, axis=2, out=self._lag_sums)
+        np.min(self._lag_sums, axis=1, out=self._lag_norms)
+        np.sqrt(self._lag_norms, out=self._lag_norms)
+        self._sums[self._realigned] = self._lag_norms

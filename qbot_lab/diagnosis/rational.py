@@ -91,15 +91,23 @@ class RationalTransmissibility:
                                f"unstable denominator (na={self.na}); choose a lower order")
         return self
 
-    def _estimate(self, run: Run, lag: int) -> np.ndarray:
+    def estimate(self, run: Run, lag: int = 0) -> np.ndarray:
+        """The simulated output, ``lag_input`` delayed by ``lag`` samples, shape (N,)."""
         from scipy.signal import lfilter
 
         return sum(lfilter(b, self.a_, x) for b, x in zip(self.b_, self._channels(run, lag)))
 
+    @property
+    def realigns_estimate(self) -> bool:
+        """A delay-aware operator whose lag input is its only input: delaying that input by a lag delays the
+        estimate by the same lag (the operator is linear and time-invariant, from rest), so a causal imitator can
+        learn the estimate at lag 0 and search the lag on its own past estimates."""
+        return self.lag_input is not None and self.inputs == (self.lag_input,)
+
     def _best_lag(self, run: Run, low: int, high: int) -> int:
         """The lag in low..high whose residual (over the samples every candidate shares) is smallest."""
         z = signal(run, self.output)[high:]
-        errors = [np.mean((z - self._estimate(run, lag)[high:]) ** 2) for lag in range(low, high + 1)]
+        errors = [np.mean((z - self.estimate(run, lag)[high:]) ** 2) for lag in range(low, high + 1)]
         return low + int(np.argmin(errors))
 
     def learn_lags(self, runs: Sequence[Run]) -> None:
@@ -118,7 +126,7 @@ class RationalTransmissibility:
         lag = 0
         if self.lag_input is not None:
             lag = self._best_lag(run, *getattr(self, "lag_range_", (0, self.max_lag)))
-        return self._estimate(run, lag), slice(0, run.samples)
+        return self.estimate(run, lag), slice(0, run.samples)
 
     def windowed_norm(self, run: Run, window: int) -> np.ndarray:
         """The residual norm E(k, w) of (5.20) per sample; a delay-aware operator takes, in each window, the lag
@@ -126,9 +134,9 @@ class RationalTransmissibility:
         self._check(run)
         z = signal(run, self.output)
         if self.lag_input is None:
-            return windowed_norm(z - self._estimate(run, 0), window)
+            return windowed_norm(z - self.estimate(run, 0), window)
         low, high = getattr(self, "lag_range_", (0, self.max_lag))
-        return np.min([windowed_norm(z - self._estimate(run, lag), window) for lag in range(low, high + 1)], axis=0)
+        return np.min([windowed_norm(z - self.estimate(run, lag), window) for lag in range(low, high + 1)], axis=0)
 
     def to_json(self) -> dict:
         """Settings and coefficients as JSON values."""

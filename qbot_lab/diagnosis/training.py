@@ -30,6 +30,10 @@ class TrainingConfig:
     ----------
     history : int
         Samples of past and present input the networks see (4 s covers the longest delay).
+    older, older_step : int
+        Further samples of older input the networks see, every ``older_step`` samples before those (0: none): a
+        relation that remembers longer than ``history`` (the CAV platoon's slowest: about 60 s) at a fraction
+        of the inputs a full-rate history would take.
     hidden : tuple of int
         Hidden layer widths of every network (paper: six of 128).
     linear : bool
@@ -78,6 +82,8 @@ class TrainingConfig:
     """
 
     history: int = 40
+    older: int = 0
+    older_step: int = 10
     hidden: tuple[int, ...] = (128, 128, 128, 128, 128, 128)
     linear: bool = False
     window: int = 100
@@ -98,11 +104,11 @@ class TrainingConfig:
     in_the_loop: bool = False
 
     def __post_init__(self) -> None:
-        for name in ("history", "window", "stride", "d0_epochs", "batch", "validation_per_class"):
+        for name in ("history", "older_step", "window", "stride", "d0_epochs", "batch", "validation_per_class"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value < 1:
                 raise QbotLabError(f"training.{name} must be a positive whole number, got {value!r}")
-        for name in ("dagger_epochs", "rollouts", "retrain_epochs", "replay", "seed"):
+        for name in ("older", "dagger_epochs", "rollouts", "retrain_epochs", "replay", "seed"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value < 0:
                 raise QbotLabError(f"training.{name} must be a whole number >= 0, got {value!r}")

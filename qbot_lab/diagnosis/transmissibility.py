@@ -160,6 +160,11 @@ class FIRTransmissibility:
             self.lag_range_ = (min(lags), max(lags))
         return self
 
+    @property
+    def realigns_estimate(self) -> bool:
+        """False: a lag-aware FIR realigns its input inside :meth:`predict`, by the lag its reference shows."""
+        return False
+
     def predict(self, run: Run) -> tuple[np.ndarray, slice]:
         """The estimate of the output (NaN outside the valid range) and the valid sample range."""
         if not hasattr(self, "taps_"):

@@ -15,7 +15,7 @@ import numpy as np
 from qbot_lab.diagnosis.expert import fault_target
 from qbot_lab.diagnosis.models import METHODS
 from qbot_lab.diagnosis.novice import Novice
-from qbot_lab.diagnosis.transmissibility import signal
+from qbot_lab.diagnosis.transmissibility import shift, signal
 from qbot_lab.figures import pyplot, save_png
 from qbot_lab.runs import Run
 from qbot_lab.study.table2 import NAMES, PAPER, PAPER_CLASSES, ROWS
@@ -36,13 +36,23 @@ def plot_estimates(novice: Novice, runs: Sequence[Run], path: Path, title: str) 
         for label in novice.classes_:
             for spec, estimate in zip(novice.specs, estimates):
                 if spec.site == (label, target) and spec.output == output:
-                    ax.plot(run.t, estimate, lw=0.9, label=f"{label} network")
+                    shown, legend = _realigned(spec, signal(run, output), estimate, run.t[1] - run.t[0])
+                    ax.plot(run.t, shown, lw=0.9, label=legend)
         ax.set(ylabel="speed (m/s)", title=f"{run.label} fault at {run.meta['fault']['location']}")
         ax.legend(loc="upper right", fontsize=7, ncol=4)
     axes[-1, 0].set_xlabel("time (s)")
     fig.suptitle(title)
     fig.tight_layout()
     save_png(fig, path)
+
+
+def _realigned(spec, z: np.ndarray, estimate: np.ndarray, dt: float) -> tuple[np.ndarray, str]:
+    """A network's estimate as its norm reads it, and its legend: a delay-aware network's delayed by the lag
+    that fits the whole run best."""
+    if spec.lags is None:
+        return estimate, f"{spec.label} network"
+    lag = min(range(spec.lags[0], spec.lags[1] + 1), key=lambda lag: np.mean((z - shift(estimate, lag)) ** 2))
+    return shift(estimate, lag), f"{spec.label} network, {lag * dt:.1f} s later"
 
 
 def plot_mean_norms(classes: Sequence[str], truth: Sequence[str], run_scores: dict[str, list], path: Path) -> None:
