@@ -227,3 +227,15 @@ def test_older_inputs_reach_far_back_and_the_realigned_norm_finds_the_lag():
     assert np.allclose(realigned_norm(z, estimate, (5, 9), 50), 0.0, atol=1e-9)
     assert np.all(realigned_norm(z, estimate, (0, 5), 50)[60:] > 0.1)  # the lag outside the range
     assert np.array_equal(realigned_norm(z, estimate, (7, 7), 50), causal_norm(z - shift(estimate, 7), 50))
+
+
+def test_training_refuses_networks_that_read_further_back_than_d0_runs_last(tmp_path):
+    from qbot_lab.diagnosis.dagger import train
+    from qbot_lab.diagnosis.training import TrainingConfig
+    from qbot_lab.errors import QbotLabError
+
+    config = CAVConfig()
+    d0 = simulate(config.replace(fault={"name": "fdi"}), [0, 1])  # 50 s: 501 samples
+    with pytest.raises(QbotLabError, match="read 600 samples back"):
+        train(d0, config, tmp_path / "m", TrainingConfig(history=100, older=50, older_step=10))
+    assert not (tmp_path / "m" / "expert.json").exists()

@@ -87,3 +87,16 @@ def test_failed_run_keeps_an_existing_output(tmp_path):
     assert main(["simulate", "--duration", "1", "--robot", str(tmp_path / "none.xml"), "--out", str(out)]) == 2
     assert out.read_bytes() == before
     assert np.array_equal(load_run(out).t, np.arange(11) * 0.1)
+
+
+def test_cav_dataset_takes_a_run_length(tmp_path, capsys):
+    from qbot_lab.data.dataset import Dataset
+
+    assert main(["cav", "dataset", "--per-class", "1", "--classes", "fdi", "--duration", "20",
+                 "--out", str(tmp_path / "d")]) == 0
+    (run,) = list(Dataset(tmp_path / "d"))
+    assert run.samples == 201 and run.meta["config"]["sim"]["duration"] == 20.0
+    with pytest.raises(SystemExit):
+        main(["cav", "dataset", "--per-class", "1", "--duration", "-5", "--out", str(tmp_path / "e")])
+    assert "--duration: must be a positive number of seconds" in capsys.readouterr().err
+    assert not (tmp_path / "e").exists()

@@ -266,3 +266,19 @@ def test_replay_retrains_on_the_new_samples_and_a_fixed_draw_of_the_rest():
     assert np.array_equal(x, again) and np.array_equal(y[:, :25], x[..., 0][:, :25])
     with pytest.raises(QbotLabError, match="replay"):
         TrainingConfig(replay=-1)
+
+
+def test_a_training_started_from_another_s_d0_stage_equals_one_from_scratch(trained, config, tmp_path):
+    from qbot_lab.diagnosis.dagger import start_from
+
+    root, d0, _ = trained
+    lab = dataclasses.replace(TINY, rollout_tier="lab")
+    scratch = train(d0, config, tmp_path / "scratch", lab)
+    start_from(root / "model", tmp_path / "seeded")
+    messages = []
+    seeded = train(d0, config, tmp_path / "seeded", lab, progress=messages.append)
+    assert "resuming after epoch 0" in messages and not any("choosing" in m for m in messages)  # no expert fit
+    for name in ("expert.json", "novice_d0.pt", "novice.pt", "round-001.pt", "aggregate-001.json"):
+        assert (tmp_path / "scratch" / name).read_bytes() == (tmp_path / "seeded" / name).read_bytes(), name
+    assert seeded["epochs"][0]["copied_from"] == "model" and seeded["expert_orders"] == scratch["expert_orders"]
+    assert "expert_fit" not in seeded["breakdown_s"]  # the copied stage is not this training's time

@@ -10,11 +10,12 @@ policies, so its mistakes change the states it then sees (DAgger's own case). A 
 chance that the expert labels a sample whatever the agreement) is kept.
 
 The model folder's format is :mod:`qbot_lab.diagnosis.models`'s; an interrupted training resumes from its last
-finished epoch.
+finished epoch, with the experts its D0 stage saved.
 """
 
 from __future__ import annotations
 
+import json
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, field
@@ -26,15 +27,16 @@ import numpy as np
 from qbot_lab.config import to_mapping
 from qbot_lab.data.platforms import platform_of
 from qbot_lab.diagnosis.expert import TransmissibilityExpert
-from qbot_lab.diagnosis.models import TrainingLog, write_expert_file
+from qbot_lab.diagnosis.models import TrainingLog, read_expert_file, write_expert_file
 from qbot_lab.diagnosis.novice import Novice, NoviceParams, operator_specs
 from qbot_lab.diagnosis.offline import fit_experts
 from qbot_lab.diagnosis.rollouts import disagreement, record_aggregate, replay_aggregate, rollouts, training_samples
 from qbot_lab.diagnosis.scoring import score
 from qbot_lab.diagnosis.training import YAW_SIGNALS, BetaSchedule, Stopwatch, TrainingConfig, rollout_config
-from qbot_lab.runs import Run
+from qbot_lab.errors import QbotLabError
+from qbot_lab.runs import Run, write_bytes
 
-__all__ = ["train", "DaggerRun", "dagger_epochs", "validate", "plot_log"]
+__all__ = ["train", "start_from", "DaggerRun", "dagger_epochs", "validate", "plot_log"]
 
 
 @dataclass
@@ -85,24 +87,35 @@ def train(d0: Sequence[Run], config: Any, out: Path, settings: TrainingConfig = 
     classes = list(dict.fromkeys(run.label for run in d0))
     started = time.perf_counter()
     watch = Stopwatch()
-    say("choosing the experts' FIR orders by validation on D0")
-    with watch("expert_fit"):
-        fitted = fit_experts(d0, classes, settings.window, np.random.default_rng([settings.seed, 3]),
-                             yaw_signal=YAW_SIGNALS[settings.yaw])
-    expert, paper = fitted["experts"]["transmissibility_extended"], fitted["experts"]["transmissibility"]
-    header = {"settings": asdict(settings), "classes": classes, "d0_runs": len(d0), "expert_orders": fitted["orders"]}
-    write_expert_file(out, expert, paper, to_mapping(config), platform_of(config))
-    log = TrainingLog(out / "log.json")
     params = NoviceParams(settings.history, tuple(settings.hidden), settings.window, settings.linear,
                           settings.older, settings.older_step)
+    reach, shortest = int(params.ages.max()) + 1, min(run.samples for run in d0)
+    if reach > shortest:
+        raise QbotLabError(f"the networks read {reach} samples back (training.history, older, older_step), more than "
+                           f"D0's shortest run holds ({shortest}): their oldest inputs would be zeros in every "
+                           f"sample; make longer runs (--duration) or read less far back")
+    log = TrainingLog(out / "log.json")
+    done = [e["epoch"] for e in log.entries]
+    resuming = 0 in done and (out / "novice_d0.pt").exists() and "expert_orders" in log.header
+    if resuming:  # the D0 stage's experts as it saved them (fitting them again gives the same)
+        saved = read_expert_file(out)
+        expert, paper = (TransmissibilityExpert.from_json(saved[key]) for key in ("extended", "paper"))
+        orders = log.header["expert_orders"]
+    else:
+        say("choosing the experts' FIR orders by validation on D0")
+        with watch("expert_fit"):
+            fitted = fit_experts(d0, classes, settings.window, np.random.default_rng([settings.seed, 3]),
+                                 yaw_signal=YAW_SIGNALS[settings.yaw])
+        expert, paper = fitted["experts"]["transmissibility_extended"], fitted["experts"]["transmissibility"]
+        orders = fitted["orders"]
+        write_expert_file(out, expert, paper, to_mapping(config), platform_of(config))
+    header = {"settings": asdict(settings), "classes": classes, "d0_runs": len(d0), "expert_orders": orders}
     with watch("validation_runs"):
         validation = rollouts(config, classes, settings.validation_per_class * len(classes), settings.seed, 999)
-    done = [e["epoch"] for e in log.entries]
     novice = Novice(operator_specs(expert), classes, params)
     with watch("d0_labelling"):
         x0, y0 = training_samples(d0, expert, novice, stride=settings.stride)
     xa, ya = x0[:, :0], y0[:, :0]
-    resuming = 0 in done and (out / "novice_d0.pt").exists()
     updates = 0
     if resuming:
         last = max(done)
@@ -140,11 +153,28 @@ def train(d0: Sequence[Run], config: Any, out: Path, settings: TrainingConfig = 
     wall = time.perf_counter() - started
     breakdown: dict[str, float] = {}
     for entry in log.entries:
+        if "copied_from" in entry:  # another training's D0 stage (start_from): not this one's time
+            continue
         for part, seconds in entry.get("timings_s", {}).items():
             breakdown[part] = breakdown.get(part, 0.0) + seconds
     say(f"trained in {wall:.0f} s; where the time went (all epochs in the log): {Stopwatch.describe(breakdown)}")
     return {**header, "epochs": log.entries, "wall_s": wall, "network_sample_updates": updates,
             "breakdown_s": breakdown}
+
+
+def start_from(source: Path, out: Path) -> None:
+    """Give the training in ``out`` the D0 stage of the one in ``source`` (its experts, its D0 novice and epoch 0
+    of its log), so that a training on the same D0 with the same settings but DAgger's rollouts resumes after
+    epoch 0 instead of repeating it (the reproduction's lab-rollout model); nothing where ``out`` has a log."""
+    source, out = Path(source), Path(out)
+    if (out / "log.json").exists():
+        return
+    out.mkdir(parents=True, exist_ok=True)
+    for name in ("expert.json", "novice_d0.pt", "novice_d0.json"):
+        write_bytes(out / name, (source / name).read_bytes())
+    saved = json.loads((source / "log.json").read_text(encoding="utf-8"))  # last: it marks the stage as done
+    epochs = [{**entry, "copied_from": source.name} for entry in saved["epochs"] if entry["epoch"] == 0]
+    write_bytes(out / "log.json", json.dumps({**saved, "epochs": epochs}, indent=1).encode())
 
 
 def dagger_epochs(state: DaggerRun, last: int) -> int:

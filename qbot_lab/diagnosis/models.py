@@ -34,11 +34,14 @@ def write_expert_file(folder: Path, extended: TransmissibilityExpert, paper: Tra
 
 
 class TrainingLog:
-    """The per-epoch training log ``log.json``, rewritten atomically after every epoch."""
+    """The per-epoch training log ``log.json``, rewritten atomically after every epoch: its ``entries`` and the
+    ``header`` written beside them (the settings, classes and the experts' orders)."""
 
     def __init__(self, path: Path):
         self.path = Path(path)
-        self.entries: list[dict[str, Any]] = json.loads(self.path.read_text())["epochs"] if self.path.exists() else []
+        saved = json.loads(self.path.read_text()) if self.path.exists() else {"epochs": []}
+        self.entries: list[dict[str, Any]] = saved.pop("epochs")
+        self.header: dict[str, Any] = saved
 
     def add(self, entry: dict[str, Any], header: dict[str, Any]) -> None:
         """Record epoch ``entry["epoch"]`` (dropping any later ones of an earlier, interrupted attempt)."""

@@ -20,7 +20,7 @@ stages resume inside themselves)::
     DIR/data/train           training runs (D0), design tier
     DIR/data/test, data/lab  held-out runs of the design and of the lab tier, from seeds disjoint from D0's
     DIR/model/               experts, novice before and after DAgger, DAgger log and plot (qbot-lab train)
-    DIR/model_lab/           the same with DAgger's rollouts from the lab tier
+    DIR/model_lab/           the same with DAgger's rollouts from the lab tier (it starts from model/'s D0 stage)
     DIR/evaluation.json      per protocol: every method's per-class k/n, confusion, per-run decisions and norms
     DIR/switching/           the switching-fault run, its online decisions and Fig. 10
     DIR/figures/             Figs. 8, 9, 11, 12, confusion matrices, DAgger progress, the transfer's cost
@@ -177,8 +177,10 @@ def reproduce(out: Path, scale: Scale, seed: int = 0, workers: int = 1,
 
     def model(folder: str, tier: str) -> Callable[[], None]:
         def work() -> None:
-            from qbot_lab.diagnosis.dagger import train
+            from qbot_lab.diagnosis.dagger import start_from, train
 
+            if folder != "model":  # the same D0 and settings as the design model's but the rollouts: its D0 stage
+                start_from(out / "model", out / folder)
             train(runs("train"), config, out / folder, replace(settings, rollout_tier=tier),
                   progress=lambda text: say(f"  {text}"))
         return work
