@@ -22,7 +22,7 @@ import numpy as np
 
 from qbot_lab.diagnosis.expert import LAG_WEIGHTS, Site, TransmissibilityExpert, fault_target
 from qbot_lab.diagnosis.holds import hold_open
-from qbot_lab.diagnosis.transmissibility import check_runs, shift, signal
+from qbot_lab.diagnosis.transmissibility import check_runs, searched_lags, shift, signal
 from qbot_lab.errors import QbotLabError
 from qbot_lab.runs import Run, write_bytes
 
@@ -71,7 +71,7 @@ def operator_specs(expert: TransmissibilityExpert) -> list[OperatorSpec]:
         priced = hypothesis.priced
         price = expert.lag_weight if priced else 1.0
         for operator, weight in zip(hypothesis.operators, hypothesis.weights):
-            lags = getattr(operator, "lag_range_", (0, operator.max_lag)) if operator.realigns_estimate else None
+            lags = searched_lags(operator) if operator.realigns_estimate else None
             specs.append(OperatorSpec(hypothesis.name, hypothesis.label, hypothesis.target, operator.output,
                                       operator.inputs, float(weight) / price, hypothesis.hold_gate, priced,
                                       None if lags is None else tuple(int(x) for x in lags)))

@@ -22,7 +22,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from qbot_lab.diagnosis.transmissibility import check_runs, shift, signal, windowed_norm
+from qbot_lab.diagnosis.transmissibility import check_runs, searched_lags, shift, signal, windowed_norm
 from qbot_lab.errors import QbotLabError
 from qbot_lab.runs import Run
 
@@ -125,7 +125,7 @@ class RationalTransmissibility:
         self._check(run)
         lag = 0
         if self.lag_input is not None:
-            lag = self._best_lag(run, *getattr(self, "lag_range_", (0, self.max_lag)))
+            lag = self._best_lag(run, *searched_lags(self))
         return self.estimate(run, lag), slice(0, run.samples)
 
     def windowed_norm(self, run: Run, window: int) -> np.ndarray:
@@ -135,7 +135,7 @@ class RationalTransmissibility:
         z = signal(run, self.output)
         if self.lag_input is None:
             return windowed_norm(z - self.estimate(run, 0), window)
-        low, high = getattr(self, "lag_range_", (0, self.max_lag))
+        low, high = searched_lags(self)
         return np.min([windowed_norm(z - self.estimate(run, lag), window) for lag in range(low, high + 1)], axis=0)
 
     def to_json(self) -> dict:

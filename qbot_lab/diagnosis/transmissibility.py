@@ -20,7 +20,7 @@ from qbot_lab.data.metrics import best_lag
 from qbot_lab.errors import QbotLabError
 from qbot_lab.runs import Run
 
-__all__ = ["signal", "check_runs", "shift", "FIRTransmissibility", "windowed_norm", "operator_to_json",
+__all__ = ["signal", "check_runs", "shift", "searched_lags", "FIRTransmissibility", "windowed_norm", "operator_to_json",
            "operator_from_json"]
 
 
@@ -58,6 +58,12 @@ def check_runs(runs: Sequence[Run], need: int = 1) -> int:
     if samples < need:
         raise QbotLabError(f"runs have {samples} samples, fewer than the {need} the FIR order needs")
     return samples
+
+
+def searched_lags(operator) -> tuple[int, int]:
+    """(low, high) in samples: the lags a delay-aware operator searches, those its training runs showed, or
+    0..max_lag before it has learnt them."""
+    return getattr(operator, "lag_range_", (0, operator.max_lag))
 
 
 def shift(x: np.ndarray, lag: int) -> np.ndarray:
@@ -118,7 +124,7 @@ class FIRTransmissibility:
         channels = [signal(run, name) for name in self.inputs]
         lag = 0
         if self.lag_input is not None:
-            low, high = getattr(self, "lag_range_", (0, self.max_lag))
+            low, high = searched_lags(self)
             lag = low + best_lag(signal(run, self.lag_input)[: run.samples - low],
                                      signal(run, self.lag_reference)[low:], high - low)
             channels = [shift(x, lag) if name == self.lag_input else x for x, name in zip(channels, self.inputs)]
