@@ -108,3 +108,17 @@ def test_bad_input_is_refused(data):
         extended_expert(CLASSES).fit([_truncated(r, 100) for r in train])
     with pytest.raises(QbotLabError, match="shares"):
         evaluate_experts(train, train[:3])
+
+
+def test_the_order_search_reads_a_fixed_sample_of_a_large_d0():
+    from types import SimpleNamespace
+
+    from qbot_lab.diagnosis.selection import search_sample
+
+    runs = [SimpleNamespace(label=label, index=i) for i, label in enumerate(["motor", "fdi", "delay"] * 7)]
+    assert search_sample(runs, 7) == runs  # a D0 no larger than the sample is searched whole
+    sample = search_sample(runs, 3)
+    assert [r.label for r in sample] == ["motor", "fdi", "delay"] * 3
+    # evenly spread through each class, first and last included, in D0's order
+    assert [r.index for r in sample if r.label == "motor"] == [0, 9, 18]
+    assert [r.index for r in sample if r.label == "delay"] == [2, 11, 20]

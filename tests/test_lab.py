@@ -42,16 +42,18 @@ def signals_digest(runs) -> str:
     return h.hexdigest()[:16]
 
 
-#: Digests of 10 s design-tier runs (seeds 5 and 6) made by the testbed before the lab tier existed.
-BEFORE_THE_LAB = {"none": "6d92a5ef3afd7f8b", "motor": "9ca8f0469e05a686", "fdi": "181c618929a50da3",
-                  "delay": "454b19b95517fce7", "dos": "5878ae200d21a2ba"}
+#: Digests of 10 s design-tier runs (seeds 5 and 6) made by the testbed before the lab tier existed (commit
+#: b11a3f8's parent). The motor fault's run, whose robot turns, ends in other last bits on an AMD EPYC than on the
+#: machine that first recorded it: that commit gives the second digest there, so both are its.
+BEFORE_THE_LAB = {"none": {"6d92a5ef3afd7f8b"}, "motor": {"9ca8f0469e05a686", "03b44b05a5a73fc1"},
+                  "fdi": {"181c618929a50da3"}, "delay": {"454b19b95517fce7"}, "dos": {"5878ae200d21a2ba"}}
 
 
 @pytest.mark.skipif(mujoco.__version__ != "4.0.1", reason="digests recorded with MuJoCo 4.0.1")
 @pytest.mark.parametrize("fault", sorted(BEFORE_THE_LAB))
 def test_design_tier_runs_are_bit_identical_to_before_the_lab(fault):
     config = ExperimentConfig().replace(sim={"duration": 10.0}, fault={"name": fault})
-    assert signals_digest(simulate(config, [5, 6])) == BEFORE_THE_LAB[fault]
+    assert signals_digest(simulate(config, [5, 6])) in BEFORE_THE_LAB[fault]
 
 
 def test_design_preset_is_the_default_and_lab_turns_every_departure_on():

@@ -10,14 +10,18 @@ import numpy as np
 
 from qbot_lab.diagnosis.expert import LAG_WEIGHTS, extended_expert, fault_targets, paper_expert
 from qbot_lab.diagnosis.scoring import score
-from qbot_lab.diagnosis.selection import select, validation_split
+from qbot_lab.diagnosis.selection import search_sample, select, validation_split
 from qbot_lab.diagnosis.transmissibility import check_runs
 from qbot_lab.data.platforms import platform_of_run
 from qbot_lab.errors import QbotLabError
 from qbot_lab.runs import Run
 
-__all__ = ["fit_experts", "evaluate_experts", "reversed_detectors"]
+__all__ = ["fit_experts", "evaluate_experts", "reversed_detectors", "SEARCH_RUNS_PER_CLASS"]
 
+#: The order search and the ablation read at most this many training runs of each class (the quick scale's D0
+#: whole); the chosen experts are then fitted on every training run. At the paper's 2000 runs per class the
+#: search fits dozens of candidate experts, and its cost grew with D0 for no gain in what it chooses.
+SEARCH_RUNS_PER_CLASS = 100
 
 
 def _check_sets(train: Sequence[Run], test: Sequence[Run]) -> list[str]:
@@ -63,12 +67,14 @@ def reversed_detectors(fit: Sequence[Run], held: Sequence[Run], targets: Sequenc
 
 def fit_experts(train: Sequence[Run], classes: Sequence[str], window: int = 100,
                 rng: np.random.Generator | None = None, validation: float = 0.25,
-                yaw_signal: str = "w") -> dict[str, Any]:
-    """Choose orders (and, for the extended expert, show each addition's gain) on a validation split of the
-    training runs, then refit the chosen experts on all training runs. ``yaw_signal``: the yaw channel of the
-    extended expert's operators, ``"w"`` (the encoders) or ``"g"`` (the gyro)."""
+                yaw_signal: str = "w", search_per_class: int = SEARCH_RUNS_PER_CLASS) -> dict[str, Any]:
+    """Choose orders (and, for the extended expert, show each addition's gain) on a validation split of at most
+    ``search_per_class`` training runs per class (:func:`~qbot_lab.diagnosis.selection.search_sample`), then fit
+    the chosen experts on all training runs. ``yaw_signal``: the yaw channel of the extended expert's operators,
+    ``"w"`` (the encoders) or ``"g"`` (the gyro)."""
     rng = rng if rng is not None else np.random.default_rng(0)
-    fit, held = validation_split(train, validation, rng)
+    searched = search_sample(train, search_per_class)
+    fit, held = validation_split(searched, validation, rng)
     platform = platform_of_run(train[0])  # its yaw channel, its delaying classes, its FIR order grid
     yaw, turn = platform.yaw, yaw_signal
     where = {"robots": train[0].robots, "targets": fault_targets(train), "holding": platform.holding(),
@@ -111,7 +117,7 @@ def fit_experts(train: Sequence[Run], classes: Sequence[str], window: int = 100,
         experts[key] = make(classes, d=d, r=r, window=window, **extra).fit(train)
         fit_s[key] = time.perf_counter() - start
     return {"experts": experts, "orders": chosen, "order_search": order_rows, "ablation": ablation_rows,
-            "validation_runs": len(held), "fit_s": fit_s}
+            "search_runs": len(searched), "validation_runs": len(held), "fit_s": fit_s}
 
 
 def _rational_settings(make, classes: Sequence[str], d: int, r: int, window: int, healthy: Sequence[str],

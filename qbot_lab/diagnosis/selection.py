@@ -10,7 +10,24 @@ import numpy as np
 from qbot_lab.diagnosis.scoring import score
 from qbot_lab.runs import Run
 
-__all__ = ["validation_split", "margin", "select"]
+__all__ = ["search_sample", "validation_split", "margin", "select"]
+
+
+def search_sample(runs: Sequence[Run], per_class: int) -> list[Run]:
+    """At most ``per_class`` runs of each class, evenly spread through its runs in order (all of them where it
+    has no more): choosing settings needs a validation sample of a fixed size, not the whole of a large D0, whose
+    every run the chosen settings are then fitted on."""
+    runs = list(runs)
+    by_class: dict[str, list[int]] = {}
+    for i, run in enumerate(runs):
+        by_class.setdefault(run.label, []).append(i)
+    if all(len(indices) <= per_class for indices in by_class.values()):
+        return runs
+    keep = []
+    for indices in by_class.values():
+        picks = np.unique(np.linspace(0, len(indices) - 1, min(per_class, len(indices))).round().astype(int))
+        keep += [indices[i] for i in picks]
+    return [runs[i] for i in sorted(keep)]
 
 
 def validation_split(runs: Sequence[Run], fraction: float, rng: np.random.Generator) -> tuple[list[Run], list[Run]]:
