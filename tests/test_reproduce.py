@@ -19,10 +19,10 @@ from qbot_lab.study.reproduce import ReproductionError, Scale, reproduce, scale
 
 REDUCED = Scale("reduced", train_per_class=100, test_per_class=10, switching_segment=40.0, ladder_per_class=2,
                 training=TrainingConfig(hidden=(128,) * 4, d0_epochs=4, dagger_epochs=1, rollouts=6,
-                                        retrain_epochs=1, validation_per_class=2, stride=3))
+                                        retrain_epochs=1, validation_per_class=2, stride=3, search_per_class=40))
 TINY = Scale("tiny", train_per_class=30, test_per_class=2, switching_segment=15.0,
              training=TrainingConfig(hidden=(16, 16), d0_epochs=1, dagger_epochs=1, rollouts=3, retrain_epochs=1,
-                                     validation_per_class=1, stride=5))
+                                     validation_per_class=1, stride=5, search_per_class=10))
 METHODS = ("transmissibility", "transmissibility_extended", "novice_d0", "transmissibility_dagger", *BASELINES)
 
 

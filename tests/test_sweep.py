@@ -28,7 +28,8 @@ def trained(tmp_path_factory):
     root = tmp_path_factory.mktemp("sweep")
     generate(root / "d0", DatasetSpec(ExperimentConfig(), per_class=30, seed=0), make_executor("process", 2))
     runs = list(Dataset(root / "d0"))
-    settings = TrainingConfig(hidden=(16, 16), d0_epochs=1, dagger_epochs=0, validation_per_class=1, stride=5)
+    settings = TrainingConfig(hidden=(16, 16), d0_epochs=1, dagger_epochs=0, validation_per_class=1, stride=5,
+                              search_per_class=10)
     train(runs, ExperimentConfig(), root / "model", settings)
     return root, runs
 
@@ -106,7 +107,8 @@ def test_axes_and_values_are_checked_before_any_work(trained, tmp_path, capsys):
 
 def test_retrain_trains_a_model_and_the_baselines_at_each_value(trained, tmp_path):
     root, runs = trained
-    settings = TrainingConfig(hidden=(8,), d0_epochs=1, dagger_epochs=0, validation_per_class=1, stride=10)
+    settings = TrainingConfig(hidden=(8,), d0_epochs=1, dagger_epochs=0, validation_per_class=1, stride=10,
+                              search_per_class=10)
     result = sweep(tmp_path / "r", root / "model", runs, "channel.loss", [0.2], 2, 9,
                    lambda: make_executor("process", 2), retrain=True, training=settings, train_per_class=30)
     assert result["question"] == "retrain" and result["complete"]

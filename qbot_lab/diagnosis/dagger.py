@@ -105,7 +105,7 @@ def train(d0: Sequence[Run], config: Any, out: Path, settings: TrainingConfig = 
         say("choosing the experts' FIR orders by validation on D0")
         with watch("expert_fit"):
             fitted = fit_experts(d0, classes, settings.window, np.random.default_rng([settings.seed, 3]),
-                                 yaw_signal=YAW_SIGNALS[settings.yaw])
+                                 yaw_signal=YAW_SIGNALS[settings.yaw], search_per_class=settings.search_per_class)
         expert, paper = fitted["experts"]["transmissibility_extended"], fitted["experts"]["transmissibility"]
         orders = fitted["orders"]
         write_expert_file(out, expert, paper, to_mapping(config), platform_of(config))

@@ -11,17 +11,13 @@ import numpy as np
 from qbot_lab.diagnosis.expert import LAG_WEIGHTS, extended_expert, fault_targets, paper_expert
 from qbot_lab.diagnosis.scoring import score
 from qbot_lab.diagnosis.selection import search_sample, select, validation_split
+from qbot_lab.diagnosis.training import TrainingConfig
 from qbot_lab.diagnosis.transmissibility import check_runs
 from qbot_lab.data.platforms import platform_of_run
 from qbot_lab.errors import QbotLabError
 from qbot_lab.runs import Run
 
-__all__ = ["fit_experts", "evaluate_experts", "reversed_detectors", "SEARCH_RUNS_PER_CLASS"]
-
-#: The order search and the ablation read at most this many training runs of each class (the quick scale's D0
-#: whole); the chosen experts are then fitted on every training run. At the paper's 2000 runs per class the
-#: search fits dozens of candidate experts, and its cost grew with D0 for no gain in what it chooses.
-SEARCH_RUNS_PER_CLASS = 100
+__all__ = ["fit_experts", "evaluate_experts", "reversed_detectors"]
 
 
 def _check_sets(train: Sequence[Run], test: Sequence[Run]) -> list[str]:
@@ -67,7 +63,7 @@ def reversed_detectors(fit: Sequence[Run], held: Sequence[Run], targets: Sequenc
 
 def fit_experts(train: Sequence[Run], classes: Sequence[str], window: int = 100,
                 rng: np.random.Generator | None = None, validation: float = 0.25,
-                yaw_signal: str = "w", search_per_class: int = SEARCH_RUNS_PER_CLASS) -> dict[str, Any]:
+                yaw_signal: str = "w", search_per_class: int = TrainingConfig.search_per_class) -> dict[str, Any]:
     """Choose orders (and, for the extended expert, show each addition's gain) on a validation split of at most
     ``search_per_class`` training runs per class (:func:`~qbot_lab.diagnosis.selection.search_sample`), then fit
     the chosen experts on all training runs. ``yaw_signal``: the yaw channel of the extended expert's operators,

@@ -57,6 +57,10 @@ class TrainingConfig:
         replacement), an approximation that keeps an epoch's retraining cost fixed as D grows.
     validation_per_class : int
         Fresh simulated runs per class scored after every epoch.
+    search_per_class : int
+        D0 runs per class, at most, that the experts' order search reads (evenly spread; the chosen experts are
+        then fitted on all of D0): the search fits dozens of candidate experts, and a sample of fixed size
+        chooses as well as a D0 of 2000 runs per class.
     batch, lr : int, float
         Minibatch size and Adam learning rate.
     beta : float
@@ -94,6 +98,7 @@ class TrainingConfig:
     retrain_epochs: int = 2
     replay: int = 0
     validation_per_class: int = 10
+    search_per_class: int = 100
     batch: int = 256
     lr: float = 1e-3
     beta: float = 0.0
@@ -104,7 +109,8 @@ class TrainingConfig:
     in_the_loop: bool = False
 
     def __post_init__(self) -> None:
-        for name in ("history", "older_step", "window", "stride", "d0_epochs", "batch", "validation_per_class"):
+        for name in ("history", "older_step", "window", "stride", "d0_epochs", "batch", "validation_per_class",
+                     "search_per_class"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value < 1:
                 raise QbotLabError(f"training.{name} must be a positive whole number, got {value!r}")
