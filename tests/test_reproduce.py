@@ -29,7 +29,7 @@ METHODS = ("transmissibility", "transmissibility_extended", "novice_d0", "transm
 @pytest.fixture(scope="module")
 def replica(tmp_path_factory):
     out = tmp_path_factory.mktemp("replica") / "reduced"
-    return out, reproduce(out, REDUCED, seed=0, workers=1)
+    return out, reproduce(out, REDUCED, seed=0, workers=2)
 
 
 def _assert_shape(methods, per_class):
@@ -123,7 +123,7 @@ def test_a_ladder_is_added_to_a_finished_reproduction(replica, monkeypatch):
     out, results = replica
     monkeypatch.setattr("qbot_lab.study.sweep.LADDER", {"channel.loss": (0.0, 0.3)})
     kept = (out / "evaluation.json").stat().st_mtime_ns
-    again = reproduce(out, REDUCED, seed=0, workers=1, ladder=True)
+    again = reproduce(out, REDUCED, seed=0, workers=2, ladder=True)
     assert (out / "evaluation.json").stat().st_mtime_ns == kept  # only the ladder and the report ran
     assert again["protocols"] == results["protocols"]
     sweep = again["ladder"]["axes"]["channel.loss"]
