@@ -2,8 +2,9 @@
 
 The default suite runs a reduced replica (100 training and 10 held-out runs per class of each tier, networks of
 4 x 128, one DAgger epoch) under both protocols (``paper``: trained on the design tier, scored on the lab tier;
-``same``: scored on the design tier); resuming and worker counts are checked on a tiny one. The paper-scale
-replica is behind the ``paper`` marker: ``python -m pytest -m paper`` (about an hour on 2 cores).
+``same``: scored on the design tier); resuming and worker counts are checked on a tiny one
+(``test_reproduce_resume.py``). The paper-scale replica is behind the ``paper`` marker: ``python -m pytest -m
+paper`` (about an hour on 2 cores).
 """
 
 from __future__ import annotations
@@ -20,16 +21,13 @@ from qbot_lab.study.reproduce import ReproductionError, Scale, reproduce, scale
 REDUCED = Scale("reduced", train_per_class=100, test_per_class=10, switching_segment=40.0, ladder_per_class=2,
                 training=TrainingConfig(hidden=(128,) * 4, d0_epochs=4, dagger_epochs=1, rollouts=6,
                                         retrain_epochs=1, validation_per_class=2, stride=3, search_per_class=40))
-TINY = Scale("tiny", train_per_class=30, test_per_class=2, switching_segment=15.0,
-             training=TrainingConfig(hidden=(16, 16), d0_epochs=1, dagger_epochs=1, rollouts=3, retrain_epochs=1,
-                                     validation_per_class=1, stride=5, search_per_class=10))
 METHODS = ("transmissibility", "transmissibility_extended", "novice_d0", "transmissibility_dagger", *BASELINES)
 
 
 @pytest.fixture(scope="module")
 def replica(tmp_path_factory):
     out = tmp_path_factory.mktemp("replica") / "reduced"
-    return out, reproduce(out, REDUCED, seed=0, workers=2)
+    return out, reproduce(out, REDUCED, seed=0, workers=1)
 
 
 def _assert_shape(methods, per_class):
@@ -98,32 +96,11 @@ def test_reduced_switching_replica(replica):
         assert segment["correct_fraction"] >= 0.6, segment
 
 
-def test_interrupted_reproduction_resumes_with_the_same_table_on_two_workers(tmp_path, monkeypatch):
-    whole = reproduce(tmp_path / "whole", TINY, seed=0, workers=1)
-    out = tmp_path / "again"
-
-    def interrupted(*args, **kwargs):
-        raise KeyboardInterrupt
-
-    monkeypatch.setattr("qbot_lab.study.switching.switching_experiment", interrupted)
-    with pytest.raises(KeyboardInterrupt):
-        reproduce(out, TINY, seed=0, workers=2)
-    done = json.loads((out / "stages.json").read_text())["done"]
-    assert list(done) == ["train_data", "test_data", "lab_data", "model", "model_lab", "evaluation"]
-    kept = {p: p.stat().st_mtime_ns for p in (out / "data/train/manifest.json", out / "model/novice.pt",
-                                              out / "evaluation.json")}
-    monkeypatch.undo()
-    again = reproduce(out, TINY, seed=0, workers=2)
-    assert {p: p.stat().st_mtime_ns for p in kept} == kept  # finished stages were not redone
-    assert (out / "table2.md").read_text() == (tmp_path / "whole" / "table2.md").read_text()
-    assert again["protocols"] == whole["protocols"] and again["switching"] == whole["switching"]
-
-
 def test_a_ladder_is_added_to_a_finished_reproduction(replica, monkeypatch):
     out, results = replica
     monkeypatch.setattr("qbot_lab.study.sweep.LADDER", {"channel.loss": (0.0, 0.3)})
     kept = (out / "evaluation.json").stat().st_mtime_ns
-    again = reproduce(out, REDUCED, seed=0, workers=2, ladder=True)
+    again = reproduce(out, REDUCED, seed=0, workers=1, ladder=True)
     assert (out / "evaluation.json").stat().st_mtime_ns == kept  # only the ladder and the report ran
     assert again["protocols"] == results["protocols"]
     sweep = again["ladder"]["axes"]["channel.loss"]

@@ -1,0 +1,36 @@
+"""An interrupted reproduction resumes at its first unfinished stage, on another number of workers, with the same
+tables (a tiny scale: 30 training runs per class, networks of 16 x 16)."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from qbot_lab.diagnosis.training import TrainingConfig
+from qbot_lab.study.reproduce import Scale, reproduce
+
+TINY = Scale("tiny", train_per_class=30, test_per_class=2, switching_segment=15.0,
+             training=TrainingConfig(hidden=(16, 16), d0_epochs=1, dagger_epochs=1, rollouts=3, retrain_epochs=1,
+                                     validation_per_class=1, stride=5, search_per_class=10))
+
+
+def test_interrupted_reproduction_resumes_with_the_same_table_on_two_workers(tmp_path, monkeypatch):
+    whole = reproduce(tmp_path / "whole", TINY, seed=0, workers=1)
+    out = tmp_path / "again"
+
+    def interrupted(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr("qbot_lab.study.switching.switching_experiment", interrupted)
+    with pytest.raises(KeyboardInterrupt):
+        reproduce(out, TINY, seed=0, workers=2)
+    done = json.loads((out / "stages.json").read_text())["done"]
+    assert list(done) == ["train_data", "test_data", "lab_data", "model", "model_lab", "evaluation"]
+    kept = {p: p.stat().st_mtime_ns for p in (out / "data/train/manifest.json", out / "model/novice.pt",
+                                              out / "evaluation.json")}
+    monkeypatch.undo()
+    again = reproduce(out, TINY, seed=0, workers=2)
+    assert {p: p.stat().st_mtime_ns for p in kept} == kept  # finished stages were not redone
+    assert (out / "table2.md").read_text() == (tmp_path / "whole" / "table2.md").read_text()
+    assert again["protocols"] == whole["protocols"] and again["switching"] == whole["switching"]
