@@ -1,9 +1,9 @@
 """Shared fixtures: small configurations and a one-robot testbed driver.
 
-The README's test command runs the suite on every core (``-n auto --dist loadfile``): each file on one worker,
-the slowest files first (:data:`SLOWEST_FIRST`) so that the workers finish together, and one BLAS and OpenMP
-thread per process, since threads of two busy processes on two cores wait on each other (a least-squares fit of
-the experts' measured 25 times slower so).
+The suite runs on every core (pytest-xdist; ``addopts`` in ``pyproject.toml``; ``-n 0`` runs it in one process):
+each file on one worker, the slowest files first (:data:`SLOWEST_FIRST`) so that the workers finish together,
+and one BLAS and OpenMP thread per process, since threads of two busy processes on two cores wait on each other
+(a least-squares fit of the experts' measured 25 times slower so).
 """
 
 from __future__ import annotations
