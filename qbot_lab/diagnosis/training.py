@@ -59,8 +59,8 @@ class TrainingConfig:
         Fresh simulated runs per class scored after every epoch.
     search_per_class : int
         D0 runs per class, at most, that the experts' order search reads (evenly spread; the chosen experts are
-        then fitted on all of D0): the search fits dozens of candidate experts, and a sample of fixed size
-        chooses as well as a D0 of 2000 runs per class.
+        then fitted on all of D0): the search fits dozens of candidate experts, so its cost grew with D0 (at the
+        CAV paper scale, the expert it chose on 100 runs per class scored 100 % on 240 held-out runs).
     batch, lr : int, float
         Minibatch size and Adam learning rate.
     beta : float
