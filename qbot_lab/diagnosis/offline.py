@@ -113,7 +113,7 @@ def fit_experts(train: Sequence[Run], classes: Sequence[str], window: int = 100,
         experts[key] = make(classes, d=d, r=r, window=window, **extra).fit(train)
         fit_s[key] = time.perf_counter() - start
     return {"experts": experts, "orders": chosen, "order_search": order_rows, "ablation": ablation_rows,
-            "search_runs": len(searched), "validation_runs": len(held), "fit_s": fit_s}
+            "validation_runs": len(held), "fit_s": fit_s}
 
 
 def _rational_settings(make, classes: Sequence[str], d: int, r: int, window: int, healthy: Sequence[str],

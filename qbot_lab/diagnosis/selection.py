@@ -21,8 +21,6 @@ def search_sample(runs: Sequence[Run], per_class: int) -> list[Run]:
     by_class: dict[str, list[int]] = {}
     for i, run in enumerate(runs):
         by_class.setdefault(run.label, []).append(i)
-    if all(len(indices) <= per_class for indices in by_class.values()):
-        return runs
     keep = []
     for indices in by_class.values():
         picks = np.unique(np.linspace(0, len(indices) - 1, min(per_class, len(indices))).round().astype(int))
