@@ -45,7 +45,8 @@ class DaggerRun:
 
     ``calibration`` runs set the novice's detector levels after each retraining; ``x0``/``y0`` are the base
     samples (D0's, or a new class's), ``xa``/``ya`` the aggregate of rollout samples; ``validation`` runs are
-    scored after every epoch; ``config`` is the configuration the rollouts run in (``training.rollout_tier``).
+    scored after every epoch; ``config`` is the configuration the rollouts run in (``training.rollout_tier``),
+    on ``threads`` MuJoCo threads.
     """
 
     out: Path
@@ -64,23 +65,30 @@ class DaggerRun:
     header: dict[str, Any]
     say: Callable[[str], None]
     watch: Stopwatch = field(default_factory=Stopwatch)
+    threads: int = 2
 
 
 def validate(expert: TransmissibilityExpert, novice: Novice, runs: Sequence[Run]) -> dict[str, Any]:
-    """The novice's per-run accuracy on ``runs`` and its per-sample agreement with the expert."""
+    """The novice's per-run accuracy on ``runs`` and its per-sample agreement with the expert (the networks
+    run once per run for both)."""
     truth = [run.label for run in runs]
-    result = score(truth, novice.predict(runs), novice.classes_)
-    agree = []
+    predicted, agree = [], []
     for run in runs:
-        decided, differ = disagreement(expert, novice, run)
+        norms = novice.group_norms(run)
+        predicted.append(novice.classes_[int(np.argmin(novice.run_scores(run, norms)))])
+        decided, differ = disagreement(expert, novice, run, norms)
         agree.append(1.0 - differ.sum() / max(decided.sum(), 1))
+    result = score(truth, predicted, novice.classes_)
     return {"accuracy": result["accuracy"], "per_class": result["per_class"],
             "sample_agreement": float(np.mean(agree))}
 
 
 def train(d0: Sequence[Run], config: Any, out: Path, settings: TrainingConfig = TrainingConfig(),
-          progress: Callable[[str], None] | None = None) -> dict[str, Any]:
-    """Train the novice on D0 and improve it with DAgger; resumable. Returns the log."""
+          progress: Callable[[str], None] | None = None,
+          d0_saved: Callable[[], None] | None = None, threads: int = 2) -> dict[str, Any]:
+    """Train the novice on D0 and improve it with DAgger; resumable. Returns the log. ``d0_saved`` is called
+    once the D0 stage is on disk (another training may then start from it: :func:`start_from`); ``threads``:
+    the rollouts' MuJoCo threads (any count gives the same model)."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     say = progress or (lambda text: None)
@@ -111,7 +119,8 @@ def train(d0: Sequence[Run], config: Any, out: Path, settings: TrainingConfig = 
         write_expert_file(out, expert, paper, to_mapping(config), platform_of(config))
     header = {"settings": asdict(settings), "classes": classes, "d0_runs": len(d0), "expert_orders": orders}
     with watch("validation_runs"):
-        validation = rollouts(config, classes, settings.validation_per_class * len(classes), settings.seed, 999)
+        validation = rollouts(config, classes, settings.validation_per_class * len(classes), settings.seed, 999,
+                              threads=threads)
     novice = Novice(operator_specs(expert), classes, params)
     with watch("d0_labelling"):
         x0, y0 = training_samples(d0, expert, novice, stride=settings.stride)
@@ -122,7 +131,7 @@ def train(d0: Sequence[Run], config: Any, out: Path, settings: TrainingConfig = 
         novice, _ = Novice.load(out, f"round-{last:03d}" if last > 0 else "novice_d0")
         for previous in range(1, last + 1):  # the aggregate so far, from its recorded rollout samples
             xp, yp = replay_aggregate(out, previous, rollout_config(config, settings), expert, novice,
-                                      settings.in_the_loop)
+                                      settings.in_the_loop, threads)
             xa, ya = np.concatenate([xa, xp], axis=1), np.concatenate([ya, yp], axis=1)
         say(f"resuming after epoch {last}")
     else:
@@ -145,8 +154,10 @@ def train(d0: Sequence[Run], config: Any, out: Path, settings: TrainingConfig = 
                  "disagreement_rate": None, "train_s": train_s, "validation": scored, "timings_s": parts}, header)
         say(f"D0: {Stopwatch.describe(parts)}")
         last = 0
+    if d0_saved is not None:
+        d0_saved()
     state = DaggerRun(out, rollout_config(config, settings), classes, expert, novice, d0, x0, y0, xa, ya, settings,
-                      validation, log, header, say, watch)
+                      validation, log, header, say, watch, threads)
     updates += dagger_epochs(state, last)
     novice.save(out, "novice", extra={"epochs": settings.dagger_epochs})
     plot_log(log.entries, out / "dagger.png")
@@ -189,7 +200,7 @@ def dagger_epochs(state: DaggerRun, last: int) -> int:
         t0 = time.perf_counter()
         with watch("rollouts"):
             runs = rollouts(s.config, s.classes, settings.rollouts, settings.seed, epoch,
-                            driver=novice if settings.in_the_loop else None)
+                            driver=novice if settings.in_the_loop else None, threads=s.threads)
         masks, decided, differ = [], 0, 0
         with watch("labelling"):
             for run in runs:

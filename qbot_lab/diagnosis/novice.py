@@ -268,17 +268,22 @@ class Novice:
             rows.append(np.take_along_axis(per_target, at[None], axis=0)[0])
         return np.stack(rows)
 
-    def class_norms(self, run: Run, per_sample: bool = True) -> np.ndarray:
-        """Per class, the causal residual norm at the located robot, shape (classes, N)."""
-        return self._located_class_norms(self._gated(run, self.group_norms(run), per_sample), per_sample)
+    def class_norms(self, run: Run, per_sample: bool = True,
+                    norms: dict[Site, np.ndarray] | None = None) -> np.ndarray:
+        """Per class, the causal residual norm at the located robot, shape (classes, N) (from the run's
+        :meth:`group_norms` ``norms`` where given)."""
+        norms = self.group_norms(run) if norms is None else norms
+        return self._located_class_norms(self._gated(run, norms, per_sample), per_sample)
 
-    def decisions(self, run: Run) -> np.ndarray:
-        """The online decision at every sample (index into :attr:`classes_`), from the past alone."""
-        return np.argmin(self.class_norms(run, per_sample=True), axis=0)
+    def decisions(self, run: Run, norms: dict[Site, np.ndarray] | None = None) -> np.ndarray:
+        """The online decision at every sample (index into :attr:`classes_`), from the past alone (from the
+        run's :meth:`group_norms` ``norms`` where given)."""
+        return np.argmin(self.class_norms(run, per_sample=True, norms=norms), axis=0)
 
-    def run_scores(self, run: Run) -> np.ndarray:
-        """Per class, the mean norm over the run (located once per run): the per-run decision's basis."""
-        return self._run_scores(run, self.group_norms(run))
+    def run_scores(self, run: Run, norms: dict[Site, np.ndarray] | None = None) -> np.ndarray:
+        """Per class, the mean norm over the run (located once per run): the per-run decision's basis (from
+        the run's :meth:`group_norms` ``norms`` where given)."""
+        return self._run_scores(run, self.group_norms(run) if norms is None else norms)
 
     def _run_scores(self, run: Run, norms: dict[Site, np.ndarray]) -> np.ndarray:
         located = self._located_class_norms(self._gated(run, norms, per_sample=False), per_sample=False)

@@ -24,20 +24,21 @@ __all__ = ["rollouts", "rollout_driver", "disagreement", "training_samples", "re
 
 
 def rollouts(config: ExperimentConfig, classes: Sequence[str], count: int, seed: int, epoch: int,
-             driver: Novice | None = None) -> list[Run]:
+             driver: Novice | None = None, threads: int = 2) -> list[Run]:
     """``count`` fresh runs for DAgger epoch ``epoch`` (classes in turn; seeds never shared with a dataset's);
-    with a ``driver`` novice, each platoon is driven by its held decisions through the mitigation policies."""
+    with a ``driver`` novice, each platoon is driven by its held decisions through the mitigation policies.
+    ``threads``: MuJoCo batch threads (any count gives the same runs)."""
     runs = []
     for c, label in enumerate(classes):
         seeds = [run_seed(seed, 1000 + epoch, i) for i in range(c, count, len(classes))]
         if seeds:
-            runs += _simulate(config.replace(fault={"name": label}), seeds, driver)
+            runs += _simulate(config.replace(fault={"name": label}), seeds, driver, threads)
     return runs
 
 
-def _simulate(config: ExperimentConfig, seeds: Sequence[int], driver: Novice | None) -> list[Run]:
+def _simulate(config: ExperimentConfig, seeds: Sequence[int], driver: Novice | None, threads: int) -> list[Run]:
     if driver is None:
-        return simulator(platform_of(config), threads=2)(config, seeds)
+        return simulator(platform_of(config), threads=threads)(config, seeds)
     import functools
 
     from qbot_lab.diagnosis.online import OnlineClassifier
@@ -45,7 +46,8 @@ def _simulate(config: ExperimentConfig, seeds: Sequence[int], driver: Novice | N
     from qbot_lab.loop.drivers import ClassifierDriver
 
     online = functools.partial(OnlineClassifier, driver, config.platoon.robots)
-    return run_closed_loop(config, seeds, ClassifierDriver(online, "novice", config.sim.sample_time), threads=2).runs
+    driving = ClassifierDriver(online, "novice", config.sim.sample_time)
+    return run_closed_loop(config, seeds, driving, threads=threads).runs
 
 
 def rollout_driver(out: Path, epoch: int, in_the_loop: bool) -> Novice | None:
@@ -53,10 +55,12 @@ def rollout_driver(out: Path, epoch: int, in_the_loop: bool) -> Novice | None:
     return Novice.load(out, "novice_d0" if epoch == 1 else f"round-{epoch - 1:03d}")[0] if in_the_loop else None
 
 
-def disagreement(expert: TransmissibilityExpert, novice: Novice, run: Run) -> tuple[np.ndarray, np.ndarray]:
-    """Samples where both decide, and where they differ: the novice at k against the expert on window k-w..k."""
+def disagreement(expert: TransmissibilityExpert, novice: Novice, run: Run,
+                 norms: dict | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Samples where both decide, and where they differ: the novice at k against the expert on window k-w..k
+    (the novice's decisions from its :meth:`~Novice.group_norms` ``norms`` on the run, where given)."""
     w = novice.params.window
-    ours = novice.decisions(run)
+    ours = novice.decisions(run, norms)
     theirs = np.full(run.samples, -1)
     theirs[w:] = expert.decisions(run)[:-w]
     decided = (theirs >= 0) & (np.arange(run.samples) >= w)
@@ -71,6 +75,8 @@ def training_samples(runs: Sequence[Run], expert: TransmissibilityExpert, novice
         x = causal_windows(run, novice.specs, novice.params.ages)
         y = expert_targets(expert, run)
         pick = masks[i] if masks is not None else np.arange(run.samples) % stride == 0
+        if xs and not pick.any():  # nothing taken (most rollouts once the novice agrees): no windows, no estimates
+            continue
         xs.append(x[:, pick].astype(np.float32))  # float32: the networks' precision, half the memory
         ys.append(y[:, pick])
     return np.concatenate(xs, axis=1), np.concatenate(ys, axis=1)
@@ -84,15 +90,15 @@ def record_aggregate(out: Path, epoch: int, runs: Sequence[Run], masks: Sequence
 
 
 def replay_aggregate(out: Path, epoch: int, config: ExperimentConfig, expert, novice,
-                     in_the_loop: bool = False) -> tuple[np.ndarray, np.ndarray]:
-    """Re-create the samples epoch ``epoch`` aggregated (its rollouts are re-simulated from their seeds, driven
-    by the novice that drove them if they were in the loop)."""
+                     in_the_loop: bool = False, threads: int = 2) -> tuple[np.ndarray, np.ndarray]:
+    """Re-create the samples epoch ``epoch`` aggregated (its rollouts are re-simulated from their seeds, on
+    ``threads`` MuJoCo threads, driven by the novice that drove them if they were in the loop)."""
     driver = rollout_driver(out, epoch, in_the_loop)
     records = json.loads((out / f"aggregate-{epoch:03d}.json").read_text())
     runs, masks = [], []
     for label in dict.fromkeys(r["label"] for r in records):
         group = [r for r in records if r["label"] == label]
-        runs += _simulate(config.replace(fault={"name": label}), [r["seed"] for r in group], driver)
+        runs += _simulate(config.replace(fault={"name": label}), [r["seed"] for r in group], driver, threads)
         for r, run in zip(group, runs[-len(group):]):
             mask = np.zeros(run.samples, dtype=bool)
             mask[r["samples"]] = True

@@ -20,7 +20,8 @@ stages resume inside themselves)::
     DIR/data/train           training runs (D0), design tier
     DIR/data/test, data/lab  held-out runs of the design and of the lab tier, from seeds disjoint from D0's
     DIR/model/               experts, novice before and after DAgger, DAgger log and plot (qbot-lab train)
-    DIR/model_lab/           the same with DAgger's rollouts from the lab tier (it starts from model/'s D0 stage)
+    DIR/model_lab/           the same with DAgger's rollouts from the lab tier (it starts from model/'s D0 stage;
+                             with two workers or more, both train at once: diagnosis/side_by_side.py)
     DIR/evaluation.json      per protocol: every method's per-class k/n, confusion, per-run decisions and norms
     DIR/switching/           the switching-fault run, its online decisions and Fig. 10
     DIR/figures/             Figs. 8, 9, 11, 12, confusion matrices, DAgger progress, the transfer's cost
@@ -121,9 +122,13 @@ class _Stages:
         say(f"[{name}] ...")
         start = time.perf_counter()
         work()
-        self.done[name] = time.perf_counter() - start
+        self.finished(name, time.perf_counter() - start, say)
+
+    def finished(self, name: str, seconds: float, say: Callable[[str], None]) -> None:
+        """Record stage ``name`` as done in ``seconds``."""
+        self.done[name] = seconds
         self._save()
-        say(f"[{name}] done in {self.done[name]:.1f} s")
+        say(f"[{name}] done in {seconds:.1f} s")
 
 
 def _versions() -> dict[str, str]:
@@ -185,6 +190,17 @@ def reproduce(out: Path, scale: Scale, seed: int = 0, workers: int = 1,
                   progress=lambda text: say(f"  {text}"))
         return work
 
+    def models_side_by_side() -> None:  # both models at once: each fills the cores the other leaves idle
+        from qbot_lab.diagnosis.side_by_side import TrainingJob, train_side_by_side
+
+        jobs = [TrainingJob(folder, data["train"], config, out / folder, replace(settings, rollout_tier=tier),
+                            None if folder == "model" else out / "model")
+                for folder, tier in (("model", "design"), ("model_lab", "lab"))]
+        say("[model, model_lab] side by side (the lab-rollout model starts from model's D0 stage) ...")
+        start = time.perf_counter()
+        train_side_by_side(*jobs, workers, say,
+                           lambda name: stages.finished(name, time.perf_counter() - start, say))
+
     def evaluation() -> None:
         from qbot_lab.diagnosis.baselines import fit_baselines
 
@@ -216,12 +232,17 @@ def reproduce(out: Path, scale: Scale, seed: int = 0, workers: int = 1,
     work = [("train_data", dataset("train")), ("test_data", dataset("test")), ("lab_data", dataset("lab")),
             ("model", model("model", "design")), ("model_lab", model("model_lab", "lab")),
             ("evaluation", evaluation), ("switching", switching)]
+    if workers >= 2 and not {"model", "model_lab"} & set(stages.done):
+        work[3:5] = [("models", models_side_by_side)]
     if ladder:
         work.append(("ladder", difficulty_ladder))
         if "ladder" not in stages.done:
             stages.done.pop("report", None)  # the report is written again, with the ladder
     for name, stage in [*work, ("report", report)]:
-        stages.run(name, stage, say)
+        if name == "models":  # records "model" and "model_lab" as each ends
+            stage()
+        else:
+            stages.run(name, stage, say)
     return json.loads((out / "results.json").read_text(encoding="utf-8"))
 
 
