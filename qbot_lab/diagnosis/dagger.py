@@ -88,7 +88,7 @@ def train(d0: Sequence[Run], config: Any, out: Path, settings: TrainingConfig = 
           d0_saved: Callable[[], None] | None = None, threads: int = 2) -> dict[str, Any]:
     """Train the novice on D0 and improve it with DAgger; resumable. Returns the log. ``d0_saved`` is called
     once the D0 stage is on disk (another training may then start from it: :func:`start_from`); ``threads``:
-    the rollouts' MuJoCo threads (any count gives the same model)."""
+    MuJoCo threads of its simulations (validation runs, rollouts; any count gives the same model)."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     say = progress or (lambda text: None)

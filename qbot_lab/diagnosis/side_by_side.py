@@ -37,9 +37,9 @@ class TrainingJob:
 
 
 def _train(job: TrainingJob, threads: tuple[int, int], messages: Any) -> None:
-    """Worker side: ``job``'s training on ``threads`` threads (torch's and BLAS's before its D0 stage is saved,
-    and every library's after, MuJoCo's included), its lines sent to ``messages`` as (name, text), and the D0
-    stage's end as (name, _D0_SAVED)."""
+    """Worker side: ``job``'s training, torch and BLAS on ``threads[0]`` threads until its D0 stage is saved and
+    on ``threads[1]`` after, its simulations on ``threads[1]``; its lines go to ``messages`` as (name, text), the
+    D0 stage's end as (name, _D0_SAVED)."""
     import torch
     from threadpoolctl import threadpool_limits
 
