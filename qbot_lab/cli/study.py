@@ -33,7 +33,8 @@ def register(commands) -> None:
                             "design tier, scored on the lab tier, as the paper did) or same (scored on the design "
                             "tier); both are computed (default paper)")
     repro.add_argument("--workers", type=int, default=os.cpu_count() or 1,
-                       help="parallel simulation workers (default: all cores); results do not depend on it")
+                       help="parallel workers (default: all cores): the simulations', and with 2 or more the two "
+                            "models train side by side; results do not depend on it")
     repro.add_argument("--ladder", action="store_true",
                        help="add the standard difficulty ladder (four axes, five values, 20 runs per class each) "
                             "with its figures; may be added to a finished reproduction")
