@@ -124,6 +124,14 @@ class _Stages:
         work()
         self.finished(name, time.perf_counter() - start, say)
 
+    def run_together(self, names: tuple[str, ...], work: Callable[[Callable[[str], None]], None],
+                     say: Callable[[str], None]) -> None:
+        """Stages ``names`` at once: ``work(finished)`` calls ``finished(name)`` as each ends; each one's time
+        counts from their common start."""
+        say(f"[{', '.join(names)}] ...")
+        start = time.perf_counter()
+        work(lambda name: self.finished(name, time.perf_counter() - start, say))
+
     def finished(self, name: str, seconds: float, say: Callable[[str], None]) -> None:
         """Record stage ``name`` as done in ``seconds``."""
         self.done[name] = seconds
@@ -180,26 +188,26 @@ def reproduce(out: Path, scale: Scale, seed: int = 0, workers: int = 1,
 
         return list(Dataset(data[name]))
 
-    def model(folder: str, tier: str) -> Callable[[], None]:
+    # model folder: its DAgger rollouts' tier; model_lab has model's D0 and settings but the rollouts, so it
+    # starts from model's D0 stage
+    tiers = {"model": "design", "model_lab": "lab"}
+
+    def model(folder: str) -> Callable[[], None]:
         def work() -> None:
             from qbot_lab.diagnosis.dagger import start_from, train
 
-            if folder != "model":  # the same D0 and settings as the design model's but the rollouts: its D0 stage
+            if folder != "model":
                 start_from(out / "model", out / folder)
-            train(runs("train"), config, out / folder, replace(settings, rollout_tier=tier),
+            train(runs("train"), config, out / folder, replace(settings, rollout_tier=tiers[folder]),
                   progress=lambda text: say(f"  {text}"))
         return work
 
-    def models_side_by_side() -> None:  # both models at once: each fills the cores the other leaves idle
+    def models_side_by_side(finished: Callable[[str], None]) -> None:  # each fills the cores the other leaves idle
         from qbot_lab.diagnosis.side_by_side import TrainingJob, train_side_by_side
 
         jobs = [TrainingJob(folder, data["train"], config, out / folder, replace(settings, rollout_tier=tier),
-                            None if folder == "model" else out / "model")
-                for folder, tier in (("model", "design"), ("model_lab", "lab"))]
-        say("[model, model_lab] side by side (the lab-rollout model starts from model's D0 stage) ...")
-        start = time.perf_counter()
-        train_side_by_side(*jobs, workers, say,
-                           lambda name: stages.finished(name, time.perf_counter() - start, say))
+                            None if folder == "model" else out / "model") for folder, tier in tiers.items()]
+        train_side_by_side(*jobs, workers, say, finished)
 
     def evaluation() -> None:
         from qbot_lab.diagnosis.baselines import fit_baselines
@@ -230,17 +238,16 @@ def reproduce(out: Path, scale: Scale, seed: int = 0, workers: int = 1,
         _report(out, seeds, asked, stages.done)
 
     work = [("train_data", dataset("train")), ("test_data", dataset("test")), ("lab_data", dataset("lab")),
-            ("model", model("model", "design")), ("model_lab", model("model_lab", "lab")),
-            ("evaluation", evaluation), ("switching", switching)]
-    if workers >= 2 and not {"model", "model_lab"} & set(stages.done):
-        work[3:5] = [("models", models_side_by_side)]
+            *((folder, model(folder)) for folder in tiers), ("evaluation", evaluation), ("switching", switching)]
+    if workers >= 2 and not tiers.keys() & stages.done.keys():  # both models at once, each stage's end recorded
+        work[3:5] = [(tuple(tiers), models_side_by_side)]
     if ladder:
         work.append(("ladder", difficulty_ladder))
         if "ladder" not in stages.done:
             stages.done.pop("report", None)  # the report is written again, with the ladder
     for name, stage in [*work, ("report", report)]:
-        if name == "models":  # records "model" and "model_lab" as each ends
-            stage()
+        if isinstance(name, tuple):
+            stages.run_together(name, stage, say)
         else:
             stages.run(name, stage, say)
     return json.loads((out / "results.json").read_text(encoding="utf-8"))
