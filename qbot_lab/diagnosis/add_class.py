@@ -10,7 +10,7 @@ from pathlib import Path
 from typing import Any
 
 from qbot_lab.data.platforms import get_platform
-from qbot_lab.diagnosis.dagger import DaggerRun, dagger_epochs, plot_log, validate
+from qbot_lab.diagnosis.dagger import DaggerRun, ValidationRuns, dagger_epochs, plot_log
 from qbot_lab.diagnosis.expert import Hypothesis, TransmissibilityExpert, _robot_operators
 from qbot_lab.diagnosis.models import TrainingLog, read_expert_file, write_expert_file
 from qbot_lab.diagnosis.rational import RationalTransmissibility
@@ -93,9 +93,10 @@ def add_class(model: Path, new: Sequence[Run], old: Sequence[Run], config: Any, 
     log = TrainingLog(out / "log.json")
     header = {"settings": asdict(settings), "classes": classes, "added_class": label, "from_model": str(model),
               "d0_runs": len(runs)}
-    validation = rollouts(config, classes, settings.validation_per_class * len(classes), settings.seed, 999)
+    validation = ValidationRuns(expert, rollouts(config, classes, settings.validation_per_class * len(classes),
+                                                 settings.seed, 999), trained.params.window)
     log.add({"epoch": 0, "samples_aggregated": 0, "aggregate_size": int(x_all.shape[1]), "disagreement_rate": None,
-             "validation": validate(expert, novice, validation)}, header)
+             "validation": validation.score(novice)}, header)
     state = DaggerRun(out, rollout_config(config, settings), classes, expert, novice, runs, x_all, y_all,
                       x_all[:, :0], y_all[:, :0], settings, validation, log, header, say)
     updates += dagger_epochs(state, 0)

@@ -30,13 +30,38 @@ from qbot_lab.diagnosis.expert import TransmissibilityExpert
 from qbot_lab.diagnosis.models import TrainingLog, read_expert_file, write_expert_file
 from qbot_lab.diagnosis.novice import Novice, NoviceParams, operator_specs
 from qbot_lab.diagnosis.offline import fit_experts
-from qbot_lab.diagnosis.rollouts import disagreement, record_aggregate, replay_aggregate, rollouts, training_samples
+from qbot_lab.diagnosis.rollouts import (disagreement, expert_decisions, record_aggregate, replay_aggregate, rollouts,
+                                         training_samples)
 from qbot_lab.diagnosis.scoring import score
 from qbot_lab.diagnosis.training import YAW_SIGNALS, BetaSchedule, Stopwatch, TrainingConfig, rollout_config
 from qbot_lab.errors import QbotLabError
 from qbot_lab.runs import Run, write_bytes
 
-__all__ = ["train", "start_from", "DaggerRun", "dagger_epochs", "validate", "plot_log"]
+__all__ = ["train", "start_from", "DaggerRun", "dagger_epochs", "ValidationRuns", "plot_log"]
+
+
+class ValidationRuns:
+    """Fresh runs the novice is scored on after every epoch, with the expert's per-sample decisions on them
+    (:func:`~qbot_lab.diagnosis.rollouts.expert_decisions`, ``window``: the novice's), computed once: the expert
+    does not change over a training."""
+
+    def __init__(self, expert: TransmissibilityExpert, runs: Sequence[Run], window: int):
+        self.expert, self.runs = expert, list(runs)
+        self.expert_decisions = [expert_decisions(expert, run, window) for run in self.runs]
+
+    def score(self, novice: Novice) -> dict[str, Any]:
+        """The novice's per-run accuracy and its per-sample agreement with the expert (the networks run once per
+        run for both)."""
+        truth = [run.label for run in self.runs]
+        predicted, agree = [], []
+        for run, theirs in zip(self.runs, self.expert_decisions):
+            norms = novice.group_norms(run)
+            predicted.append(novice.classes_[int(np.argmin(novice.run_scores(run, norms)))])
+            decided, differ = disagreement(self.expert, novice, run, norms, theirs)
+            agree.append(1.0 - differ.sum() / max(decided.sum(), 1))
+        result = score(truth, predicted, novice.classes_)
+        return {"accuracy": result["accuracy"], "per_class": result["per_class"],
+                "sample_agreement": float(np.mean(agree))}
 
 
 @dataclass
@@ -46,7 +71,7 @@ class DaggerRun:
     ``calibration`` runs set the novice's detector levels after each retraining; ``x0``/``y0`` are the base
     samples (D0's, or a new class's), ``xa``/``ya`` the aggregate of rollout samples; ``validation`` runs are
     scored after every epoch; ``config`` is the configuration the rollouts run in (``training.rollout_tier``),
-    on ``threads`` MuJoCo threads.
+    on ``threads`` MuJoCo threads, or on those ``epoch_threads`` returns, asked before each epoch.
     """
 
     out: Path
@@ -60,35 +85,23 @@ class DaggerRun:
     xa: np.ndarray
     ya: np.ndarray
     settings: TrainingConfig
-    validation: list[Run]
+    validation: ValidationRuns
     log: TrainingLog
     header: dict[str, Any]
     say: Callable[[str], None]
     watch: Stopwatch = field(default_factory=Stopwatch)
     threads: int = 2
-
-
-def validate(expert: TransmissibilityExpert, novice: Novice, runs: Sequence[Run]) -> dict[str, Any]:
-    """The novice's per-run accuracy on ``runs`` and its per-sample agreement with the expert (the networks
-    run once per run for both)."""
-    truth = [run.label for run in runs]
-    predicted, agree = [], []
-    for run in runs:
-        norms = novice.group_norms(run)
-        predicted.append(novice.classes_[int(np.argmin(novice.run_scores(run, norms)))])
-        decided, differ = disagreement(expert, novice, run, norms)
-        agree.append(1.0 - differ.sum() / max(decided.sum(), 1))
-    result = score(truth, predicted, novice.classes_)
-    return {"accuracy": result["accuracy"], "per_class": result["per_class"],
-            "sample_agreement": float(np.mean(agree))}
+    epoch_threads: Callable[[], int] | None = None
 
 
 def train(d0: Sequence[Run], config: Any, out: Path, settings: TrainingConfig = TrainingConfig(),
           progress: Callable[[str], None] | None = None,
-          d0_saved: Callable[[], None] | None = None, threads: int = 2) -> dict[str, Any]:
+          d0_saved: Callable[[], None] | None = None, threads: int = 2,
+          epoch_threads: Callable[[], int] | None = None) -> dict[str, Any]:
     """Train the novice on D0 and improve it with DAgger; resumable. Returns the log. ``d0_saved`` is called
     once the D0 stage is on disk (another training may then start from it: :func:`start_from`); ``threads``:
-    MuJoCo threads of its simulations (validation runs, rollouts; any count gives the same model)."""
+    MuJoCo threads of its simulations (validation runs, rollouts; any count gives the same model), or what
+    ``epoch_threads`` returns, asked before each DAgger epoch."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     say = progress or (lambda text: None)
@@ -119,8 +132,10 @@ def train(d0: Sequence[Run], config: Any, out: Path, settings: TrainingConfig = 
         write_expert_file(out, expert, paper, to_mapping(config), platform_of(config))
     header = {"settings": asdict(settings), "classes": classes, "d0_runs": len(d0), "expert_orders": orders}
     with watch("validation_runs"):
-        validation = rollouts(config, classes, settings.validation_per_class * len(classes), settings.seed, 999,
-                              threads=threads)
+        runs = rollouts(config, classes, settings.validation_per_class * len(classes), settings.seed, 999,
+                        threads=threads)
+    with watch("validation"):
+        validation = ValidationRuns(expert, runs, params.window)
     novice = Novice(operator_specs(expert), classes, params)
     with watch("d0_labelling"):
         x0, y0 = training_samples(d0, expert, novice, stride=settings.stride)
@@ -147,7 +162,7 @@ def train(d0: Sequence[Run], config: Any, out: Path, settings: TrainingConfig = 
         with watch("io"):
             novice.save(out, "novice_d0")
         with watch("validation"):
-            scored = validate(expert, novice, validation)
+            scored = validation.score(novice)
         train_s = time.perf_counter() - t0
         parts = watch.split()
         log.add({"epoch": 0, "loss": losses[-1], "samples_aggregated": 0, "aggregate_size": int(x0.shape[1]),
@@ -157,7 +172,7 @@ def train(d0: Sequence[Run], config: Any, out: Path, settings: TrainingConfig = 
     if d0_saved is not None:
         d0_saved()
     state = DaggerRun(out, rollout_config(config, settings), classes, expert, novice, d0, x0, y0, xa, ya, settings,
-                      validation, log, header, say, watch, threads)
+                      validation, log, header, say, watch, threads, epoch_threads)
     updates += dagger_epochs(state, last)
     novice.save(out, "novice", extra={"epochs": settings.dagger_epochs})
     plot_log(log.entries, out / "dagger.png")
@@ -198,6 +213,8 @@ def dagger_epochs(state: DaggerRun, last: int) -> int:
     watch = s.watch
     for epoch in range(last + 1, settings.dagger_epochs + 1):
         t0 = time.perf_counter()
+        if s.epoch_threads is not None:
+            s.threads = s.epoch_threads()
         with watch("rollouts"):
             runs = rollouts(s.config, s.classes, settings.rollouts, settings.seed, epoch,
                             driver=novice if settings.in_the_loop else None, threads=s.threads)
@@ -223,7 +240,7 @@ def dagger_epochs(state: DaggerRun, last: int) -> int:
         with watch("io"):
             novice.save(s.out, f"round-{epoch:03d}")
         with watch("validation"):
-            scored = validate(expert, novice, s.validation)
+            scored = s.validation.score(novice)
         entry = {"epoch": epoch, "loss": losses[-1] if losses else None, "samples_aggregated": int(xn.shape[1]),
                  "aggregate_size": int(s.x0.shape[1] + s.xa.shape[1]), "retrained_on": int(x.shape[1]),
                  "disagreement_rate": differ / max(decided, 1),

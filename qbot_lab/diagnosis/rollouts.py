@@ -20,7 +20,8 @@ from qbot_lab.runs import Run, write_bytes
 if TYPE_CHECKING:
     from qbot_lab.sim.config import ExperimentConfig
 
-__all__ = ["rollouts", "rollout_driver", "disagreement", "training_samples", "record_aggregate", "replay_aggregate"]
+__all__ = ["rollouts", "rollout_driver", "expert_decisions", "disagreement", "training_samples", "record_aggregate",
+           "replay_aggregate"]
 
 
 def rollouts(config: ExperimentConfig, classes: Sequence[str], count: int, seed: int, epoch: int,
@@ -55,14 +56,22 @@ def rollout_driver(out: Path, epoch: int, in_the_loop: bool) -> Novice | None:
     return Novice.load(out, "novice_d0" if epoch == 1 else f"round-{epoch - 1:03d}")[0] if in_the_loop else None
 
 
-def disagreement(expert: TransmissibilityExpert, novice: Novice, run: Run,
-                 norms: dict | None = None) -> tuple[np.ndarray, np.ndarray]:
+def expert_decisions(expert: TransmissibilityExpert, run: Run, window: int) -> np.ndarray:
+    """At every sample k, the expert's decision on the window k - ``window`` .. k, which the novice's decision at
+    k is compared with (-1 before the first full window and where the expert's norms are undefined)."""
+    theirs = np.full(run.samples, -1)
+    theirs[window:] = expert.decisions(run)[:-window]
+    return theirs
+
+
+def disagreement(expert: TransmissibilityExpert, novice: Novice, run: Run, norms: dict | None = None,
+                 theirs: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Samples where both decide, and where they differ: the novice at k against the expert on window k-w..k
-    (the novice's decisions from its :meth:`~Novice.group_norms` ``norms`` on the run, where given)."""
+    (the novice's decisions from its :meth:`~Novice.group_norms` ``norms`` on the run, and the expert's
+    :func:`expert_decisions` ``theirs``, where given)."""
     w = novice.params.window
     ours = novice.decisions(run, norms)
-    theirs = np.full(run.samples, -1)
-    theirs[w:] = expert.decisions(run)[:-w]
+    theirs = expert_decisions(expert, run, w) if theirs is None else theirs
     decided = (theirs >= 0) & (np.arange(run.samples) >= w)
     return decided, decided & (ours != theirs)
 

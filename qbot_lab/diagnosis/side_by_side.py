@@ -4,8 +4,9 @@ A DAgger training alternates work that fills every core (the rollouts' simulatio
 one (labelling, retraining, calibration, validation). Two trainings side by side fill each other's gaps: the
 reproduction's design-rollout and lab-rollout models share D0, its experts and the D0 novice, so the second
 starts (:func:`~qbot_lab.diagnosis.dagger.start_from`) as soon as the first has saved its D0 stage, and from then
-on both run their DAgger epochs together. Each training gives the same files as it would alone: nothing random
-depends on the process it runs in, nor on its number of threads.
+on both run their DAgger epochs together, each on half the cores, until one ends: the other then has them all from
+its next epoch. Each training gives the same files as it would alone: nothing random depends on the process it
+runs in, nor on its number of threads.
 """
 
 from __future__ import annotations
@@ -36,46 +37,53 @@ class TrainingJob:
     start_from: Path | None = None
 
 
-def _train(job: TrainingJob, threads: tuple[int, int], messages: Any) -> None:
+def _train(job: TrainingJob, cores: int, threads: tuple[int, int], messages: Any, alone: Any) -> None:
     """Worker side: ``job``'s training, torch and BLAS on ``threads[0]`` threads until its D0 stage is saved and
-    on ``threads[1]`` after, its simulations on ``threads[1]``; its lines go to ``messages`` as (name, text), the
-    D0 stage's end as (name, _D0_SAVED)."""
+    on ``threads[1]`` after, its simulations on ``threads[1]``, and everything on ``cores`` from the first DAgger
+    epoch that starts once ``alone`` (an event) is set; its lines go to ``messages`` as (name, text), the D0
+    stage's end as (name, _D0_SAVED)."""
     import torch
     from threadpoolctl import threadpool_limits
 
     from qbot_lab.data.dataset import Dataset
     from qbot_lab.diagnosis.dagger import start_from, train
 
-    def use(count: int) -> None:
+    def use(count: int) -> int:
         torch.set_num_threads(count)
         threadpool_limits(count)
+        return count
 
     def d0_saved() -> None:
         messages.put((job.name, _D0_SAVED))
         use(threads[1])
 
+    def epoch_threads() -> int:  # the other training has ended: its cores are free
+        return use(cores) if alone.is_set() else threads[1]
+
     use(threads[0])
     if job.start_from is not None:
         start_from(job.start_from, job.out)
     train(list(Dataset(job.data)), job.config, job.out, job.settings,
-          progress=lambda text: messages.put((job.name, text)), d0_saved=d0_saved, threads=threads[1])
+          progress=lambda text: messages.put((job.name, text)), d0_saved=d0_saved, threads=threads[1],
+          epoch_threads=epoch_threads)
 
 
 def train_side_by_side(first: TrainingJob, second: TrainingJob, cores: int, say: Callable[[str], None],
                        finished: Callable[[str], None]) -> None:
     """Run ``first``, and ``second`` (which starts from ``first``'s D0 stage) once that stage is saved, each in
     its own process: ``first`` on ``cores`` threads until then, each on half of them after (a thread pool that
-    shares its cores with another process waits on its slowest thread). ``say`` gets their lines prefixed with
-    their names, ``finished`` each name as its training ends. An error in either stops the other (both resume
-    from their last saved epoch) and is raised here."""
+    shares its cores with another process waits on its slowest thread), and the one left on all of them from
+    its next DAgger epoch once the other has ended. ``say`` gets their lines prefixed with their names,
+    ``finished`` each name as its training ends. An error in either stops the other (both resume from their
+    last saved epoch) and is raised here."""
     import multiprocessing
     from concurrent.futures import ProcessPoolExecutor
 
     context = multiprocessing.get_context("spawn")
     with context.Manager() as manager, ProcessPoolExecutor(2, mp_context=context) as pool:
-        messages = manager.Queue()
+        messages, alone = manager.Queue(), manager.Event()
         shared = max(1, cores // 2)
-        running = {pool.submit(_train, first, (cores, shared), messages): first.name}
+        running = {pool.submit(_train, first, cores, (cores, shared), messages, alone): first.name}
 
         def relay(wait: float) -> None:
             while True:
@@ -86,7 +94,7 @@ def train_side_by_side(first: TrainingJob, second: TrainingJob, cores: int, say:
                 wait = 0.0
                 if text == _D0_SAVED and name == first.name:
                     say(f"  [{second.name}] starts from {first.name}'s D0 stage")
-                    running[pool.submit(_train, second, (shared, shared), messages)] = second.name
+                    running[pool.submit(_train, second, cores, (shared, shared), messages, alone)] = second.name
                 elif text != _D0_SAVED:
                     say(f"  [{name}] {text}")
 
@@ -100,3 +108,6 @@ def train_side_by_side(first: TrainingJob, second: TrainingJob, cores: int, say:
                         process.terminate()
                     raise future.exception()
                 finished(name)
+                alone.set()
+                for other in running.values():
+                    say(f"  [{other}] goes on alone: on {cores} threads from its next DAgger epoch")
