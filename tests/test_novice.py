@@ -152,10 +152,14 @@ def test_resume_continues_from_the_last_epoch(trained, config):
     model = root / "model"
     d0_weights = (model / "novice_d0.pt").read_bytes()
     messages = []
-    log = train(d0, config, model, dataclasses.replace(TINY, dagger_epochs=2), progress=messages.append)
+    log = train(d0, config, model, dataclasses.replace(TINY, dagger_epochs=3, validate_every=3),
+                progress=messages.append)
     assert "resuming after epoch 1" in messages
-    assert [e["epoch"] for e in log["epochs"]] == [0, 1, 2]
+    assert [e["epoch"] for e in log["epochs"]] == [0, 1, 2, 3]
     assert (model / "novice_d0.pt").read_bytes() == d0_weights, "D0 training was not redone"
+    # validate_every: epoch 2 is not scored, the last one is
+    assert log["epochs"][2]["validation"] is None
+    assert {"accuracy", "sample_agreement"} <= set(log["epochs"][3]["validation"])
 
 
 def test_evaluate_scores_all_four_methods(trained):

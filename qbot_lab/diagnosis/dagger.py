@@ -239,16 +239,19 @@ def dagger_epochs(state: DaggerRun, last: int) -> int:
             novice.calibrate(s.calibration)
         with watch("io"):
             novice.save(s.out, f"round-{epoch:03d}")
-        with watch("validation"):
-            scored = s.validation.score(novice)
+        scored = None
+        if epoch % settings.validate_every == 0 or epoch == settings.dagger_epochs:
+            with watch("validation"):
+                scored = s.validation.score(novice)
         entry = {"epoch": epoch, "loss": losses[-1] if losses else None, "samples_aggregated": int(xn.shape[1]),
                  "aggregate_size": int(s.x0.shape[1] + s.xa.shape[1]), "retrained_on": int(x.shape[1]),
                  "disagreement_rate": differ / max(decided, 1),
                  "beta": beta(epoch - 1), "train_s": time.perf_counter() - t0, "validation": scored,
                  "timings_s": watch.split()}
         s.log.add(entry, s.header)
+        validated = "" if scored is None else f", validation {100 * scored['accuracy']:.1f} %"
         s.say(f"DAgger epoch {epoch}/{settings.dagger_epochs}: disagreement {100 * entry['disagreement_rate']:.1f} %, "
-              f"+{entry['samples_aggregated']} samples, validation {100 * entry['validation']['accuracy']:.1f} %")
+              f"+{entry['samples_aggregated']} samples{validated}")
     return updates
 
 
@@ -272,13 +275,14 @@ def plot_log(entries: list[dict], path: Path) -> None:
 
     plt = pyplot()
     epochs = [e["epoch"] for e in entries]
+    scored = [e for e in entries if e["validation"] is not None]  # training.validate_every
     fig, (a, b) = plt.subplots(1, 2, figsize=(9, 3.2))
     a.plot(epochs[1:], [100 * e["disagreement_rate"] for e in entries[1:]], "o-", label="rollout disagreement")
-    a.plot(epochs, [100 * (1 - e["validation"]["sample_agreement"]) for e in entries], "s--",
+    a.plot([e["epoch"] for e in scored], [100 * (1 - e["validation"]["sample_agreement"]) for e in scored], "s--",
            label="validation disagreement")
     a.set(xlabel="DAgger epoch", ylabel="% of samples", title="novice vs expert, per sample")
     a.legend()
-    b.plot(epochs, [100 * e["validation"]["accuracy"] for e in entries], "o-")
+    b.plot([e["epoch"] for e in scored], [100 * e["validation"]["accuracy"] for e in scored], "o-")
     b.set(xlabel="DAgger epoch", ylabel="% runs correct", title="validation accuracy (per run)")
     fig.tight_layout()
     save_png(fig, path)

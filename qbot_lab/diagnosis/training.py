@@ -56,7 +56,10 @@ class TrainingConfig:
         new samples plus N samples drawn afresh from the rest of D (per network-input sample, without
         replacement), an approximation that keeps an epoch's retraining cost fixed as D grows.
     validation_per_class : int
-        Fresh simulated runs per class scored after every epoch.
+        Fresh simulated runs per class scored after the D0 stage and DAgger's epochs.
+    validate_every : int
+        Score them after every ``validate_every``-th DAgger epoch and after the last (1: after every epoch). They
+        change nothing in the training, only its log; scoring them costs as much as labelling as many rollouts.
     search_per_class : int
         D0 runs per class, at most, that the experts' order search reads (evenly spread; the chosen experts are
         then fitted on all of D0): the search fits dozens of candidate experts, so its cost grew with D0 (at the
@@ -98,6 +101,7 @@ class TrainingConfig:
     retrain_epochs: int = 2
     replay: int = 0
     validation_per_class: int = 10
+    validate_every: int = 1
     search_per_class: int = 100
     batch: int = 256
     lr: float = 1e-3
@@ -110,7 +114,7 @@ class TrainingConfig:
 
     def __post_init__(self) -> None:
         for name in ("history", "older_step", "window", "stride", "d0_epochs", "batch", "validation_per_class",
-                     "search_per_class"):
+                     "validate_every", "search_per_class"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value < 1:
                 raise QbotLabError(f"training.{name} must be a positive whole number, got {value!r}")
