@@ -88,21 +88,24 @@ def expert_targets(expert: TransmissibilityExpert, run: Run) -> np.ndarray:
     return np.stack(rows)
 
 
-def causal_windows(run: Run, specs: Sequence[OperatorSpec], ages: Sequence[int]) -> np.ndarray:
-    """Inputs of every network at every sample: its input signals ``ages`` samples before it (oldest first, as
-    :attr:`NoviceParams.ages`), zeros before t = 0 (the platoon starts at rest). Shape
-    (networks, N, inputs * len(ages))."""
+def causal_windows(run: Run, specs: Sequence[OperatorSpec], ages: Sequence[int],
+                   samples: np.ndarray | None = None) -> np.ndarray:
+    """Inputs of every network at every sample, or at the ``samples`` (indices) alone: its input signals ``ages``
+    samples before it (oldest first, as :attr:`NoviceParams.ages`), zeros before t = 0 (the platoon starts at
+    rest). Shape (networks, N or len(samples), inputs * len(ages))."""
     ages = np.asarray(ages, dtype=int)
     span = int(ages.max()) + 1
-    out = []
-    for spec in specs:
-        channels = []
-        for name in spec.inputs:
+    windows: dict[str, np.ndarray] = {}  # per input signal: networks share them
+
+    def of(name: str) -> np.ndarray:
+        if name not in windows:
             padded = np.concatenate([np.zeros(span - 1), signal(run, name)])
             window = np.lib.stride_tricks.sliding_window_view(padded, span)
-            channels.append(window if span == len(ages) else window[:, span - 1 - ages])
-        out.append(np.concatenate(channels, axis=1))
-    return np.stack(out)
+            window = window if samples is None else window[samples]
+            windows[name] = window if span == len(ages) else window[:, span - 1 - ages]
+        return windows[name]
+
+    return np.stack([np.concatenate([of(name) for name in spec.inputs], axis=1) for spec in specs])
 
 
 def causal_norm(residual: np.ndarray, window: int) -> np.ndarray:

@@ -84,10 +84,9 @@ def training_samples(runs: Sequence[Run], expert: TransmissibilityExpert, novice
         pick = masks[i] if masks is not None else np.arange(run.samples) % stride == 0
         if xs and not pick.any():  # nothing taken (most rollouts once the novice agrees): no windows, no estimates
             continue
-        x = causal_windows(run, novice.specs, novice.params.ages)
-        y = expert_targets(expert, run)
-        xs.append(x[:, pick].astype(np.float32))  # float32: the networks' precision, half the memory
-        ys.append(y[:, pick])
+        x = causal_windows(run, novice.specs, novice.params.ages, np.flatnonzero(pick))
+        xs.append(x.astype(np.float32))  # float32: the networks' precision, half the memory
+        ys.append(expert_targets(expert, run)[:, pick])
     return np.concatenate(xs, axis=1), np.concatenate(ys, axis=1)
 
 
