@@ -37,11 +37,11 @@ class TrainingJob:
     start_from: Path | None = None
 
 
-def _train(job: TrainingJob, cores: int, threads: tuple[int, int], messages: Any, alone: Any) -> None:
-    """Worker side: ``job``'s training, torch and BLAS on ``threads[0]`` threads until its D0 stage is saved and
-    on ``threads[1]`` after, its simulations on ``threads[1]``, and everything on ``cores`` from the first DAgger
-    epoch that starts once ``alone`` (an event) is set; its lines go to ``messages`` as (name, text), the D0
-    stage's end as (name, _D0_SAVED)."""
+def _train(job: TrainingJob, cores: int, messages: Any, alone: Any) -> None:
+    """Worker side: ``job``'s training, torch and BLAS on all ``cores`` until its D0 stage is saved (on half of them
+    for a job that starts from another's) and on half after, its simulations on half, and everything on all of them
+    from the first DAgger epoch that starts once ``alone`` (an event) is set; its lines go to ``messages`` as (name,
+    text), the D0 stage's end as (name, _D0_SAVED)."""
     import torch
     from threadpoolctl import threadpool_limits
 
@@ -53,18 +53,20 @@ def _train(job: TrainingJob, cores: int, threads: tuple[int, int], messages: Any
         threadpool_limits(count)
         return count
 
+    shared = max(1, cores // 2)
+
     def d0_saved() -> None:
         messages.put((job.name, _D0_SAVED))
-        use(threads[1])
+        use(shared)
 
     def epoch_threads() -> int:  # the other training has ended: its cores are free
-        return use(cores) if alone.is_set() else threads[1]
+        return use(cores) if alone.is_set() else shared
 
-    use(threads[0])
+    use(cores if job.start_from is None else shared)
     if job.start_from is not None:
         start_from(job.start_from, job.out)
     train(list(Dataset(job.data)), job.config, job.out, job.settings,
-          progress=lambda text: messages.put((job.name, text)), d0_saved=d0_saved, threads=threads[1],
+          progress=lambda text: messages.put((job.name, text)), d0_saved=d0_saved, threads=shared,
           epoch_threads=epoch_threads)
 
 
@@ -82,8 +84,7 @@ def train_side_by_side(first: TrainingJob, second: TrainingJob, cores: int, say:
     context = multiprocessing.get_context("spawn")
     with context.Manager() as manager, ProcessPoolExecutor(2, mp_context=context) as pool:
         messages, alone = manager.Queue(), manager.Event()
-        shared = max(1, cores // 2)
-        running = {pool.submit(_train, first, cores, (cores, shared), messages, alone): first.name}
+        running = {pool.submit(_train, first, cores, messages, alone): first.name}
 
         def relay(wait: float) -> None:
             while True:
@@ -94,7 +95,7 @@ def train_side_by_side(first: TrainingJob, second: TrainingJob, cores: int, say:
                 wait = 0.0
                 if text == _D0_SAVED and name == first.name:
                     say(f"  [{second.name}] starts from {first.name}'s D0 stage")
-                    running[pool.submit(_train, second, cores, (shared, shared), messages, alone)] = second.name
+                    running[pool.submit(_train, second, cores, messages, alone)] = second.name
                 elif text != _D0_SAVED:
                     say(f"  [{name}] {text}")
 
