@@ -30,6 +30,8 @@ import math
 import mujoco
 import numpy as np
 
+from qbot_lab.sim.control import COUNTS_PER_WHEEL_TURN
+
 __all__ = ["HEADER", "WheelKernel", "data_offsets", "planar_poses", "sample_measurement", "userdata_size"]
 
 # userdata layout (float64): the header, then blocks of one entry per wheel, then the sample's set-points
@@ -40,6 +42,7 @@ HEADER = 20
 (_QPOS_ADR, _QVEL_ADR, _CTRL_ADR, _HIGH, _LOW, _INTEGRAL, _TICK_COUNTS, _MEASURED, _OFFSET, _BAND) = range(10)
 _BLOCKS = 10
 _ACTIVE = 334599.0  # the flag's mark while a step runs the loop: no stray value of another model's userdata
+_COUNTS_PER_RAD, _RAD_PER_COUNT = COUNTS_PER_WHEEL_TURN / (2.0 * np.pi), 2.0 * np.pi / COUNTS_PER_WHEEL_TURN
 
 
 def userdata_size(wheels: int, ticks: int) -> int:
@@ -178,8 +181,6 @@ class WheelKernel:
 
     def __init__(self, batch, qpos_adr: np.ndarray, qvel_adr: np.ndarray, ctrl_adr: np.ndarray,
                  voltage_limit: np.ndarray, kp: float, ki: float, period: float, substeps: int, ticks: int):
-        from qbot_lab.sim.control import COUNTS_PER_WHEEL_TURN
-
         self.batch, self.ticks, self.substeps = batch, ticks, substeps
         self.wheels = qpos_adr.size
         self.userdata = batch.bind("userdata")
@@ -193,8 +194,7 @@ class WheelKernel:
         # the constants as the numpy loop computes them (the same doubles); the design tier reads every tick
         self._header[[_KP, _KIDT, _HOLD, _SENSE_INTERVAL]] = kp, ki * period, 1, period
         self._period = period
-        self._header[[_TO_COUNTS, _TO_RAD]] = (COUNTS_PER_WHEEL_TURN / (2.0 * np.pi),
-                                               2.0 * np.pi / COUNTS_PER_WHEEL_TURN)
+        self._header[[_TO_COUNTS, _TO_RAD]] = _COUNTS_PER_RAD, _RAD_PER_COUNT
         self._addresses = [qpos_adr.ravel(), qvel_adr.ravel(), ctrl_adr.ravel()]
         self._limit = np.asarray(voltage_limit, dtype=float).ravel()
         self._band = 0.0  # the lab's dead band (and stiction) at rest
@@ -250,8 +250,7 @@ class WheelKernel:
             u[:, self._jitter] = jitter.transpose(1, 0, 2).reshape(runs, -1)
             supply = np.broadcast_to(supply, (runs, self.wheels // 2, 2)).reshape(runs, -1)
             u[:, self._block[_HIGH]], u[:, self._block[_LOW]] = supply, -supply
-        u[:, _FLAG : _STEP + 1] = (_ACTIVE, 0.0)
-        u[:, _TICK0] = tick
+        u[:, _FLAG], u[:, _STEP], u[:, _TICK0] = _ACTIVE, 0.0, tick
         previous = mujoco.get_mjcb_control()
         mujoco.set_mjcb_control(self._callback)
         try:
@@ -320,12 +319,10 @@ def sample_measurement(qpos: np.ndarray, qvel: np.ndarray, counts: np.ndarray | 
     (robots,) give the true poses (:func:`planar_poses`), ``qvel`` at ``yaw_adr`` (robots,) the true turn rates.
     Returns (counts, v, yaw_rate, pose, true_yaw_rate, whether every entry of ``qpos`` is finite).
     """
-    from qbot_lab.sim.control import COUNTS_PER_WHEEL_TURN
-
     r = geometry.wheel_radius
     counts, v, yaw_rate, pose, sin_part, cos_part, true_yaw_rate, finite = _measurement()[0](
-        qpos, qvel, counts, previous, wheel_adr, root_adr, yaw_adr, COUNTS_PER_WHEEL_TURN / (2.0 * np.pi),
-        2.0 * np.pi / COUNTS_PER_WHEEL_TURN, interval, 0.5 * r, r, geometry.track)
+        qpos, qvel, counts, previous, wheel_adr, root_adr, yaw_adr, _COUNTS_PER_RAD, _RAD_PER_COUNT, interval,
+        0.5 * r, r, geometry.track)
     np.arctan2(sin_part, cos_part, out=pose[..., 2])  # numpy's: its last bit may differ from libm's
     return counts, v, yaw_rate, pose, true_yaw_rate, bool(finite)
 

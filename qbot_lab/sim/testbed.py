@@ -122,6 +122,7 @@ class Testbed:
         self._yaw_dof = np.array([self.model.joint(f"{robot_prefix(i)}root").dofadr[0] + 5 for i in range(self.robots)])
         voltage_limit = self.model.actuator_ctrlrange[self._actuators, 1]
         self.batch = mujoco.batch.Batch(self.model, nsim=runs, nthread=threads)
+        self._warnings = self.batch.warning[..., 1]  # (runs, mjNWARNING) counts, live
         self._qpos = self.batch.bind("qpos")
         self._qvel = self.batch.bind("qvel")
         self._ctrl = self.batch.bind("ctrl")
@@ -337,7 +338,7 @@ class Testbed:
     def _check(self, finite: bool) -> None:
         """Raise if MuJoCo warned or the state went non-finite (``finite`` False) in any run: a bad run is never
         logged."""
-        if finite and not self.batch.warning[..., 1].any():  # (a failed MuJoCo call has raised already)
+        if finite and not np.count_nonzero(self._warnings):  # (a failed MuJoCo call has raised already)
             return
         warned = np.flatnonzero(self.batch.warning[..., 1].sum(axis=1))
         bad = np.flatnonzero(~np.isfinite(self._qpos).all(axis=1))
