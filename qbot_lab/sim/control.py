@@ -12,6 +12,8 @@ from qbot_lab.sim.scene import RobotGeometry
 
 __all__ = [
     "COUNTS_PER_WHEEL_TURN",
+    "COUNTS_PER_RAD",
+    "RAD_PER_COUNT",
     "wheel_setpoints",
     "encoder_counts",
     "counts_to_speed",
@@ -20,6 +22,8 @@ __all__ = [
 
 #: Encoder ticks per wheel turn: 52 ticks per motor turn times the 6545/132 gearbox (kobuki conversions.rst).
 COUNTS_PER_WHEEL_TURN = 52 * 6545 / 132
+#: Encoder counts per radian of wheel turn, and radians per count (the doubles every encoder model uses).
+COUNTS_PER_RAD, RAD_PER_COUNT = COUNTS_PER_WHEEL_TURN / (2.0 * np.pi), 2.0 * np.pi / COUNTS_PER_WHEEL_TURN
 
 
 def wheel_setpoints(geometry: RobotGeometry, v: np.ndarray, omega: np.ndarray, out: np.ndarray | None = None
@@ -39,14 +43,14 @@ def wheel_setpoints(geometry: RobotGeometry, v: np.ndarray, omega: np.ndarray, o
 def encoder_counts(wheel_angle: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
     """Quantised encoder counts for wheel angles in rad (floor, as an incremental counter accumulates); written
     into ``out`` if given."""
-    counts = np.multiply(wheel_angle, COUNTS_PER_WHEEL_TURN / (2.0 * np.pi), out=out)
+    counts = np.multiply(wheel_angle, COUNTS_PER_RAD, out=out)
     return np.floor(counts, out=counts)
 
 
 def counts_to_speed(delta_counts: np.ndarray, interval: float, out: np.ndarray | None = None) -> np.ndarray:
     """Wheel speed in rad/s from a count difference over ``interval`` s; written into ``out`` if given (which
     may be ``delta_counts`` itself)."""
-    speed = np.multiply(delta_counts, 2.0 * np.pi / COUNTS_PER_WHEEL_TURN, out=out)
+    speed = np.multiply(delta_counts, RAD_PER_COUNT, out=out)
     return np.divide(speed, interval, out=speed)
 
 

@@ -8,12 +8,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from qbot_lab.sim.control import COUNTS_PER_WHEEL_TURN
+from qbot_lab.sim.control import COUNTS_PER_RAD
 from qbot_lab.sim.lab import LabConfig
 
 __all__ = ["DriveTrain"]
-
-_COUNTS_PER_RAD = COUNTS_PER_WHEEL_TURN / (2.0 * np.pi)
 
 
 class DriveTrain:
@@ -68,7 +66,7 @@ class DriveTrain:
         late = angle + speed * self.jitter[tick]
         if self.half_play:  # the motor sits against the side of the gap its voltage pushes it to (mid-gap at 0 V)
             late += self.half_play * np.sign(self.voltage)
-        late *= _COUNTS_PER_RAD
+        late *= COUNTS_PER_RAD
         return np.floor(late, out=late)
 
     def sense(self, wheel_speed: np.ndarray) -> None:

@@ -30,7 +30,7 @@ import math
 import mujoco
 import numpy as np
 
-from qbot_lab.sim.control import COUNTS_PER_WHEEL_TURN
+from qbot_lab.sim.control import COUNTS_PER_RAD, RAD_PER_COUNT
 
 __all__ = ["HEADER", "WheelKernel", "data_offsets", "planar_poses", "sample_measurement", "userdata_size"]
 
@@ -42,7 +42,6 @@ HEADER = 20
 (_QPOS_ADR, _QVEL_ADR, _CTRL_ADR, _HIGH, _LOW, _INTEGRAL, _TICK_COUNTS, _MEASURED, _OFFSET, _BAND) = range(10)
 _BLOCKS = 10
 _ACTIVE = 334599.0  # the flag's mark while a step runs the loop: no stray value of another model's userdata
-_COUNTS_PER_RAD, _RAD_PER_COUNT = COUNTS_PER_WHEEL_TURN / (2.0 * np.pi), 2.0 * np.pi / COUNTS_PER_WHEEL_TURN
 
 
 def userdata_size(wheels: int, ticks: int) -> int:
@@ -194,7 +193,7 @@ class WheelKernel:
         # the constants as the numpy loop computes them (the same doubles); the design tier reads every tick
         self._header[[_KP, _KIDT, _HOLD, _SENSE_INTERVAL]] = kp, ki * period, 1, period
         self._period = period
-        self._header[[_TO_COUNTS, _TO_RAD]] = _COUNTS_PER_RAD, _RAD_PER_COUNT
+        self._header[[_TO_COUNTS, _TO_RAD]] = COUNTS_PER_RAD, RAD_PER_COUNT
         self._addresses = [qpos_adr.ravel(), qvel_adr.ravel(), ctrl_adr.ravel()]
         self._limit = np.asarray(voltage_limit, dtype=float).ravel()
         self._band = 0.0  # the lab's dead band (and stiction) at rest
@@ -321,7 +320,7 @@ def sample_measurement(qpos: np.ndarray, qvel: np.ndarray, counts: np.ndarray | 
     """
     r = geometry.wheel_radius
     counts, v, yaw_rate, pose, sin_part, cos_part, true_yaw_rate, finite = _measurement()[0](
-        qpos, qvel, counts, previous, wheel_adr, root_adr, yaw_adr, _COUNTS_PER_RAD, _RAD_PER_COUNT, interval,
+        qpos, qvel, counts, previous, wheel_adr, root_adr, yaw_adr, COUNTS_PER_RAD, RAD_PER_COUNT, interval,
         0.5 * r, r, geometry.track)
     np.arctan2(sin_part, cos_part, out=pose[..., 2])  # numpy's: its last bit may differ from libm's
     return counts, v, yaw_rate, pose, true_yaw_rate, bool(finite)

@@ -340,11 +340,11 @@ class Testbed:
         logged."""
         if finite and not np.count_nonzero(self._warnings):  # (a failed MuJoCo call has raised already)
             return
-        warned = np.flatnonzero(self.batch.warning[..., 1].sum(axis=1))
+        warned = np.flatnonzero(self._warnings.sum(axis=1))
         bad = np.flatnonzero(~np.isfinite(self._qpos).all(axis=1))
         if warned.size or bad.size or np.any(self.batch.status):
             names = [mujoco.mjtWarning(k).name for k in range(mujoco.mjtWarning.mjNWARNING)
-                     if self.batch.warning[:, k, 1].any()]
+                     if self._warnings[:, k].any()]
             runs = sorted(set(warned.tolist()) | set(bad.tolist()))
             raise SimulationError(
                 f"physics failed at t = {self.time:.2f} s in run(s) {runs}: "
