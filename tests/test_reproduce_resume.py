@@ -34,3 +34,21 @@ def test_interrupted_reproduction_resumes_with_the_same_table_on_two_workers(tmp
     assert {p: p.stat().st_mtime_ns for p in kept} == kept  # finished stages were not redone
     assert (out / "table2.md").read_text() == (tmp_path / "whole" / "table2.md").read_text()
     assert again["protocols"] == whole["protocols"] and again["switching"] == whole["switching"]
+
+
+def test_the_lab_rollout_model_is_left_out_and_added_later(tmp_path):
+    out = tmp_path / "paper_protocol"
+    alone = reproduce(out, TINY, seed=0, workers=2, lab_rollouts=False)
+    assert list(json.loads((out / "stages.json").read_text())["done"]) == [
+        "train_data", "test_data", "lab_data", "model", "evaluation", "switching", "report"]
+    assert not (out / "model_lab").exists() and "dagger_lab_rollouts" not in alone
+    assert all("dagger_lab" not in entry for entry in alone["protocols"].values())
+    assert "lab-rollout" not in (out / "table2.md").read_text().lower()
+    kept = {p: p.stat().st_mtime_ns for p in (out / "data/train/manifest.json", out / "model/novice.pt")}
+    both = reproduce(out, TINY, seed=0, workers=2)  # the same folder, now with the lab-rollout model
+    assert {p: p.stat().st_mtime_ns for p in kept} == kept
+    assert (out / "model_lab" / "novice.pt").is_file() and (out / "figures" / "dagger_lab_rollouts.png").is_file()
+    for name, entry in both["protocols"].items():
+        assert entry["methods"] == alone["protocols"][name]["methods"]
+        assert set(entry["dagger_lab"]) == {"novice_d0", "transmissibility_dagger"}
+    assert both["dagger"] == alone["dagger"] and len(both["dagger_lab_rollouts"]) == len(both["dagger"])

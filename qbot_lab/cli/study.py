@@ -38,6 +38,10 @@ def register(commands) -> None:
     repro.add_argument("--ladder", action="store_true",
                        help="add the standard difficulty ladder (four axes, five values, 20 runs per class each) "
                             "with its figures; may be added to a finished reproduction")
+    repro.add_argument("--no-lab-rollouts", action="store_true",
+                       help="skip the second model, whose DAgger rollouts come from the lab tier (this project's "
+                            "addition, not the paper's): the paper's protocol alone, in about two thirds of the "
+                            "time at the paper scale; a later call without this flag adds it to the same folder")
 
     sweep = commands.add_parser("sweep", help="every method of Table 2 along one difficulty axis (resumable)")
     sweep.add_argument("--model", type=Path, required=True, help="trained model folder (qbot-lab train)")
@@ -113,14 +117,15 @@ def reproduce_command(args: argparse.Namespace) -> None:
     with stage_bars() as progress:
         results = reproduce(args.out, scale(args.scale), args.seed, args.workers,
                             say=lambda text: print(text, flush=True), progress=progress, protocol=args.protocol,
-                            ladder=args.ladder)
+                            ladder=args.ladder, lab_rollouts=not args.no_lab_rollouts)
     for name in sorted(results["protocols"], key=lambda n: n != args.protocol):
         entry = results["protocols"][name]
         tier = {"lab": "lab-tier", "test": "design-tier"}[entry["held_out"]]
         print(f"\nTable 2, protocol {name!r} ({args.scale} scale, seed {args.seed}; trained on the design tier, "
               f"scored on {entry['methods']['q_svm']['total']} {tier} runs; the paper's figures on the right):\n")
         print(entry["table2"])
-        print("\n" + entry["dagger_lab_table"])
+        if "dagger_lab_table" in entry:
+            print("\n" + entry["dagger_lab_table"])
     print("\nswitching-fault run (DAgger novice, online):")
     print("\n".join(describe_segments({"segments": results["switching"]})))
     stages = results["timings"]["stages_s"]

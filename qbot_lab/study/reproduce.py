@@ -10,7 +10,9 @@ two sets of held-out runs, from seeds of their own, score the same classifiers u
 
 A second model, trained the same way but with DAgger's rollouts from the lab tier (``rollout_tier = "lab"``:
 the expert labels them from their measured outputs alone), shows what DAgger does where it has something to
-correct; its novices before and after DAgger are scored under both protocols too.
+correct; its novices before and after DAgger are scored under both protocols too. It is this project's addition,
+not the paper's, and it doubles DAgger's rollouts: ``lab_rollouts=False`` leaves it out (the paper's protocol
+alone), and a later call with it adds it to the same folder.
 
 One call runs every stage in turn, each reading the previous stages' files, and records each stage as it
 finishes, so an interrupted reproduction resumes from the first unfinished stage (and the dataset and training
@@ -21,7 +23,8 @@ stages resume inside themselves)::
     DIR/data/test, data/lab  held-out runs of the design and of the lab tier, from seeds disjoint from D0's
     DIR/model/               experts, novice before and after DAgger, DAgger log and plot (qbot-lab train)
     DIR/model_lab/           the same with DAgger's rollouts from the lab tier (it starts from model/'s D0 stage;
-                             with two workers or more, both train at once: diagnosis/side_by_side.py)
+                             with two workers or more, both train at once: diagnosis/side_by_side.py); not
+                             made with lab_rollouts=False
     DIR/evaluation.json      per protocol: every method's per-class k/n, confusion, per-run decisions and norms
     DIR/switching/           the switching-fault run, its online decisions and Fig. 10
     DIR/figures/             Figs. 8, 9, 11, 12, confusion matrices, DAgger progress, the transfer's cost
@@ -151,12 +154,14 @@ def _versions() -> dict[str, str]:
 def reproduce(out: Path, scale: Scale, seed: int = 0, workers: int = 1,
               say: Callable[[str], None] | None = None,
               progress: Callable[[str, int, int], None] | None = None, protocol: str = "paper",
-              ladder: bool = False) -> dict[str, Any]:
+              ladder: bool = False, lab_rollouts: bool = True) -> dict[str, Any]:
     """Run (or finish) the reproduction of ``scale`` with ``seed`` in folder ``out``; returns ``results.json``'s
     content, whose top-level table is ``protocol``'s (``paper``: scored on the lab tier; ``same``: on the design
     tier). ``ladder`` adds the standard difficulty ladder (:data:`qbot_lab.study.sweep.LADDER`) with the fixed
-    model, also to a finished reproduction. ``say`` gets one line per step; ``progress(stage, done, total)``
-    follows the dataset stages."""
+    model, also to a finished reproduction. ``lab_rollouts=False`` trains no lab-rollout model (``model_lab``); one
+    trained earlier in ``out`` is kept and reported, and a later call with ``lab_rollouts=True`` trains it and
+    scores everything again. ``say`` gets one line per step; ``progress(stage, done, total)`` follows the dataset
+    stages."""
     from qbot_lab.data.dataset import DatasetSpec
 
     if protocol not in PROTOCOLS:
@@ -191,6 +196,12 @@ def reproduce(out: Path, scale: Scale, seed: int = 0, workers: int = 1,
     # model folder: its DAgger rollouts' tier; model_lab has model's D0 and settings but the rollouts, so it
     # starts from model's D0 stage
     tiers = {"model": "design", "model_lab": "lab"}
+    if "model_lab" not in stages.done:
+        if not lab_rollouts:
+            del tiers["model_lab"]
+        else:  # added to a reproduction made without it: scored again, with it
+            for later in ("evaluation", "report"):
+                stages.done.pop(later, None)
 
     def model(folder: str) -> Callable[[], None]:
         def work() -> None:
@@ -216,7 +227,7 @@ def reproduce(out: Path, scale: Scale, seed: int = 0, workers: int = 1,
         start = time.perf_counter()
         baselines = fit_baselines(train_runs, seed)  # fitted once on D0, scored under both protocols
         fit_s = time.perf_counter() - start
-        result = {name: _evaluate(out, train_runs, runs(folder), baselines, fit_s)
+        result = {name: _evaluate(out, train_runs, runs(folder), baselines, fit_s, "model_lab" in tiers)
                   for name, folder in PROTOCOLS.items()}
         write_bytes(out / "evaluation.json", json.dumps({"protocols": result}).encode())
 
@@ -237,10 +248,11 @@ def reproduce(out: Path, scale: Scale, seed: int = 0, workers: int = 1,
     def report() -> None:
         _report(out, seeds, asked, stages.done)
 
+    models: list = [(folder, model(folder)) for folder in tiers]
+    if workers >= 2 and len(tiers) == 2 and not tiers.keys() & stages.done.keys():  # both at once, each end recorded
+        models = [(tuple(tiers), models_side_by_side)]
     work = [("train_data", dataset("train")), ("test_data", dataset("test")), ("lab_data", dataset("lab")),
-            *((folder, model(folder)) for folder in tiers), ("evaluation", evaluation), ("switching", switching)]
-    if workers >= 2 and not tiers.keys() & stages.done.keys():  # both models at once, each stage's end recorded
-        work[3:5] = [(tuple(tiers), models_side_by_side)]
+            *models, ("evaluation", evaluation), ("switching", switching)]
     if ladder:
         work.append(("ladder", difficulty_ladder))
         if "ladder" not in stages.done:
@@ -253,9 +265,10 @@ def reproduce(out: Path, scale: Scale, seed: int = 0, workers: int = 1,
     return json.loads((out / "results.json").read_text(encoding="utf-8"))
 
 
-def _evaluate(out: Path, train_runs: list, test_runs: list, baselines: dict, fit_s: float) -> dict[str, Any]:
+def _evaluate(out: Path, train_runs: list, test_runs: list, baselines: dict, fit_s: float,
+              lab_rollouts: bool) -> dict[str, Any]:
     """Every method on one protocol's held-out runs: the model's four, the eight ``baselines`` fitted on D0 (in
-    ``fit_s`` s), and the lab-rollout model's novices (``dagger_lab``)."""
+    ``fit_s`` s), and with ``lab_rollouts`` the lab-rollout model's novices (``dagger_lab``)."""
     from qbot_lab.diagnosis.baselines import score_baselines
     from qbot_lab.diagnosis.models import evaluate_model
 
@@ -263,15 +276,17 @@ def _evaluate(out: Path, train_runs: list, test_runs: list, baselines: dict, fit
     if shared:
         raise ReproductionError(f"{len(shared)} held-out run seed(s) are also training seeds")
     ours = evaluate_model(out / "model", test_runs)
-    lab_rollouts = evaluate_model(out / "model_lab", test_runs)
     start = time.perf_counter()
     base = score_baselines(baselines, test_runs, ours["classes"])
     classify_s = time.perf_counter() - start
-    return {"classes": ours["classes"], "methods": {**ours["methods"], **base["methods"]},
-            "dagger_lab": {key: lab_rollouts["methods"][key] for key in ("novice_d0", "transmissibility_dagger")},
-            "truth": [r.label for r in test_runs], "locations": [r.meta["fault"]["location"] for r in test_runs],
-            "run_scores": ours["run_scores"], "baseline_predicted": base["predicted"],
-            "classify_s": {**ours["classify_s"], "baselines": classify_s}, "baseline_fit_s": fit_s}
+    result = {"classes": ours["classes"], "methods": {**ours["methods"], **base["methods"]},
+              "truth": [r.label for r in test_runs], "locations": [r.meta["fault"]["location"] for r in test_runs],
+              "run_scores": ours["run_scores"], "baseline_predicted": base["predicted"],
+              "classify_s": {**ours["classify_s"], "baselines": classify_s}, "baseline_fit_s": fit_s}
+    if lab_rollouts:
+        methods = evaluate_model(out / "model_lab", test_runs)["methods"]
+        result["dagger_lab"] = {key: methods[key] for key in ("novice_d0", "transmissibility_dagger")}
+    return result
 
 
 def _summary(methods: dict[str, Any]) -> dict[str, Any]:
@@ -299,7 +314,7 @@ def _report(out: Path, seeds: dict[str, int], asked: dict[str, Any],
     evaluation = protocols[protocol]
     switching = json.loads((out / "switching" / "switching.json").read_text(encoding="utf-8"))
     log = json.loads((out / "model" / "log.json").read_text(encoding="utf-8"))
-    log_lab = json.loads((out / "model_lab" / "log.json").read_text(encoding="utf-8"))
+    lab_rollouts = "dagger_lab" in evaluation  # the lab-rollout model was trained and scored
     figures = out / "figures"
     figures.mkdir(exist_ok=True)
     methods, classes = evaluation["methods"], evaluation["classes"]
@@ -316,7 +331,8 @@ def _report(out: Path, seeds: dict[str, int], asked: dict[str, Any],
     plot_confusions(methods, figures / "confusions.png")
     plot_transfer({name: p["methods"] for name, p in protocols.items()}, figures / "transfer.png")
     shutil.copyfile(out / "model" / "dagger.png", figures / "dagger.png")
-    shutil.copyfile(out / "model_lab" / "dagger.png", figures / "dagger_lab_rollouts.png")
+    if lab_rollouts:
+        shutil.copyfile(out / "model_lab" / "dagger.png", figures / "dagger_lab_rollouts.png")
     ladder = out / "ladder" / "ladder.json"
     if ladder.exists():
         ladder = json.loads(ladder.read_text(encoding="utf-8"))
@@ -328,22 +344,26 @@ def _report(out: Path, seeds: dict[str, int], asked: dict[str, Any],
     title = f"{asked['scale']['name']} scale, seed {asked['seed']}"
     sections = [f"# Table 2, reproduced ({title})"]
     for name in sorted(protocols, key=lambda n: n != protocol):
-        sections += [f"## Protocol `{name}`: {_DESCRIBE[name]}", markdown_table2(protocols[name]["methods"]),
-                     format_dagger_lab(protocols[name]["dagger_lab"], markdown=True)]
+        sections += [f"## Protocol `{name}`: {_DESCRIBE[name]}", markdown_table2(protocols[name]["methods"])]
+        if lab_rollouts:
+            sections.append(format_dagger_lab(protocols[name]["dagger_lab"], markdown=True))
     write_bytes(out / "table2.md", ("\n\n".join(sections) + "\n").encode())
 
     def dagger_log(entries: list) -> list:
         return [{k: e[k] for k in ("epoch", "samples_aggregated", "disagreement_rate", "validation")}
                 for e in entries]
 
-    entries = {name: {"methods": _summary(p["methods"]), "dagger_lab": _summary(p["dagger_lab"]),
-                      "held_out": PROTOCOLS[name], "table2": format_table2(p["methods"]),
-                      "dagger_lab_table": format_dagger_lab(p["dagger_lab"])} for name, p in protocols.items()}
+    entries = {name: {"methods": _summary(p["methods"]), "held_out": PROTOCOLS[name],
+                      "table2": format_table2(p["methods"])} for name, p in protocols.items()}
+    if lab_rollouts:
+        for name, p in protocols.items():
+            entries[name] |= {"dagger_lab": _summary(p["dagger_lab"]),
+                              "dagger_lab_table": format_dagger_lab(p["dagger_lab"])}
     results = {
         "schema_version": 1, "kind": "qbot_lab.reproduction", "protocol": protocol, "classes": classes,
         "methods": entries[protocol]["methods"],
         "switching": switching["segments"],
-        "dagger": dagger_log(log["epochs"]), "dagger_lab_rollouts": dagger_log(log_lab["epochs"]),
+        "dagger": dagger_log(log["epochs"]),
         "configuration": asked, "seeds": seeds,
         "timings": {"stages_s": dict(done), "classify_s": evaluation["classify_s"],
                     "baseline_fit_s": evaluation["baseline_fit_s"]},
@@ -351,6 +371,9 @@ def _report(out: Path, seeds: dict[str, int], asked: dict[str, Any],
         "table2": entries[protocol]["table2"],
         "protocols": entries,
     }
+    if lab_rollouts:
+        log_lab = json.loads((out / "model_lab" / "log.json").read_text(encoding="utf-8"))
+        results["dagger_lab_rollouts"] = dagger_log(log_lab["epochs"])
     if ladder is not None:
         results["ladder"] = ladder
     write_bytes(out / "results.json", json.dumps(results, indent=1).encode())
