@@ -26,6 +26,9 @@ COUNTS_PER_WHEEL_TURN = 52 * 6545 / 132
 COUNTS_PER_RAD, RAD_PER_COUNT = COUNTS_PER_WHEEL_TURN / (2.0 * np.pi), 2.0 * np.pi / COUNTS_PER_WHEEL_TURN
 
 
+_SIDES = np.array((-1.0, 1.0))  # left, right: the signs of half the track's speed difference
+
+
 def wheel_setpoints(geometry: RobotGeometry, v: np.ndarray, omega: np.ndarray, out: np.ndarray | None = None
                     ) -> np.ndarray:
     """Inverse kinematics: wheel speeds (left, right) in rad/s for forward speed ``v`` (m/s) and turn rate
@@ -35,8 +38,9 @@ def wheel_setpoints(geometry: RobotGeometry, v: np.ndarray, omega: np.ndarray, o
     v = np.asarray(v, dtype=float)
     if out is None:
         out = np.empty(np.broadcast_shapes(v.shape, np.shape(half)) + (2,))
-    np.subtract(v, half, out=out[..., 0])
-    np.add(v, half, out=out[..., 1])
+    # v - half and v + half in one operation: IEEE subtraction is the addition of the negation, bit for bit
+    sides = np.array((-half, half)) if isinstance(half, float) else np.multiply.outer(half, _SIDES)
+    np.add(v[..., None], sides, out=out)
     return np.divide(out, geometry.wheel_radius, out=out)
 
 

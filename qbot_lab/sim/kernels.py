@@ -36,12 +36,16 @@ __all__ = ["HEADER", "WheelKernel", "data_offsets", "planar_poses", "sample_meas
 
 # userdata layout (float64): the header, then blocks of one entry per wheel, then the sample's set-points
 # (ticks x wheels) and, in the lab tier, each tick's loop jitter (ticks x robots)
-(_FLAG, _STEP, _SUBSTEPS, _TICKS, _WHEELS, _KP, _KIDT, _TO_COUNTS, _TO_RAD, _NQ, _NV, _NU, _LAB, _HOLD, _TICK0,
+(_FLAG, _STEP, _TICK0, _SUBSTEPS, _TICKS, _WHEELS, _KP, _KIDT, _TO_COUNTS, _TO_RAD, _NQ, _NV, _NU, _LAB, _HOLD,
  _SENSE_INTERVAL, _FRICTION_VOLTS, _DEAD_ZONE, _HALF_PLAY, _BANDED) = range(20)
 HEADER = 20
 (_QPOS_ADR, _QVEL_ADR, _CTRL_ADR, _HIGH, _LOW, _INTEGRAL, _TICK_COUNTS, _MEASURED, _OFFSET, _BAND) = range(10)
 _BLOCKS = 10
 _ACTIVE = 334599.0  # the flag's mark while a step runs the loop: no stray value of another model's userdata
+# a sample's measurement per run and robot (sample_measurement): speed, turn rate, pose (x, y, heading), true turn
+# rate, and the heading's arctan2 arguments
+_V, _YAW_RATE, _POSE, _TRUE_YAW_RATE, _SIN, _COS = 0, 1, 2, 5, 6, 7
+_FIELDS = 8
 
 
 def userdata_size(wheels: int, ticks: int) -> int:
@@ -249,7 +253,7 @@ class WheelKernel:
             u[:, self._jitter] = jitter.transpose(1, 0, 2).reshape(runs, -1)
             supply = np.broadcast_to(supply, (runs, self.wheels // 2, 2)).reshape(runs, -1)
             u[:, self._block[_HIGH]], u[:, self._block[_LOW]] = supply, -supply
-        u[:, _FLAG], u[:, _STEP], u[:, _TICK0] = _ACTIVE, 0.0, tick
+        u[:, _FLAG : _TICK0 + 1] = _ACTIVE, 0.0, tick  # (the three first in the header: one write)
         previous = mujoco.get_mjcb_control()
         mujoco.set_mjcb_control(self._callback)
         try:
@@ -272,27 +276,25 @@ def _measurement():
         cos_part[0] = 1.0 - 2.0 * (y * y + z * z)
 
     @numba.njit(cache=True, nogil=True, error_model="numpy")
-    def measure(qpos, qvel, counts, previous, wheel_adr, root_adr, yaw_adr, to_counts, to_rad, interval, half_radius,
+    def measure(qpos, qvel, exact, counts, previous, block, wheel_adr, root_adr, yaw_adr, interval, half_radius,
                 radius, track):
         runs, robots = qpos.shape[0], root_adr.shape[0]
         finite = np.isfinite(qpos).all()
-        if counts is None:
-            counts = np.empty((runs, robots, 2))
+        if exact:
             for i in range(runs):
                 for j in range(robots):
                     for side in range(2):
-                        counts[i, j, side] = np.floor(qpos[i, wheel_adr[j, side]] * to_counts)
-        v, yaw_rate, true_yaw_rate = np.empty((runs, robots)), np.empty((runs, robots)), np.empty((runs, robots))
-        pose, sin_part, cos_part = np.empty((runs, robots, 3)), np.empty((runs, robots)), np.empty((runs, robots))
+                        counts[i, j, side] = np.floor(qpos[i, wheel_adr[j, side]] * COUNTS_PER_RAD)
         for i in range(runs):
             for j in range(robots):
-                left = ((counts[i, j, 0] - previous[i, j, 0]) * to_rad) / interval
-                right = ((counts[i, j, 1] - previous[i, j, 1]) * to_rad) / interval
-                v[i, j] = half_radius * (right + left)
-                yaw_rate[i, j] = (radius * (right - left)) / track
-                pose_of(qpos, i, root_adr[j], pose[i, j], sin_part[i, j:], cos_part[i, j:])
-                true_yaw_rate[i, j] = qvel[i, yaw_adr[j]]
-        return counts, v, yaw_rate, pose, sin_part, cos_part, true_yaw_rate, finite
+                left = ((counts[i, j, 0] - previous[i, j, 0]) * RAD_PER_COUNT) / interval
+                right = ((counts[i, j, 1] - previous[i, j, 1]) * RAD_PER_COUNT) / interval
+                out = block[i, j]
+                out[_V] = half_radius * (right + left)
+                out[_YAW_RATE] = (radius * (right - left)) / track
+                pose_of(qpos, i, root_adr[j], out[_POSE:], out[_SIN:], out[_COS:])
+                out[_TRUE_YAW_RATE] = qvel[i, yaw_adr[j]]
+        return finite
 
     @numba.njit(cache=True, nogil=True, error_model="numpy")
     def poses(qpos, root_adr):
@@ -318,12 +320,15 @@ def sample_measurement(qpos: np.ndarray, qvel: np.ndarray, counts: np.ndarray | 
     (robots,) give the true poses (:func:`planar_poses`), ``qvel`` at ``yaw_adr`` (robots,) the true turn rates.
     Returns (counts, v, yaw_rate, pose, true_yaw_rate, whether every entry of ``qpos`` is finite).
     """
-    r = geometry.wheel_radius
-    counts, v, yaw_rate, pose, sin_part, cos_part, true_yaw_rate, finite = _measurement()[0](
-        qpos, qvel, counts, previous, wheel_adr, root_adr, yaw_adr, COUNTS_PER_RAD, RAD_PER_COUNT, interval,
-        0.5 * r, r, geometry.track)
-    np.arctan2(sin_part, cos_part, out=pose[..., 2])  # numpy's: its last bit may differ from libm's
-    return counts, v, yaw_rate, pose, true_yaw_rate, bool(finite)
+    r, exact = geometry.wheel_radius, counts is None
+    if exact:
+        counts = np.empty_like(previous)
+    block = np.empty(previous.shape[:2] + (_FIELDS,))  # one array a sample, of which the results are views
+    finite = _measurement()[0](qpos, qvel, exact, counts, previous, block, wheel_adr, root_adr, yaw_adr, interval,
+                               0.5 * r, r, geometry.track)
+    pose = block[..., _POSE : _POSE + 3]
+    np.arctan2(block[..., _SIN], block[..., _COS], out=pose[..., 2])  # numpy's: its last bit may differ from libm's
+    return counts, block[..., _V], block[..., _YAW_RATE], pose, block[..., _TRUE_YAW_RATE], finite
 
 
 def planar_poses(qpos: np.ndarray, root_adr: np.ndarray) -> np.ndarray:
