@@ -24,7 +24,8 @@ def register(commands) -> None:
 
     repro = commands.add_parser("reproduce", help="reproduce Table 2 and Figs. 8-12 end to end (resumable)")
     repro.add_argument("--scale", choices=SCALES, default="quick",
-                       help="quick (minutes) or paper (the paper's sizes, about an hour here); default quick")
+                       help="quick (minutes) or paper (the paper's sizes: about 40 min on 2 cores, 26 with "
+                            "--no-lab-rollouts); default quick")
     repro.add_argument("--out", type=Path, default=Path("reproduction"),
                        help="output folder (default ./reproduction; resumed if unfinished)")
     repro.add_argument("--seed", type=seed, default=0, help="seed of every stage (default 0)")

@@ -80,7 +80,7 @@ class Scale:
 
 def scale(name: str) -> Scale:
     """``quick`` (D0 of 100 runs per class, ``training/quick.toml``: minutes) or ``paper`` (the paper's D0 of
-    2000 runs per class, K_e = 40 x K_r = 100: about an hour here)."""
+    2000 runs per class, K_e = 40 x K_r = 100: about 40 min on 2 cores, 26 without the lab-rollout model)."""
     from qbot_lab.paths import training_preset
 
     sizes = {"quick": 100, "paper": 2000}
