@@ -276,19 +276,19 @@ def _measurement():
         cos_part[0] = 1.0 - 2.0 * (y * y + z * z)
 
     @numba.njit(cache=True, nogil=True, error_model="numpy")
-    def measure(qpos, qvel, exact, counts, previous, block, wheel_adr, root_adr, yaw_adr, interval, half_radius,
-                radius, track):
+    def measure(qpos, qvel, exact, counts, previous, block, wheel_adr, root_adr, yaw_adr, to_counts, to_rad, interval,
+                half_radius, radius, track):
         runs, robots = qpos.shape[0], root_adr.shape[0]
         finite = np.isfinite(qpos).all()
         if exact:
             for i in range(runs):
                 for j in range(robots):
                     for side in range(2):
-                        counts[i, j, side] = np.floor(qpos[i, wheel_adr[j, side]] * COUNTS_PER_RAD)
+                        counts[i, j, side] = np.floor(qpos[i, wheel_adr[j, side]] * to_counts)
         for i in range(runs):
             for j in range(robots):
-                left = ((counts[i, j, 0] - previous[i, j, 0]) * RAD_PER_COUNT) / interval
-                right = ((counts[i, j, 1] - previous[i, j, 1]) * RAD_PER_COUNT) / interval
+                left = ((counts[i, j, 0] - previous[i, j, 0]) * to_rad) / interval
+                right = ((counts[i, j, 1] - previous[i, j, 1]) * to_rad) / interval
                 out = block[i, j]
                 out[_V] = half_radius * (right + left)
                 out[_YAW_RATE] = (radius * (right - left)) / track
@@ -324,8 +324,9 @@ def sample_measurement(qpos: np.ndarray, qvel: np.ndarray, counts: np.ndarray | 
     if exact:
         counts = np.empty_like(previous)
     block = np.empty(previous.shape[:2] + (_FIELDS,))  # one array a sample, of which the results are views
-    finite = _measurement()[0](qpos, qvel, exact, counts, previous, block, wheel_adr, root_adr, yaw_adr, interval,
-                               0.5 * r, r, geometry.track)
+    # (the constants are arguments: numba's disk cache would not see a change to them in another module)
+    finite = _measurement()[0](qpos, qvel, exact, counts, previous, block, wheel_adr, root_adr, yaw_adr,
+                               COUNTS_PER_RAD, RAD_PER_COUNT, interval, 0.5 * r, r, geometry.track)
     pose = block[..., _POSE : _POSE + 3]
     np.arctan2(block[..., _SIN], block[..., _COS], out=pose[..., 2])  # numpy's: its last bit may differ from libm's
     return counts, block[..., _V], block[..., _YAW_RATE], pose, block[..., _TRUE_YAW_RATE], finite
