@@ -141,6 +141,20 @@ def test_presets_are_the_training_files():
     paper = scale("paper")
     assert (paper.train_per_class, paper.test_per_class) == (2000, 40)
     assert (paper.training.dagger_epochs, paper.training.rollouts) == (40, 100)
+    assert scale("quick").lab_rollouts and not paper.lab_rollouts, "the paper scale: the paper's protocol alone"
+
+
+def test_cli_asks_for_the_lab_rollout_model_or_leaves_it_to_the_scale(tmp_path, monkeypatch):
+    asked = []
+
+    def recorded(*args, **kwargs):
+        asked.append((args[1].name, kwargs["lab_rollouts"]))
+        raise ReproductionError("recorded")
+
+    monkeypatch.setattr("qbot_lab.study.reproduce.reproduce", recorded)
+    for flags in ([], ["--lab-rollouts"], ["--no-lab-rollouts"]):
+        assert cli.main(["reproduce", "--scale", "paper", "--out", str(tmp_path / "r"), *flags]) == 2
+    assert asked == [("paper", None), ("paper", True), ("paper", False)]
 
 
 @pytest.mark.paper

@@ -4,6 +4,7 @@ tables (a tiny scale: 30 training runs per class, networks of 16 x 16)."""
 from __future__ import annotations
 
 import json
+from dataclasses import replace
 
 import pytest
 
@@ -38,14 +39,15 @@ def test_interrupted_reproduction_resumes_with_the_same_table_on_two_workers(tmp
 
 def test_the_lab_rollout_model_is_left_out_and_added_later(tmp_path):
     out = tmp_path / "paper_protocol"
-    alone = reproduce(out, TINY, seed=0, workers=2, lab_rollouts=False)
+    protocol_alone = replace(TINY, lab_rollouts=False)  # as the paper scale: the lab-rollout model when asked
+    alone = reproduce(out, protocol_alone, seed=0, workers=2)
     assert list(json.loads((out / "stages.json").read_text())["done"]) == [
         "train_data", "test_data", "lab_data", "model", "evaluation", "switching", "report"]
     assert not (out / "model_lab").exists() and "dagger_lab_rollouts" not in alone
     assert all("dagger_lab" not in entry for entry in alone["protocols"].values())
     assert "lab-rollout" not in (out / "table2.md").read_text().lower()
     kept = {p: p.stat().st_mtime_ns for p in (out / "data/train/manifest.json", out / "model/novice.pt")}
-    both = reproduce(out, TINY, seed=0, workers=2)  # the same folder, now with the lab-rollout model
+    both = reproduce(out, protocol_alone, seed=0, workers=2, lab_rollouts=True)  # the same folder, now with it
     assert {p: p.stat().st_mtime_ns for p in kept} == kept
     assert (out / "model_lab" / "novice.pt").is_file() and (out / "figures" / "dagger_lab_rollouts.png").is_file()
     for name, entry in both["protocols"].items():

@@ -24,8 +24,8 @@ def register(commands) -> None:
 
     repro = commands.add_parser("reproduce", help="reproduce Table 2 and Figs. 8-12 end to end (resumable)")
     repro.add_argument("--scale", choices=SCALES, default="quick",
-                       help="quick (minutes) or paper (the paper's sizes: about 40 min on 2 cores, 26 with "
-                            "--no-lab-rollouts); default quick")
+                       help="quick (minutes) or paper (the paper's sizes: about 25 min on 2 cores, about 40 "
+                            "with --lab-rollouts); default quick")
     repro.add_argument("--out", type=Path, default=Path("reproduction"),
                        help="output folder (default ./reproduction; resumed if unfinished)")
     repro.add_argument("--seed", type=seed, default=0, help="seed of every stage (default 0)")
@@ -39,10 +39,10 @@ def register(commands) -> None:
     repro.add_argument("--ladder", action="store_true",
                        help="add the standard difficulty ladder (four axes, five values, 20 runs per class each) "
                             "with its figures; may be added to a finished reproduction")
-    repro.add_argument("--no-lab-rollouts", action="store_true",
-                       help="skip the second model, whose DAgger rollouts come from the lab tier (this project's "
-                            "addition, not the paper's): the paper's protocol alone, in about two thirds of the "
-                            "time at the paper scale; a later call without this flag adds it to the same folder")
+    repro.add_argument("--lab-rollouts", action=argparse.BooleanOptionalAction, default=None,
+                       help="train the second model, whose DAgger rollouts come from the lab tier (this project's "
+                            "addition, not the paper's; it doubles DAgger's rollouts); default: yes at the quick "
+                            "scale, no at the paper scale; a later call with it adds it to the same folder")
 
     sweep = commands.add_parser("sweep", help="every method of Table 2 along one difficulty axis (resumable)")
     sweep.add_argument("--model", type=Path, required=True, help="trained model folder (qbot-lab train)")
@@ -118,7 +118,7 @@ def reproduce_command(args: argparse.Namespace) -> None:
     with stage_bars() as progress:
         results = reproduce(args.out, scale(args.scale), args.seed, args.workers,
                             say=lambda text: print(text, flush=True), progress=progress, protocol=args.protocol,
-                            ladder=args.ladder, lab_rollouts=not args.no_lab_rollouts)
+                            ladder=args.ladder, lab_rollouts=args.lab_rollouts)
     for name in sorted(results["protocols"], key=lambda n: n != args.protocol):
         entry = results["protocols"][name]
         tier = {"lab": "lab-tier", "test": "design-tier"}[entry["held_out"]]

@@ -11,8 +11,9 @@ two sets of held-out runs, from seeds of their own, score the same classifiers u
 A second model, trained the same way but with DAgger's rollouts from the lab tier (``rollout_tier = "lab"``:
 the expert labels them from their measured outputs alone), shows what DAgger does where it has something to
 correct; its novices before and after DAgger are scored under both protocols too. It is this project's addition,
-not the paper's, and it doubles DAgger's rollouts: ``lab_rollouts=False`` leaves it out (the paper's protocol
-alone), and a later call with it adds it to the same folder.
+not the paper's, and it doubles DAgger's rollouts: the quick scale trains it unless told not to, the paper scale
+only when asked (``lab_rollouts``: its 4000 lab rollouts take the job from about 25 to about 40 min on 2 cores),
+and a later call that asks for it adds it to the same folder.
 
 One call runs every stage in turn, each reading the previous stages' files, and records each stage as it
 finishes, so an interrupted reproduction resumes from the first unfinished stage (and the dataset and training
@@ -23,8 +24,8 @@ stages resume inside themselves)::
     DIR/data/test, data/lab  held-out runs of the design and of the lab tier, from seeds disjoint from D0's
     DIR/model/               experts, novice before and after DAgger, DAgger log and plot (qbot-lab train)
     DIR/model_lab/           the same with DAgger's rollouts from the lab tier (it starts from model/'s D0 stage;
-                             with two workers or more, both train at once: diagnosis/side_by_side.py); not
-                             made with lab_rollouts=False
+                             with two workers or more, both train at once: diagnosis/side_by_side.py); made
+                             only with lab_rollouts (by default at the quick scale)
     DIR/evaluation.json      per protocol: every method's per-class k/n, confusion, per-run decisions and norms
     DIR/switching/           the switching-fault run, its online decisions and Fig. 10
     DIR/figures/             Figs. 8, 9, 11, 12, confusion matrices, DAgger progress, the transfer's cost
@@ -68,7 +69,8 @@ class ReproductionError(QbotLabError):
 @dataclass(frozen=True)
 class Scale:
     """How big a reproduction is: D0 runs per class, held-out runs per class, training, switching segment (s),
-    and the held-out runs per class of each value of the difficulty ladder (``--ladder``)."""
+    the held-out runs per class of each value of the difficulty ladder (``--ladder``), and whether the lab-rollout
+    model is trained unless told otherwise (not part of what a folder was asked for: it may be added later)."""
 
     name: str
     train_per_class: int
@@ -76,17 +78,19 @@ class Scale:
     training: TrainingConfig = field(default_factory=TrainingConfig)
     switching_segment: float = 90.0
     ladder_per_class: int = 20
+    lab_rollouts: bool = True
 
 
 def scale(name: str) -> Scale:
-    """``quick`` (D0 of 100 runs per class, ``training/quick.toml``: minutes) or ``paper`` (the paper's D0 of
-    2000 runs per class, K_e = 40 x K_r = 100: about 40 min on 2 cores, 26 without the lab-rollout model)."""
+    """``quick`` (D0 of 100 runs per class, ``training/quick.toml``, both models: minutes) or ``paper`` (the
+    paper's D0 of 2000 runs per class, K_e = 40 x K_r = 100, the paper's protocol alone unless the lab-rollout
+    model is asked for: about 25 min on 2 cores, about 40 with it)."""
     from qbot_lab.paths import training_preset
 
     sizes = {"quick": 100, "paper": 2000}
     if name not in sizes:
         raise ReproductionError(f"unknown scale {name!r}; known: {', '.join(SCALES)}")
-    return Scale(name, sizes[name], training=load_training_config(training_preset(name)))
+    return Scale(name, sizes[name], training=load_training_config(training_preset(name)), lab_rollouts=name == "quick")
 
 
 class _Stages:
@@ -154,27 +158,29 @@ def _versions() -> dict[str, str]:
 def reproduce(out: Path, scale: Scale, seed: int = 0, workers: int = 1,
               say: Callable[[str], None] | None = None,
               progress: Callable[[str, int, int], None] | None = None, protocol: str = "paper",
-              ladder: bool = False, lab_rollouts: bool = True) -> dict[str, Any]:
+              ladder: bool = False, lab_rollouts: bool | None = None) -> dict[str, Any]:
     """Run (or finish) the reproduction of ``scale`` with ``seed`` in folder ``out``; returns ``results.json``'s
     content, whose top-level table is ``protocol``'s (``paper``: scored on the lab tier; ``same``: on the design
     tier). ``ladder`` adds the standard difficulty ladder (:data:`qbot_lab.study.sweep.LADDER`) with the fixed
-    model, also to a finished reproduction. ``lab_rollouts=False`` trains no lab-rollout model (``model_lab``); one
-    trained earlier in ``out`` is kept and reported, and a later call with ``lab_rollouts=True`` trains it and
-    scores everything again. ``say`` gets one line per step; ``progress(stage, done, total)`` follows the dataset
-    stages."""
+    model, also to a finished reproduction. ``lab_rollouts``: train the lab-rollout model (``model_lab``; None: as
+    ``scale.lab_rollouts``); without it none is trained, one trained earlier in ``out`` is kept and reported, and
+    a later call with it trains it and scores everything again. ``say`` gets one line per step;
+    ``progress(stage, done, total)`` follows the dataset stages."""
     from qbot_lab.data.dataset import DatasetSpec
 
     if protocol not in PROTOCOLS:
         raise ReproductionError(f"unknown protocol {protocol!r}; known: {', '.join(PROTOCOLS)}")
     out, say = Path(out), say or (lambda text: None)
     settings = replace(scale.training, seed=seed)
+    lab_rollouts = scale.lab_rollouts if lab_rollouts is None else lab_rollouts
     config = ExperimentConfig()
     lab = lab_tier(config)
     seeds = {"train": seed, "test": seed + 1, "lab": seed + 2, "switching": seed, "training": seed}
     specs = {"train": DatasetSpec(config, per_class=scale.train_per_class, seed=seeds["train"]),
              "test": DatasetSpec(config, per_class=scale.test_per_class, seed=seeds["test"]),
              "lab": DatasetSpec(lab, per_class=scale.test_per_class, seed=seeds["lab"])}
-    asked = {"scale": {**asdict(scale), "training": asdict(settings)}, "seed": seed, "protocol": protocol,
+    chosen = {key: value for key, value in asdict(scale).items() if key != "lab_rollouts"}  # it may be added later
+    asked = {"scale": {**chosen, "training": asdict(settings)}, "seed": seed, "protocol": protocol,
              "experiment": to_mapping(config), "lab": to_mapping(lab)}
     stages = _Stages(out, json.loads(json.dumps(asked)))
     data = {name: out / "data" / name for name in specs}
