@@ -24,8 +24,8 @@ def register(commands) -> None:
 
     repro = commands.add_parser("reproduce", help="reproduce Table 2 and Figs. 8-12 end to end (resumable)")
     repro.add_argument("--scale", choices=SCALES, default="quick",
-                       help="quick (minutes) or paper (the paper's sizes: about 25 min on 2 cores, about 40 "
-                            "with --lab-rollouts); default quick")
+                       help="quick (minutes) or paper (the paper's sizes: 26-29 min on 2 cores, about 40 with "
+                            "--lab-rollouts); default quick")
     repro.add_argument("--out", type=Path, default=Path("reproduction"),
                        help="output folder (default ./reproduction; resumed if unfinished)")
     repro.add_argument("--seed", type=seed, default=0, help="seed of every stage (default 0)")

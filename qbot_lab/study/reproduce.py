@@ -12,7 +12,7 @@ A second model, trained the same way but with DAgger's rollouts from the lab tie
 the expert labels them from their measured outputs alone), shows what DAgger does where it has something to
 correct; its novices before and after DAgger are scored under both protocols too. It is this project's addition,
 not the paper's, and it doubles DAgger's rollouts: the quick scale trains it unless told not to, the paper scale
-only when asked (``lab_rollouts``: its 4000 lab rollouts take the job from about 25 to about 40 min on 2 cores),
+only when asked (``lab_rollouts``: its 4000 lab rollouts take the job from 26-29 to about 40 min on 2 cores),
 and a later call that asks for it adds it to the same folder.
 
 One call runs every stage in turn, each reading the previous stages' files, and records each stage as it
@@ -84,7 +84,7 @@ class Scale:
 def scale(name: str) -> Scale:
     """``quick`` (D0 of 100 runs per class, ``training/quick.toml``, both models: minutes) or ``paper`` (the
     paper's D0 of 2000 runs per class, K_e = 40 x K_r = 100, the paper's protocol alone unless the lab-rollout
-    model is asked for: about 25 min on 2 cores, about 40 with it)."""
+    model is asked for: 26-29 min on 2 cores, about 40 with it)."""
     from qbot_lab.paths import training_preset
 
     sizes = {"quick": 100, "paper": 2000}
