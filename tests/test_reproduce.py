@@ -4,7 +4,7 @@ The default suite runs a reduced replica (100 training and 10 held-out runs per 
 4 x 128, one DAgger epoch) under both protocols (``paper``: trained on the design tier, scored on the lab tier;
 ``same``: scored on the design tier); resuming and worker counts are checked on a tiny one
 (``test_reproduce_resume.py``). The paper-scale replica is behind the ``paper`` marker: ``python -m pytest -m
-paper`` (about 40 min on 2 cores).
+paper`` (26-29 min on 2 cores: the paper's protocol alone, the paper scale's default).
 """
 
 from __future__ import annotations

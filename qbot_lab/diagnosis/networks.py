@@ -16,12 +16,17 @@ from torch import nn
 __all__ = ["EnsembleMLP"]
 
 
+def _tanh_of_doubled(doubled: torch.Tensor) -> torch.Tensor:
+    """tanh(h) from ``doubled`` = 2h, in place: 2 sigmoid(2h) - 1 (see :func:`_tanh`)."""
+    return doubled.sigmoid_().mul_(2.0).sub_(1.0)
+
+
 class _Tanh(torch.autograd.Function):
     """tanh with the gradient 1 - tanh^2 taken from its output, as torch's own (see :func:`_tanh`)."""
 
     @staticmethod
     def forward(ctx, x: torch.Tensor) -> torch.Tensor:
-        y = x.mul(2.0).sigmoid_().mul_(2.0).sub_(1.0)
+        y = _tanh_of_doubled(x.mul(2.0))
         ctx.save_for_backward(y)
         return y
 
@@ -39,7 +44,7 @@ def _tanh(h: torch.Tensor) -> torch.Tensor:
     """
     if torch.is_grad_enabled() and h.requires_grad:
         return _Tanh.apply(h)
-    return h.mul_(2.0).sigmoid_().mul_(2.0).sub_(1.0)
+    return _tanh_of_doubled(h.mul_(2.0))
 
 
 class EnsembleMLP(nn.Module):
