@@ -5,7 +5,7 @@ runs of the same configuration and seeds, one process.
 
 Alternates a plain batch (``simulate``, the design tier's scene without rays), a batch with the range sensor on
 but no driver, a batch under mitigation with the oracle deciding (the policies' and the range law's own cost), and a
-closed-loop batch under the DAgger novice (:func:`qbot_lab.loop.closed_loop.run_closed_loop`: mitigation plus the
+closed-loop batch under the DAgger novice (:func:`qbot_lab.loop.engine.run_closed_loop`: mitigation plus the
 online classifier, whose step has its own benchmark, ``bench_online.py``), and prints the median wall times and the
 medians of the per-repeat ratios against the plain batch (the target for a run under mitigation is at most 1.30).
 """
@@ -19,9 +19,9 @@ import time
 from pathlib import Path
 
 from qbot_lab.diagnosis.models import experiment_config
-from qbot_lab.diagnosis.novice import Novice
-from qbot_lab.diagnosis.online import OnlineClassifier
-from qbot_lab.loop.closed_loop import run_closed_loop
+from qbot_lab.diagnosis.novice.causal import Novice
+from qbot_lab.diagnosis.novice.online import OnlineClassifier
+from qbot_lab.loop.engine import run_closed_loop
 from qbot_lab.loop.drivers import ClassifierDriver, Oracle
 from qbot_lab.sim.experiment import simulate
 
@@ -35,7 +35,7 @@ def main() -> None:
     parser.add_argument("--fault", default="fdi")
     args = parser.parse_args()
     config = experiment_config(args.model).replace(sim={"duration": args.seconds}, fault={"name": args.fault})
-    novice, _ = Novice.load(args.model)
+    novice = Novice.load(args.model)
     ranged = config.replace(range={"enabled": True})
     for runs in args.batch:
         seeds = list(range(runs))

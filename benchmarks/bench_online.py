@@ -1,11 +1,11 @@
 """Online cost: per-step latency of the novice's networks plus the decision, on one core, over a long run.
 
-    python benchmarks/bench_online.py --model MODEL_DIR [--seconds 600] [--repeats 5]
+python benchmarks/bench_online.py --model MODEL_DIR [--seconds 600] [--repeats 5]
 
-Feeds a simulated run (default 600 s, 6001 samples) to :class:`qbot_lab.diagnosis.online.OnlineClassifier` one sample at
-a time and prints the median and 99th-percentile step latency, medians over repeats (target: median at most
-0.25 ms on one core), the bytes a step allocates beyond its buffers (tracemalloc), and the step's floor: the
-memory traffic of every weight once, measured here as the time to copy the same float32 weights (a read and a
+Feeds a simulated run (default 600 s, 6001 samples) to :class:`qbot_lab.diagnosis.novice.online.OnlineClassifier`
+one sample at a time and prints the median and 99th-percentile step latency, medians over repeats (target: median
+at most 0.25 ms on one core), the bytes a step allocates beyond its buffers (tracemalloc), and the step's floor:
+the memory traffic of every weight once, measured here as the time to copy the same float32 weights (a read and a
 write of each: the read alone is about half).
 """
 
@@ -23,8 +23,8 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 import numpy as np  # noqa: E402
 
-from qbot_lab.diagnosis.novice import Novice  # noqa: E402
-from qbot_lab.diagnosis.online import OnlineClassifier  # noqa: E402
+from qbot_lab.diagnosis.novice.causal import Novice  # noqa: E402
+from qbot_lab.diagnosis.novice.online import OnlineClassifier  # noqa: E402
 from qbot_lab.sim.config import ExperimentConfig  # noqa: E402
 from qbot_lab.sim.experiment import simulate  # noqa: E402
 
@@ -35,7 +35,7 @@ def main() -> None:
     parser.add_argument("--seconds", type=float, default=600.0)
     parser.add_argument("--repeats", type=int, default=5)
     args = parser.parse_args()
-    novice, _ = Novice.load(args.model)
+    novice = Novice.load(args.model)
     run = simulate(ExperimentConfig().replace(sim={"duration": args.seconds}, fault={"name": "fdi"}), [1])[0]
     medians, tails = [], []
     for _ in range(args.repeats):

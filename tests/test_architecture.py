@@ -107,3 +107,35 @@ def test_every_sub_package_says_what_it_holds_and_the_top_stays_small():
         assert doc and len(doc) > 60, f"{init} has no docstring saying what the package holds"
     top = [p.name for p in PACKAGE.glob("*.py")]
     assert len(top) <= 12, f"{len(top)} modules directly in qbot_lab/: {sorted(top)}"
+
+
+def test_viz_takes_from_study_only_what_the_package_exports():
+    graph = _graph()
+    reaching = [f"{a} imports {b}" for a, targets in graph.items() if _group(a) == "viz" for b in sorted(targets)
+                if _group(b) == "study" and b != "qbot_lab.study"]
+    assert not reaching, "; ".join(reaching)
+    assert "qbot_lab.study" in graph["qbot_lab.viz.loop_video"]
+
+
+def test_library_code_never_imports_through_the_facade():
+    """``qbot_lab/__init__.py`` re-exports names lazily for users; the package's own modules import each name from
+    the module that defines it, so the layers above stay visible to the other rules."""
+    exported = set(qbot_lab._EXPORTS)
+    through = []
+    for name, path in _modules().items():
+        tree = ast.parse(path.read_text(encoding="utf-8"))
+        for node in ast.walk(tree):
+            if isinstance(node, ast.ImportFrom) and node.module == "qbot_lab" and not node.level:
+                through += [f"{name}: {a.name}" for a in node.names if a.name in exported]
+    assert not through, "; ".join(through)
+    for public, module in qbot_lab._EXPORTS.items():
+        assert module in _modules(), f"{public} points at {module}, which is no module of the package"
+
+
+def test_one_file_a_fault_class_in_both_simulators():
+    from qbot_lab.cav.faults import fault_names as cav_faults
+    from qbot_lab.sim.faults import fault_names as qbot_faults
+
+    for folder, names in (("sim/faults", qbot_faults()), ("cav/faults", cav_faults())):
+        files = {p.stem for p in (PACKAGE / folder).glob("*.py")} - {"__init__", "base"}
+        assert len(files) == len(names), (folder, sorted(files), names)

@@ -12,8 +12,8 @@ from qbot_lab.cav.simulate import simulate
 from qbot_lab.cav.vehicles import paper_coefficients, transfer_function, vehicle
 from qbot_lab.data.dataset import Dataset, DatasetSpec, generate
 from qbot_lab.data.executors import InlineExecutor
-from qbot_lab.diagnosis.expert import extended_expert, fault_targets
-from qbot_lab.diagnosis.offline import reversed_detectors
+from qbot_lab.diagnosis.expert.classifier import extended_expert, fault_targets
+from qbot_lab.diagnosis.expert.fitting import reversed_detectors
 from qbot_lab.errors import ConfigError, QbotLabError
 from qbot_lab.runs import load_run, save_run
 from qbot_lab.study.cav_example import classify_windows, operator_check, switching_example
@@ -103,6 +103,7 @@ def test_runs_use_the_testbed_format_and_repeat(runs, tmp_path):
     assert np.array_equal(same.v, run.v)
 
 
+@pytest.mark.slow
 def test_cav_dataset_expert_and_the_section_7_example(tmp_path):
     generate(tmp_path / "d", DatasetSpec(CAVConfig(), per_class=30, seed=0), InlineExecutor(), chunk_size=30)
     dataset = Dataset(tmp_path / "d")
@@ -132,7 +133,7 @@ def test_bad_cav_configuration_is_refused(change, message):
 
 
 def test_rational_operator_holds_the_slow_mode_and_finds_the_delay():
-    from qbot_lab.diagnosis.rational import RationalTransmissibility
+    from qbot_lab.diagnosis.operators.rational import RationalTransmissibility
 
     cfg = CAVConfig().replace(fault={"delay": [2.0, 2.0001], "delay_senders": [4]})  # 2 s into vehicle 5
     healthy = simulate(cfg.replace(fault={"name": "none"}), list(range(8)))
@@ -158,7 +159,7 @@ def test_rational_operator_holds_the_slow_mode_and_finds_the_delay():
 @pytest.fixture(scope="module")
 def rational(tmp_path_factory):
     """A CAV D0 of 90 runs, 45 held-out runs of another seed, and the experts fitted on the D0."""
-    from qbot_lab.diagnosis.offline import fit_experts
+    from qbot_lab.diagnosis.expert.fitting import fit_experts
 
     root = tmp_path_factory.mktemp("cav")
     generate(root / "d", DatasetSpec(CAVConfig(), per_class=30, seed=0), InlineExecutor(), chunk_size=30)
@@ -167,33 +168,35 @@ def rational(tmp_path_factory):
     return train, held, fit_experts(train, ["motor", "fdi", "delay"], rng=np.random.default_rng(0))
 
 
+@pytest.mark.slow
 def test_rational_expert_tells_fdi_from_delay_on_held_out_runs(rational):
     _, held, fitted = rational
     expert, orders = fitted["experts"]["transmissibility_extended"], fitted["orders"]["transmissibility_extended"]
     assert orders["rational"] in (2, 4, 6, 8) and orders["healthy_relation"] == ["fdi", "delay"]
     assert expert.lag_weight == orders["lag_weight"]
-    priced = [h.name for h in expert.hypotheses if h.priced]
+    priced = [h.name for h in expert.hypotheses_ if h.priced]
     assert priced and all(name.startswith("delay@") for name in priced)
     correct = sum(decided == run.label for decided, run in zip(expert.predict(held), held))
     assert correct >= 43, (correct, orders)  # of 45; the FIR bank of the previous release lost FDI runs to delay
 
 
+@pytest.mark.slow
 def test_a_novice_sets_its_own_lag_price_and_streams_it_online(rational, tmp_path):
-    from qbot_lab.diagnosis.novice import Novice, NoviceParams, causal_windows, expert_targets, operator_specs
-    from qbot_lab.diagnosis.expert import LAG_WEIGHTS
-    from qbot_lab.diagnosis.online import OnlineClassifier
+    from qbot_lab.diagnosis.novice.causal import Novice, NoviceParams, causal_windows, expert_targets, operator_specs
+    from qbot_lab.diagnosis.expert.classifier import LAG_WEIGHTS
+    from qbot_lab.diagnosis.novice.online import OnlineClassifier
 
     train, held, fitted = rational
     expert = fitted["experts"]["transmissibility_extended"]
     params = NoviceParams(history=20, hidden=(8,), linear=True, older=6, older_step=10)
     novice = Novice(operator_specs(expert), expert.classes_, params)
-    for spec, hypothesis in zip(novice.specs, expert.hypotheses):  # the expert's price is left out of the specs
+    for spec, hypothesis in zip(novice.specs, expert.hypotheses_):  # the expert's price is left out of the specs
         assert spec.priced == hypothesis.priced
         assert spec.weight * (expert.lag_weight if spec.priced else 1.0) == hypothesis.weights[0]
         # the delay networks imitate the relation at lag 0 and search the expert's lags on their own estimates
         assert spec.lags == (hypothesis.operators[0].lag_range_ if spec.label == "delay" else None)
     delay = next(i for i, spec in enumerate(novice.specs) if spec.lags is not None)
-    operator = expert.hypotheses[delay].operators[0]
+    operator = expert.hypotheses_[delay].operators[0]
     assert np.array_equal(expert_targets(expert, held[0])[delay], operator.estimate(held[0]))
     x = np.concatenate([causal_windows(run, novice.specs, novice.params.ages) for run in train[::10]], axis=1)
     novice.net.set_scaling(x, np.concatenate([expert_targets(expert, run) for run in train[::10]], axis=1))
@@ -201,7 +204,8 @@ def test_a_novice_sets_its_own_lag_price_and_streams_it_online(rational, tmp_pat
     assert novice.lag_weight_ in LAG_WEIGHTS
     novice.lag_weight_ = 4.0
     novice.save(tmp_path, "novice")
-    back, meta = Novice.load(tmp_path, "novice")
+    back = Novice.load(tmp_path, "novice")
+    meta = back.checkpoint_
     assert meta["lag_weight"] == back.lag_weight_ == 4.0
     assert back.specs == novice.specs and back.params == params
     run = held[-1]
@@ -211,8 +215,8 @@ def test_a_novice_sets_its_own_lag_price_and_streams_it_online(rational, tmp_pat
 
 
 def test_older_inputs_reach_far_back_and_the_realigned_norm_finds_the_lag():
-    from qbot_lab.diagnosis.novice import NoviceParams, causal_norm, causal_windows, realigned_norm
-    from qbot_lab.diagnosis.transmissibility import shift
+    from qbot_lab.diagnosis.novice.causal import NoviceParams, causal_norm, causal_windows, realigned_norm
+    from qbot_lab.diagnosis.operators.fir import shift
 
     params = NoviceParams(history=3, older=2, older_step=10)
     assert params.ages.tolist() == [22, 12, 2, 1, 0]
@@ -230,8 +234,8 @@ def test_older_inputs_reach_far_back_and_the_realigned_norm_finds_the_lag():
 
 
 def test_training_refuses_networks_that_read_further_back_than_d0_runs_last(tmp_path):
-    from qbot_lab.diagnosis.dagger import train
-    from qbot_lab.diagnosis.training import TrainingConfig
+    from qbot_lab.diagnosis.training.dagger import train
+    from qbot_lab.diagnosis.training.config import TrainingConfig
     from qbot_lab.errors import QbotLabError
 
     config = CAVConfig()

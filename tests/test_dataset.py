@@ -45,12 +45,14 @@ def test_manifest_lists_every_run_with_label_seed_fault_and_checksum(reference):
     assert run.label == "fdi" and run.meta["seed"] == runs[4]["seed"]
 
 
+@pytest.mark.slow
 def test_two_workers_give_the_same_bits(reference, tmp_path):
     out = tmp_path / "ds"
     assert main(["dataset", *ARGS, "--workers", "2", "--chunk-size", "2", "--out", str(out)]) == 0
     assert _files(out) == _files(reference)
 
 
+@pytest.mark.slow
 def test_dask_cluster_gives_the_same_bits(reference, tmp_path):
     distributed = pytest.importorskip("distributed")
     with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",
@@ -63,6 +65,7 @@ def test_dask_cluster_gives_the_same_bits(reference, tmp_path):
     assert _files(out) == _files(reference)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("sig", [signal.SIGKILL, signal.SIGTERM])
 def test_a_killed_generation_resumes_to_the_same_dataset(reference, tmp_path, sig):
     out = tmp_path / "ds"

@@ -10,8 +10,8 @@ import pytest
 from qbot_lab.cli import main
 from qbot_lab.data.dataset import Dataset, DatasetSpec, generate
 from qbot_lab.data.executors import InlineExecutor
-from qbot_lab.diagnosis.expert import extended_expert, fault_target, paper_expert
-from qbot_lab.diagnosis.offline import evaluate_experts
+from qbot_lab.diagnosis.expert.classifier import extended_expert, fault_target, paper_expert
+from qbot_lab.diagnosis.expert.fitting import evaluate_experts
 from qbot_lab.diagnosis.scoring import score
 from qbot_lab.errors import QbotLabError
 
@@ -26,6 +26,7 @@ def data(config, tmp_path_factory):
     return root, list(Dataset(root / "train")), list(Dataset(root / "test"))
 
 
+@pytest.mark.slow
 def test_extended_expert_classifies_held_out_runs(data):
     _, train, test = data
     expert = extended_expert(CLASSES).fit(train)
@@ -35,6 +36,7 @@ def test_extended_expert_classifies_held_out_runs(data):
     assert [expert.locate(r) for r in test] == [fault_target(r) for r in test], "the fault is located"
 
 
+@pytest.mark.slow
 def test_papers_expert_is_weaker_as_theory_says(data):
     """With one operator per class over mixed locations, qbot2's speed from qbot1's and qbot3's is the same
     transmissibility for a motor fault in qbot2 and FDI on link 1 (see expert.py): near chance."""
@@ -44,10 +46,11 @@ def test_papers_expert_is_weaker_as_theory_says(data):
     assert paper["accuracy"] < extended["accuracy"] - 0.2
 
 
+@pytest.mark.slow
 def test_a_saved_expert_decides_as_the_original(data):
     import json
 
-    from qbot_lab.diagnosis.expert import TransmissibilityExpert
+    from qbot_lab.diagnosis.expert.classifier import TransmissibilityExpert
 
     _, train, test = data
     expert = extended_expert(CLASSES).fit(train)
@@ -56,6 +59,7 @@ def test_a_saved_expert_decides_as_the_original(data):
         assert np.array_equal(copy.run_scores(run), expert.run_scores(run))
 
 
+@pytest.mark.slow
 def test_per_sample_decisions_and_norms(data):
     _, train, test = data
     expert = extended_expert(CLASSES).fit(train)
@@ -68,6 +72,7 @@ def test_per_sample_decisions_and_norms(data):
     assert np.mean(decisions[defined] == CLASSES.index(run.label)) > 0.8
 
 
+@pytest.mark.slow
 def test_evaluation_reports_both_experts_and_the_ablation(data, tmp_path, capsys):
     root, _, _ = data
     out = tmp_path / "r.json"
@@ -88,6 +93,7 @@ def _truncated(run, samples):
                                pose=run.pose[:, :samples], msg_seq=run.msg_seq[:, :samples])
 
 
+@pytest.mark.slow
 def test_bad_input_is_refused(data):
     import dataclasses
 
@@ -113,7 +119,7 @@ def test_bad_input_is_refused(data):
 def test_the_order_search_reads_a_fixed_sample_of_a_large_d0():
     from types import SimpleNamespace
 
-    from qbot_lab.diagnosis.selection import search_sample
+    from qbot_lab.diagnosis.expert.selection import search_sample
 
     runs = [SimpleNamespace(label=label, index=i) for i, label in enumerate(["motor", "fdi", "delay"] * 7)]
     assert search_sample(runs, 7) == runs  # a D0 no larger than the sample is searched whole

@@ -2,7 +2,7 @@
 
 import numpy as np
 
-from qbot_lab.diagnosis.holds import HoldReader, excess_age, hold_gate, hold_open, held_speed, longest_hold
+from qbot_lab.diagnosis.operators.holds import HoldReader, excess_age, hold_gate, hold_open, held_speed, longest_hold
 
 
 def _seq_with(samples, lag=0, bursts=()):

@@ -224,7 +224,7 @@ def test_a_dataset_with_a_dead_zone_above_the_supply_is_refused_before_anything_
 
 
 def test_training_takes_its_rollouts_from_the_tier_it_is_told():
-    from qbot_lab.diagnosis.training import TrainingConfig, load_training_config, rollout_config
+    from qbot_lab.diagnosis.training.config import TrainingConfig, load_training_config, rollout_config
     from qbot_lab.errors import QbotLabError
 
     lab = load_training_config("lab")  # the packaged preset, by name
@@ -240,16 +240,16 @@ def test_training_takes_its_rollouts_from_the_tier_it_is_told():
 def test_experts_can_read_the_gyro_instead_of_the_encoders_yaw_rate():
     import dataclasses as dc
 
-    from qbot_lab.diagnosis.expert import extended_expert
-    from qbot_lab.diagnosis.training import TrainingConfig
-    from qbot_lab.diagnosis.transmissibility import signal
+    from qbot_lab.diagnosis.expert.classifier import extended_expert
+    from qbot_lab.diagnosis.training.config import TrainingConfig
+    from qbot_lab.diagnosis.operators.fir import signal
     from qbot_lab.errors import QbotLabError
 
     config = ExperimentConfig().replace(sim={"duration": 20.0})
     runs = [run for fault in ("motor", "fdi", "delay") for run in
             simulate(config.replace(fault={"name": fault}), list(range(8)))]
     expert = extended_expert(["motor", "fdi", "delay"], yaw_signal="g").fit(runs)
-    inputs = {name for h in expert.hypotheses for op in h.operators for name in (op.output, *op.inputs)}
+    inputs = {name for h in expert.hypotheses_ for op in h.operators for name in (op.output, *op.inputs)}
     assert {"g2", "g3"} <= inputs and not any(name.startswith("w") for name in inputs)
     assert np.array_equal(signal(runs[0], "g2"), runs[0].gyro[1])
     with pytest.raises(QbotLabError, match="gyro"):

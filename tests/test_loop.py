@@ -12,11 +12,11 @@ import pytest
 from qbot_lab.cli import main
 from qbot_lab.data.dataset import Dataset, DatasetSpec, generate
 from qbot_lab.data.executors import InlineExecutor
-from qbot_lab.diagnosis.dagger import train
-from qbot_lab.diagnosis.novice import Novice
-from qbot_lab.diagnosis.online import OnlineClassifier
-from qbot_lab.diagnosis.training import TrainingConfig
-from qbot_lab.loop.closed_loop import loop_scores, run_closed_loop
+from qbot_lab.diagnosis.training.dagger import train
+from qbot_lab.diagnosis.novice.causal import Novice
+from qbot_lab.diagnosis.novice.online import OnlineClassifier
+from qbot_lab.diagnosis.training.config import TrainingConfig
+from qbot_lab.loop.engine import loop_scores, run_closed_loop
 from qbot_lab.loop.drivers import ClassifierDriver, NoMitigation, Oracle
 from qbot_lab.loop.policies import Decision, act
 from qbot_lab.runs import load_run, save_run
@@ -84,13 +84,14 @@ def test_the_oracles_policies_hold_the_gap_better_than_no_mitigation_under_fdi_a
         assert oracle["correct_decisions"] == 1.0 and none["correct_decisions"] == 0.0
 
 
+@pytest.mark.slow
 def test_a_policy_never_sees_the_true_label(model):
     """A class that is the healthy platoon under another name gets exactly the decisions and orders of a healthy
     run: nothing but the measurements reaches the novice and its policies."""
     Renamed = type("Renamed", (NoFault,), {"name": "renamed"})
     register(Renamed)
     try:
-        novice, _ = Novice.load(model)
+        novice = Novice.load(model)
         seeds = [21, 22]
         results = []
         for name in ("none", "renamed"):
@@ -116,9 +117,10 @@ def _observations(run, k: int, poison: bool) -> list[Observation]:
     return obs
 
 
+@pytest.mark.slow
 def test_the_loop_is_causal(model):
     """Decisions and orders up to sample k do not change when the inputs after k do."""
-    novice, _ = Novice.load(model)
+    novice = Novice.load(model)
     run = simulate(SHORT.replace(fault={"name": "fdi"}), [7])[0]
     k = 150
     streams = []
@@ -161,8 +163,9 @@ def test_a_latched_decision_is_kept_once_held_and_an_unlatched_one_follows_the_c
     assert held[-1] == (Decision("motor", 2) if latch else Decision("fdi", 2))
 
 
+@pytest.mark.slow
 def test_closed_loop_runs_are_bit_identical_across_workers(model):
-    novice, _ = Novice.load(model)
+    novice = Novice.load(model)
     cfg = SHORT.replace(fault={"name": "delay"})
     batches = [run_closed_loop(cfg, [5, 6, 7], novice_driver(novice), threads=t) for t in (1, 2)]
     assert batches[0].decisions == batches[1].decisions
@@ -171,8 +174,9 @@ def test_closed_loop_runs_are_bit_identical_across_workers(model):
             assert np.array_equal(getattr(a, name), getattr(b, name), equal_nan=True), name
 
 
+@pytest.mark.slow
 def test_runs_stepped_together_decide_as_runs_stepped_alone(model):
-    novice, _ = Novice.load(model)
+    novice = Novice.load(model)
     runs = simulate(ExperimentConfig().replace(sim={"duration": 15.0}, fault={"name": "motor"}), [1, 2, 3])
     together = OnlineClassifier(novice, 3, runs=3)
     alone = [OnlineClassifier(novice, 3) for _ in runs]
@@ -183,12 +187,14 @@ def test_runs_stepped_together_decide_as_runs_stepped_alone(model):
         assert index.tolist() == [s.index for s in singles] and robot.tolist() == [s.robot for s in singles]
 
 
+@pytest.mark.slow
 def test_in_the_loop_training_drove_its_rollouts_with_the_novice(model):
     log = json.loads((model / "log.json").read_text())
     assert log["settings"]["in_the_loop"] is True and [e["epoch"] for e in log["epochs"]] == [0, 1]
     assert (model / "aggregate-001.json").is_file()
 
 
+@pytest.mark.slow
 def test_the_closed_loop_command_writes_its_results(model, tmp_path):
     out = tmp_path / "closed"
     assert main(["closed-loop", "--model", str(model), "--per-class", "2", "--no-video", "--out", str(out)]) == 0
@@ -200,8 +206,11 @@ def test_the_closed_loop_command_writes_its_results(model, tmp_path):
             assert set(scores) == {"spacing_rms", "closest", "collisions", "correct_decisions"}
             assert 0.0 <= scores["correct_decisions"] <= 1.0 and scores["spacing_rms"] > 0
     assert (out / "spacing.png").stat().st_size > 0
+    # the same folder asked otherwise is refused before anything runs
+    assert main(["closed-loop", "--model", str(model), "--per-class", "3", "--no-video", "--out", str(out)]) == 2
 
 
+@pytest.mark.slow
 def test_closed_loop_refuses_bad_input(model, tmp_path, capsys):
     with pytest.raises(SystemExit) as exited:
         main(["closed-loop", "--model", str(model), "--per-class", "0", "--out", str(tmp_path)])

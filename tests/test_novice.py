@@ -11,14 +11,16 @@ import torch
 
 from qbot_lab.data.dataset import Dataset, DatasetSpec, generate
 from qbot_lab.data.executors import InlineExecutor
-from qbot_lab.diagnosis.dagger import train
-from qbot_lab.diagnosis.training import TrainingConfig, load_training_config
-from qbot_lab.diagnosis.expert import TransmissibilityExpert
+from qbot_lab.diagnosis.training.dagger import train
+from qbot_lab.diagnosis.training.config import TrainingConfig, load_training_config
+from qbot_lab.diagnosis.expert.classifier import TransmissibilityExpert
 from qbot_lab.diagnosis.models import evaluate_model, read_expert_file
-from qbot_lab.diagnosis.novice import CheckpointError, Novice
-from qbot_lab.diagnosis.online import OnlineClassifier
+from qbot_lab.diagnosis.novice.causal import CheckpointError, Novice
+from qbot_lab.diagnosis.novice.online import OnlineClassifier
 from qbot_lab.errors import QbotLabError
 from qbot_lab.study.switching import follow, switching_run
+
+pytestmark = pytest.mark.slow  # the fast tier (pytest -m "not slow") leaves these out
 
 TINY = TrainingConfig(history=40, hidden=(32, 32), d0_epochs=2, dagger_epochs=1, rollouts=3, retrain_epochs=1,
                       validation_per_class=1, stride=4)
@@ -29,14 +31,14 @@ def trained(config, tmp_path_factory):
     root = tmp_path_factory.mktemp("novice")
     generate(root / "d0", DatasetSpec(config, per_class=8, seed=20), InlineExecutor())
     d0 = list(Dataset(root / "d0"))
-    log = train(d0, config, root / "model", TINY)
+    log = train(d0, config, root / "model", TINY).log
     return root, d0, log
 
 
 def test_training_writes_checkpoints_log_and_plot(trained):
     root, _, log = trained
     model = root / "model"
-    for name in ("expert.json", "novice_d0.pt", "novice_d0.json", "round-001.pt", "novice.pt", "novice.json",
+    for name in ("expert.json", "novice_d0.pt", "novice_d0.json", "round-001.pt", "dagger.pt", "dagger.json",
                  "log.json", "dagger.png", "aggregate-001.json"):
         assert (model / name).is_file(), name
     assert [e["epoch"] for e in log["epochs"]] == [0, 1]
@@ -47,7 +49,7 @@ def test_training_writes_checkpoints_log_and_plot(trained):
 
 def test_the_novice_uses_no_future_sample(trained):
     root, d0, _ = trained
-    novice, _ = Novice.load(root / "model")
+    novice = Novice.load(root / "model")
     run = d0[0]
     k = 250
     changed = dataclasses.replace(run, v=run.v.copy(), yaw_rate=run.yaw_rate.copy())
@@ -60,7 +62,7 @@ def test_the_novice_uses_no_future_sample(trained):
 
 def test_a_subset_of_networks_estimates_as_in_the_whole_ensemble(trained):
     root, d0, _ = trained
-    novice, _ = Novice.load(root / "model")
+    novice = Novice.load(root / "model")
     detecting = [i for i, s in enumerate(novice.specs) if s.label == "healthy"]
     assert 0 < len(detecting) < len(novice.specs)
     run = d0[5]
@@ -72,7 +74,7 @@ def test_a_subset_of_networks_estimates_as_in_the_whole_ensemble(trained):
 
 def test_online_classifier_streams_the_same_decisions(trained):
     root, d0, _ = trained
-    novice, _ = Novice.load(root / "model")
+    novice = Novice.load(root / "model")
     run = d0[7]
     online = OnlineClassifier(novice, run.robots)
     streamed = [online.step(run.v[:, k], run.yaw_rate[:, k], run.gyro[:, k]) for k in range(run.samples)]
@@ -83,10 +85,10 @@ def test_online_classifier_streams_the_same_decisions(trained):
 def _linear_novice(trained):
     """The trained model's networks rebuilt with a linear path (random layers, least-squares linear path)."""
     from qbot_lab.diagnosis.models import load_model
-    from qbot_lab.diagnosis.novice import causal_windows, expert_targets
+    from qbot_lab.diagnosis.novice.causal import causal_windows, expert_targets
 
     root, d0, _ = trained
-    novice, _ = Novice.load(root / "model")
+    novice = Novice.load(root / "model")
     linear = Novice(novice.specs, novice.classes_, dataclasses.replace(novice.params, hidden=(8,), linear=True))
     expert = load_model(root / "model")["transmissibility_extended"]
     x = np.concatenate([causal_windows(run, linear.specs, linear.params.ages) for run in d0[:3]], axis=1)
@@ -97,7 +99,7 @@ def _linear_novice(trained):
 
 
 def test_a_linear_path_extrapolates_where_tanh_layers_flatten():
-    from qbot_lab.diagnosis.networks import EnsembleMLP
+    from qbot_lab.diagnosis.novice.networks import EnsembleMLP
 
     rng = np.random.default_rng(0)
     taps = rng.standard_normal(12) / 4
@@ -121,7 +123,8 @@ def test_a_linear_path_streams_online_as_offline_and_survives_its_checkpoint(tra
     streamed = [online.step(run.v[:, k], run.yaw_rate[:, k], run.gyro[:, k]).index for k in range(run.samples)]
     assert np.array_equal(streamed, linear.decisions(run))
     linear.save(tmp_path, "novice")
-    back, meta = Novice.load(tmp_path, "novice")
+    back = Novice.load(tmp_path, "novice")
+    meta = back.checkpoint_
     assert meta["params"]["linear"] is True and back.net.linear is not None
     assert np.array_equal(back.estimates(run), linear.estimates(run))
 
@@ -130,7 +133,7 @@ def test_an_online_step_allocates_no_array_of_its_own(trained):
     import tracemalloc
 
     root, d0, _ = trained
-    novice, _ = Novice.load(root / "model")
+    novice = Novice.load(root / "model")
     run = d0[3]
     online = OnlineClassifier(novice, run.robots)
     for k in range(10):
@@ -153,7 +156,7 @@ def test_resume_continues_from_the_last_epoch(trained, config):
     d0_weights = (model / "novice_d0.pt").read_bytes()
     messages = []
     log = train(d0, config, model, dataclasses.replace(TINY, dagger_epochs=3, validate_every=3),
-                progress=messages.append)
+                progress=messages.append).log
     assert "resuming after epoch 1" in messages
     assert [e["epoch"] for e in log["epochs"]] == [0, 1, 2, 3]
     assert (model / "novice_d0.pt").read_bytes() == d0_weights, "D0 training was not redone"
@@ -166,7 +169,7 @@ def test_evaluate_scores_all_four_methods(trained):
     root, d0, _ = trained
     results = evaluate_model(root / "model", d0[:6])
     assert set(results["methods"]) == {"transmissibility", "transmissibility_extended", "novice_d0",
-                                       "transmissibility_dagger"}
+                                       "dagger"}
 
 
 def test_corrupt_or_foreign_checkpoints_are_refused(trained, tmp_path):
@@ -175,7 +178,7 @@ def test_corrupt_or_foreign_checkpoints_are_refused(trained, tmp_path):
     root, _, _ = trained
     model = tmp_path / "m"
     shutil.copytree(root / "model", model)
-    (model / "novice.pt").write_bytes(b"not a checkpoint")
+    (model / "dagger.pt").write_bytes(b"not a checkpoint")
     with pytest.raises(CheckpointError, match="corrupt"):
         Novice.load(model)
 
@@ -183,7 +186,7 @@ def test_corrupt_or_foreign_checkpoints_are_refused(trained, tmp_path):
         def __reduce__(self):
             return (print, ("this must never run",))
 
-    torch.save({"payload": Evil()}, model / "novice.pt")
+    torch.save({"payload": Evil()}, model / "dagger.pt")
     with pytest.raises(CheckpointError):
         Novice.load(model)
     meta = json.loads((model / "novice_d0.json").read_text())
@@ -196,7 +199,7 @@ def test_corrupt_or_foreign_checkpoints_are_refused(trained, tmp_path):
 
 def test_switching_experiment_reports_each_segment(trained, config):
     root, _, _ = trained
-    novice, _ = Novice.load(root / "model")
+    novice = Novice.load(root / "model")
     run = switching_run(config, seed=3, segment=20.0)
     result = follow(novice, run)
     assert [s["class"] for s in result["segments"]] == ["motor", "fdi", "delay"]
@@ -221,15 +224,15 @@ def test_training_configs_load_and_refuse_unknown_keys(tmp_path):
 
 
 def test_a_fourth_class_joins_a_trained_model(trained, config, tmp_path):
-    from qbot_lab.diagnosis.add_class import add_class
+    from qbot_lab.diagnosis.training.add_class import add_class
 
     root, d0, _ = trained
     generate(tmp_path / "dos", DatasetSpec(config, classes=("dos",), per_class=8, seed=21), InlineExecutor())
     new = list(Dataset(tmp_path / "dos"))
     log = add_class(root / "model", new, d0[::4], config, tmp_path / "model4", TINY)
     assert log["classes"] == ["motor", "fdi", "delay", "dos"] and log["network_sample_updates"] > 0
-    old, _ = Novice.load(root / "model")
-    grown, _ = Novice.load(tmp_path / "model4", "novice_d0")
+    old = Novice.load(root / "model")
+    grown = Novice.load(tmp_path / "model4", "novice_d0")
     assert len(grown.specs) == len(old.specs) + 4
     spec_index = {(s.group, s.output): i for i, s in enumerate(grown.specs)}
     for i, spec in enumerate(old.specs):
@@ -238,7 +241,7 @@ def test_a_fourth_class_joins_a_trained_model(trained, config, tmp_path):
     results = evaluate_model(tmp_path / "model4", new[:4] + d0[:4])
     assert set(results["classes"]) == {"motor", "fdi", "delay", "dos"}
     # the dos networks read the held speeds, and their hypotheses are gated by the holds in the messages
-    four, _ = Novice.load(tmp_path / "model4")
+    four = Novice.load(tmp_path / "model4")
     assert {name[0] for s in four.specs if s.label == "dos" for name in s.inputs} >= {"h"}
     assert four.gates and all(gate >= 1 for gate in four.gates.values())
     expert = TransmissibilityExpert.from_json(read_expert_file(tmp_path / "model4")["extended"])
@@ -256,7 +259,7 @@ def test_a_fourth_class_joins_a_trained_model(trained, config, tmp_path):
 
 
 def test_replay_retrains_on_the_new_samples_and_a_fixed_draw_of_the_rest():
-    from qbot_lab.diagnosis.dagger import retraining_set
+    from qbot_lab.diagnosis.training.dagger import retraining_set
 
     x0, xa = np.arange(2 * 50 * 3).reshape(2, 50, 3), 1000 + np.arange(2 * 30 * 3).reshape(2, 30, 3)
     y0, ya = x0[..., 0].astype(float), xa[..., 0].astype(float)
@@ -273,16 +276,16 @@ def test_replay_retrains_on_the_new_samples_and_a_fixed_draw_of_the_rest():
 
 
 def test_a_training_started_from_another_s_d0_stage_equals_one_from_scratch(trained, config, tmp_path):
-    from qbot_lab.diagnosis.dagger import start_from
+    from qbot_lab.diagnosis.training.dagger import start_from
 
     root, d0, _ = trained
     lab = dataclasses.replace(TINY, rollout_tier="lab")
-    scratch = train(d0, config, tmp_path / "scratch", lab)
+    scratch = train(d0, config, tmp_path / "scratch", lab).log
     start_from(root / "model", tmp_path / "seeded")
     messages = []
-    seeded = train(d0, config, tmp_path / "seeded", lab, progress=messages.append)
+    seeded = train(d0, config, tmp_path / "seeded", lab, progress=messages.append).log
     assert "resuming after epoch 0" in messages and not any("choosing" in m for m in messages)  # no expert fit
-    for name in ("expert.json", "novice_d0.pt", "novice.pt", "round-001.pt", "aggregate-001.json"):
+    for name in ("expert.json", "novice_d0.pt", "dagger.pt", "round-001.pt", "aggregate-001.json"):
         assert (tmp_path / "scratch" / name).read_bytes() == (tmp_path / "seeded" / name).read_bytes(), name
     assert seeded["epochs"][0]["copied_from"] == "model" and seeded["expert_orders"] == scratch["expert_orders"]
     assert "expert_fit" not in seeded["breakdown_s"]  # the copied stage is not this training's time

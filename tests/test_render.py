@@ -21,6 +21,7 @@ from qbot_lab.cli import main
 from qbot_lab.runs import save_run
 from qbot_lab.sim.experiment import simulate
 from qbot_lab.viz.render import RenderError, RunRenderer
+from qbot_lab.viz.replay import robot_colour
 from qbot_lab.viz.viewer import run_html, serve
 
 CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
@@ -72,6 +73,43 @@ def test_a_10_s_run_renders_to_an_mp4_with_robots_where_the_run_says(run_file, t
                 assert np.abs(frames[k][window].astype(int) - raw[window]).mean() < 12  # and the video shows it
     finally:
         renderer.close()
+
+
+def test_the_default_view_shows_every_robot_at_least_40_px_tall_in_its_colour(run_file):
+    _, run = run_file
+    renderer = RunRenderer(run)  # 640 x 480, the track camera
+    model = renderer.model
+    try:
+        for k in (0, renderer.frames // 2, renderer.frames - 1):
+            image, seen = renderer.frame(k, overlay=False), renderer.segmentation(k)
+            for robot in range(run.robots):
+                prefix = f"qbot{robot + 1}/"
+                mine = [g for g in range(model.ngeom) if model.body(model.geom_bodyid[g]).name.startswith(prefix)]
+                rows, cols = np.nonzero(np.isin(seen, mine))
+                assert rows.max() - rows.min() + 1 >= 40, (k, robot, rows.max() - rows.min() + 1)
+                assert 0 < rows.min() and rows.max() < 479 and 0 < cols.min() and cols.max() < 639  # in view
+                marker = np.isin(seen, [model.geom(f"{prefix}look_marker").id])
+                want = np.array([int(robot_colour(robot)[i : i + 2], 16) for i in (1, 3, 5)])
+                hue = image[marker].mean(axis=0)  # lit, so brighter or darker: compare the direction
+                assert np.dot(hue, want) / np.linalg.norm(hue) / np.linalg.norm(want) > 0.95, (robot, hue)
+    finally:
+        renderer.close()
+
+
+def test_the_look_changes_no_physics(config):
+    from qbot_lab.sim.testbed import Testbed
+    from qbot_lab.viz.replay import platoon_model
+
+    (run,) = simulate(config.replace(sim={"duration": 1.0}), [1])
+    dressed, simulated = platoon_model(run), Testbed(config).model
+    assert dressed.ngeom > simulated.ngeom
+    look = [g for g in range(dressed.ngeom) if "look_" in dressed.geom(g).name]
+    assert look and all(dressed.geom_contype[g] == dressed.geom_conaffinity[g] == 0 for g in look)
+    for i in range(run.robots):
+        for part in ("base", "left_wheel", "right_wheel", "frame"):
+            name = f"qbot{i + 1}/{part}"
+            assert dressed.body(name).subtreemass == pytest.approx(simulated.body(name).subtreemass, abs=0)
+            assert np.array_equal(dressed.body(name).inertia, simulated.body(name).inertia)
 
 
 def test_render_rejects_bad_sizes_and_cameras(run_file):

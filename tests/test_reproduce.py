@@ -15,13 +15,13 @@ import pytest
 
 from qbot_lab import cli
 from qbot_lab.diagnosis.baselines import BASELINES
-from qbot_lab.diagnosis.training import TrainingConfig
+from qbot_lab.diagnosis.training.config import TrainingConfig
 from qbot_lab.study.reproduce import ReproductionError, Scale, reproduce, scale
 
 REDUCED = Scale("reduced", train_per_class=100, test_per_class=10, switching_segment=40.0, ladder_per_class=2,
                 training=TrainingConfig(hidden=(128,) * 4, d0_epochs=4, dagger_epochs=1, rollouts=6,
                                         retrain_epochs=1, validation_per_class=2, stride=3, search_per_class=40))
-METHODS = ("transmissibility", "transmissibility_extended", "novice_d0", "transmissibility_dagger", *BASELINES)
+METHODS = ("transmissibility", "transmissibility_extended", "novice_d0", "dagger", *BASELINES)
 
 
 @pytest.fixture(scope="module")
@@ -39,7 +39,7 @@ def _assert_shape(methods, per_class):
 
 def _assert_table2(methods, per_class, floor):
     _assert_shape(methods, per_class)
-    ours = methods["transmissibility_dagger"]["accuracy"]
+    ours = methods["dagger"]["accuracy"]
     assert ours >= floor
     assert methods["transmissibility_extended"]["accuracy"] >= floor
     # the paper's ordering: the online classifier is not behind any baseline (ties at 100 % happen here)
@@ -47,6 +47,7 @@ def _assert_table2(methods, per_class, floor):
         assert ours >= methods[key]["accuracy"], key
 
 
+@pytest.mark.slow
 def test_reduced_table2_replica(replica):
     out, results = replica
     protocols = results["protocols"]
@@ -57,11 +58,11 @@ def test_reduced_table2_replica(replica):
     _assert_shape(protocols["paper"]["methods"], per_class=10)
     assert results["methods"] == protocols["paper"]["methods"] and results["table2"] == protocols["paper"]["table2"]
     for entry in protocols.values():
-        assert set(entry["dagger_lab"]) == {"novice_d0", "transmissibility_dagger"}
+        assert set(entry["dagger_lab"]) == {"novice_d0", "dagger"}
     # the paper's single operator is near chance on this testbed (diagnosis/expert.py explains why)
     assert protocols["same"]["methods"]["transmissibility"]["accuracy"] < 0.8
     for name in ("results.json", "table2.md", "evaluation.json", "switching/switching_run.npz",
-                 "model_lab/novice.pt"):
+                 "model_lab/dagger.pt"):
         assert (out / name).is_file(), name
     for name in ("fig8_estimates_d0", "fig9_estimates_dagger", "fig10_switching", "fig11_mean_norms",
                  "fig12_per_class", "confusions", "dagger", "dagger_lab_rollouts", "transfer"):
@@ -73,6 +74,7 @@ def test_reduced_table2_replica(replica):
     assert table.index("Protocol `paper`") < table.index("Protocol `same`")
 
 
+@pytest.mark.slow
 def test_the_paper_protocol_scores_on_lab_tier_runs_and_trains_on_design_ones(replica):
     from qbot_lab.data.dataset import Dataset
 
@@ -87,6 +89,7 @@ def test_the_paper_protocol_scores_on_lab_tier_runs_and_trains_on_design_ones(re
     assert json.loads((out / "model_lab" / "log.json").read_text())["settings"]["rollout_tier"] == "lab"
 
 
+@pytest.mark.slow
 def test_reduced_switching_replica(replica):
     _, results = replica
     segments = results["switching"]
@@ -96,6 +99,7 @@ def test_reduced_switching_replica(replica):
         assert segment["correct_fraction"] >= 0.6, segment
 
 
+@pytest.mark.slow
 def test_a_ladder_is_added_to_a_finished_reproduction(replica, monkeypatch):
     out, results = replica
     monkeypatch.setattr("qbot_lab.study.sweep.LADDER", {"channel.loss": (0.0, 0.3)})
@@ -110,6 +114,7 @@ def test_a_ladder_is_added_to_a_finished_reproduction(replica, monkeypatch):
     assert again["ladder"]["wall_s"] > 0
 
 
+@pytest.mark.slow
 def test_a_folder_of_another_reproduction_is_refused(replica, tmp_path):
     out, _ = replica
     with pytest.raises(ReproductionError, match="other settings"):
@@ -157,6 +162,7 @@ def test_cli_asks_for_the_lab_rollout_model_or_leaves_it_to_the_scale(tmp_path, 
     assert asked == [("paper", None), ("paper", True), ("paper", False)]
 
 
+@pytest.mark.slow
 @pytest.mark.paper
 def test_paper_scale_table2_replica(tmp_path_factory):
     results = reproduce(tmp_path_factory.mktemp("paper"), scale("paper"), seed=0, workers=2)

@@ -8,8 +8,10 @@ from dataclasses import replace
 
 import pytest
 
-from qbot_lab.diagnosis.training import TrainingConfig
+from qbot_lab.diagnosis.training.config import TrainingConfig
 from qbot_lab.study.reproduce import Scale, reproduce
+
+pytestmark = pytest.mark.slow  # the fast tier (pytest -m "not slow") leaves these out
 
 TINY = Scale("tiny", train_per_class=30, test_per_class=2, switching_segment=15.0,
              training=TrainingConfig(hidden=(16, 16), d0_epochs=1, dagger_epochs=1, rollouts=3, retrain_epochs=1,
@@ -28,7 +30,7 @@ def test_interrupted_reproduction_resumes_with_the_same_table_on_two_workers(tmp
         reproduce(out, TINY, seed=0, workers=2)
     done = json.loads((out / "stages.json").read_text())["done"]
     assert list(done) == ["train_data", "test_data", "lab_data", "model", "model_lab", "evaluation"]
-    kept = {p: p.stat().st_mtime_ns for p in (out / "data/train/manifest.json", out / "model/novice.pt",
+    kept = {p: p.stat().st_mtime_ns for p in (out / "data/train/manifest.json", out / "model/dagger.pt",
                                               out / "evaluation.json")}
     monkeypatch.undo()
     again = reproduce(out, TINY, seed=0, workers=2)
@@ -46,11 +48,11 @@ def test_the_lab_rollout_model_is_left_out_and_added_later(tmp_path):
     assert not (out / "model_lab").exists() and "dagger_lab_rollouts" not in alone
     assert all("dagger_lab" not in entry for entry in alone["protocols"].values())
     assert "lab-rollout" not in (out / "table2.md").read_text().lower()
-    kept = {p: p.stat().st_mtime_ns for p in (out / "data/train/manifest.json", out / "model/novice.pt")}
+    kept = {p: p.stat().st_mtime_ns for p in (out / "data/train/manifest.json", out / "model/dagger.pt")}
     both = reproduce(out, protocol_alone, seed=0, workers=2, lab_rollouts=True)  # the same folder, now with it
     assert {p: p.stat().st_mtime_ns for p in kept} == kept
-    assert (out / "model_lab" / "novice.pt").is_file() and (out / "figures" / "dagger_lab_rollouts.png").is_file()
+    assert (out / "model_lab" / "dagger.pt").is_file() and (out / "figures" / "dagger_lab_rollouts.png").is_file()
     for name, entry in both["protocols"].items():
         assert entry["methods"] == alone["protocols"][name]["methods"]
-        assert set(entry["dagger_lab"]) == {"novice_d0", "transmissibility_dagger"}
+        assert set(entry["dagger_lab"]) == {"novice_d0", "dagger"}
     assert both["dagger"] == alone["dagger"] and len(both["dagger_lab_rollouts"]) == len(both["dagger"])

@@ -9,8 +9,10 @@ import pytest
 
 from qbot_lab.data.dataset import Dataset, DatasetError, DatasetSpec, generate
 from qbot_lab.data.executors import InlineExecutor
-from qbot_lab.diagnosis.side_by_side import TrainingJob, train_side_by_side
-from qbot_lab.diagnosis.training import TrainingConfig
+from qbot_lab.diagnosis.training.side_by_side import TrainingJob, train_side_by_side
+from qbot_lab.diagnosis.training.config import TrainingConfig
+
+pytestmark = pytest.mark.slow  # the fast tier (pytest -m "not slow") leaves these out
 
 
 def test_an_error_in_one_training_stops_the_other_and_is_raised(tmp_path, config):

@@ -10,15 +10,17 @@ from qbot_lab.cli import main
 from qbot_lab.data.dataset import Dataset, DatasetSpec, generate
 from qbot_lab.data.executors import make_executor
 from qbot_lab.diagnosis.baselines import BASELINES
-from qbot_lab.diagnosis.dagger import train
-from qbot_lab.diagnosis.training import TrainingConfig
+from qbot_lab.diagnosis.training.dagger import train
+from qbot_lab.diagnosis.training.config import TrainingConfig
 from qbot_lab.errors import ConfigError
 from qbot_lab.sim.config import ExperimentConfig
 from qbot_lab.study import sweep as sweep_module
 from qbot_lab.study.axes import get_axis, parse_values
 from qbot_lab.study.sweep import SweepError, sweep
 
-METHODS = {"transmissibility", "transmissibility_extended", "novice_d0", "transmissibility_dagger", *BASELINES}
+pytestmark = pytest.mark.slow  # the fast tier (pytest -m "not slow") leaves these out
+
+METHODS = {"transmissibility", "transmissibility_extended", "novice_d0", "dagger", *BASELINES}
 VALUES = [0.02, 0.05]
 
 

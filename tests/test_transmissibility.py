@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from qbot_lab.data.metrics import best_lag
-from qbot_lab.diagnosis.transmissibility import FIRTransmissibility, windowed_norm
+from qbot_lab.diagnosis.operators.fir import FIRTransmissibility, windowed_norm
 from qbot_lab.errors import QbotLabError
 from qbot_lab.runs import Run
 

@@ -15,10 +15,7 @@ from typing import Any
 from qbot_lab.config import check_choices, check_positive, check_range, from_mapping, is_multiple, merge, to_mapping
 from qbot_lab.errors import ConfigError
 
-__all__ = ["CAVConfig", "CAV_FAULTS"]
-
-#: Fault classes the CAV platoon knows (``none`` is the healthy platoon).
-CAV_FAULTS = ("none", "motor", "fdi", "delay", "switching")
+__all__ = ["CAVConfig"]
 
 
 @dataclass(frozen=True)
@@ -86,8 +83,9 @@ class CAVFaultConfig:
     switching_segment: float = 50.0
 
     def __post_init__(self) -> None:
-        if self.name not in CAV_FAULTS:
-            raise ConfigError(f"unknown fault {self.name!r} for the CAV platoon; known: {', '.join(CAV_FAULTS)}")
+        from qbot_lab.cav.faults import fault_names, get_fault
+
+        get_fault(self.name)  # a registered class (cav/faults/), or one line naming the known ones
         check_range("fault.frequency", self.frequency, strict=True)
         check_range("fault.delay", self.delay, strict=True)
         for name in ("motor_loss", "motor_amplitude", "fdi_amplitude", "switching_segment"):
@@ -96,9 +94,10 @@ class CAVFaultConfig:
             raise ConfigError("fault.motor_amplitude must stay below fault.motor_loss (the motor would reverse)")
         check_choices("fault.fdi_senders", self.fdi_senders)
         check_choices("fault.delay_senders", self.delay_senders)
-        bad = [c for c in self.switching_sequence if c not in ("motor", "fdi", "delay")]
+        segments = [c for c in fault_names() if c not in ("none", "switching")]
+        bad = [c for c in self.switching_sequence if c not in segments]
         if bad or not self.switching_sequence:
-            raise ConfigError(f"fault.switching_sequence must list motor, fdi or delay; got {bad or '[]'}")
+            raise ConfigError(f"fault.switching_sequence must list {', '.join(segments)}; got {bad or '[]'}")
 
 
 @dataclass(frozen=True)

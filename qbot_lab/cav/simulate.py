@@ -12,7 +12,8 @@ all runs of a batch in one array. The faults act as the paper writes them, throu
   back-EMF (the bond graph's gyrator), i.e. A changes by ``(C~(t) - C) dA/dC`` in its block.
 
 Speeds are recorded every ``sim.sample_time``; positions are integrated from them for replays; yaw rates are zero
-(the platoon drives straight). Run seeds split into the same named streams as the testbed's.
+(the platoon drives straight). Run seeds split into the same named streams as the testbed's. Each fault class
+(:mod:`qbot_lab.cav.faults`, one file each) draws its segment and writes its effect into those inputs.
 """
 
 from __future__ import annotations
@@ -22,61 +23,18 @@ from collections.abc import Sequence
 import numpy as np
 
 from qbot_lab.cav.config import CAVConfig
+from qbot_lab.cav.faults import FaultInputs, get_fault
 from qbot_lab.runs import SCHEMA_VERSION, Run
 from qbot_lab.seeding import streams
 from qbot_lab.signals import band_limited_noise
 
-__all__ = ["simulate", "draw_fault"]
+__all__ = ["simulate"]
 
 
 def _platoon(config: CAVConfig):
     from qbot_lab.cav.platoon import Platoon
 
     return Platoon(config.platoon.models)
-
-
-def draw_fault(config: CAVConfig, name: str, rng: np.random.Generator, duration: float, start: float = 0.0) -> dict:
-    """The drawn parameters of one fault (class ``name``) over ``duration`` s starting at ``start``."""
-    f = config.fault
-    if name == "none":
-        return {"name": "none"}
-    frequency = float(rng.uniform(*f.frequency))
-    if name == "motor":
-        k = f.motor_vehicle
-        return {"name": name, "location": f"vehicle{k}", "vehicle": k, "frequency": frequency,
-                "amplitude": f.motor_amplitude, "loss": f.motor_loss, "start": start, "end": start + duration,
-                "values": band_limited_noise(rng, duration=duration, amplitude=f.motor_amplitude,
-                                             period=1 / frequency).values.tolist()}
-    senders = f.fdi_senders if name == "fdi" else f.delay_senders
-    sender = int(rng.choice(senders))
-    link = {"name": name, "location": f"vehicle{sender}->vehicle{sender + 1}", "vehicle": sender + 1,
-            "start": start, "end": start + duration}
-    if name == "fdi":
-        return {**link, "frequency": frequency, "amplitude": f.fdi_amplitude,
-                "values": band_limited_noise(rng, duration=duration, amplitude=f.fdi_amplitude,
-                                             period=1 / frequency).values.tolist()}
-    return {**link, "delay": float(rng.uniform(*f.delay))}
-
-
-def _segments(config: CAVConfig, rng: np.random.Generator) -> list[dict]:
-    f = config.fault
-    if f.name != "switching":
-        return [draw_fault(config, f.name, rng, config.sim.duration)]
-    return [draw_fault(config, name, rng, f.switching_segment, i * f.switching_segment)
-            for i, name in enumerate(f.switching_sequence)]
-
-
-def _held(segment: dict, t: np.ndarray) -> np.ndarray:
-    """A segment's held noise at times ``t`` (zero outside the segment)."""
-    values = np.asarray(segment["values"])
-    period = 1.0 / segment["frequency"]
-    index = np.clip(np.floor((t - segment["start"]) / period + 1e-9).astype(int), 0, len(values) - 1)
-    return np.where(_inside(segment, t), values[index], 0.0)
-
-
-def _inside(segment: dict, t: np.ndarray) -> np.ndarray:
-    """Times of ``t`` within a segment; the run's last segment includes the run's last instant."""
-    return (t >= segment["start"]) & ((t < segment["end"]) | (segment["end"] >= t[-1]))
 
 
 def simulate(config: CAVConfig, seeds: Sequence[int]) -> list[Run]:
@@ -100,31 +58,19 @@ def simulate(config: CAVConfig, seeds: Sequence[int]) -> list[Run]:
         noise = band_limited_noise(rng["reference"], duration=config.sim.duration,
                                    amplitude=config.reference.amplitude, period=period)
         references.append((period, noise(t_steps)))
-        faults.append(_segments(config, rng["fault"]))
+        faults.append(get_fault(config.fault.name).segments(config, rng["fault"]))
     vstar = np.stack([r[1] for r in references])  # (runs, steps + 1)
 
     # per run and step: the additive link input (FDI), the delayed link, the motor-constant deviation
-    link_add = np.zeros((runs, steps + 1))
-    link_vehicle = np.zeros((runs, steps + 1), dtype=int)  # 1-based receiver of a faulty link, 0 for none
+    inputs = FaultInputs(link_add=np.zeros((runs, steps + 1)), link_vehicle=np.zeros((runs, steps + 1), dtype=int),
+                         delay_steps=np.zeros((runs, steps + 1), dtype=int), motor=np.zeros((runs, steps + 1)))
     b_link = np.vstack([np.zeros(len(b_vstar))] + [B[:, sys.input_labels.index(f"d{k}")] if k > 1 else
                                                    np.zeros(len(b_vstar)) for k in range(1, n + 1)])
-    delay_steps = np.zeros((runs, steps + 1), dtype=int)
-    motor = np.zeros((runs, steps + 1))
     for r, segments in enumerate(faults):
         for seg in segments:
-            if seg["name"] == "none":
-                continue
-            inside = _inside(seg, t_steps)
-            if seg["name"] == "motor":
-                car = platoon.vehicles[seg["vehicle"] - 1]
-                motor[r, inside] = (seg["loss"] - 1.0) * car.motor_constant + _held(seg, t_steps)[inside] * \
-                    car.motor_constant
-                continue
-            link_vehicle[r, inside] = seg["vehicle"]
-            if seg["name"] == "fdi":
-                link_add[r, inside] = _held(seg, t_steps)[inside]
-            else:
-                delay_steps[r, inside] = int(round(seg["delay"] / h))
+            get_fault(seg["name"]).act(seg, t_steps, inputs, r, platoon)
+    link_add, link_vehicle, delay_steps, motor = inputs.link_add, inputs.link_vehicle, inputs.delay_steps, \
+        inputs.motor
     motor_block = platoon.blocks[config.fault.motor_vehicle - 1]
     dA = platoon.vehicles[config.fault.motor_vehicle - 1].dA_dC
 

@@ -50,7 +50,7 @@ def expert_command(args: argparse.Namespace) -> None:
     import numpy as np
 
     from qbot_lab.data.dataset import Dataset
-    from qbot_lab.diagnosis.offline import evaluate_experts
+    from qbot_lab.diagnosis.expert.fitting import evaluate_experts
     from qbot_lab.diagnosis.scoring import format_scores
     from qbot_lab.runs import check_writable, write_bytes
 
@@ -86,12 +86,12 @@ def expert_command(args: argparse.Namespace) -> None:
 
 
 def train_command(args: argparse.Namespace) -> None:
-    from qbot_lab.diagnosis.dagger import train
-    from qbot_lab.diagnosis.training import load_training_config
+    from qbot_lab.diagnosis.training.dagger import train
+    from qbot_lab.diagnosis.training.config import load_training_config
 
     settings = load_training_config(args.config)
     runs, config = load_datasets(args.data, args.max_per_class)
-    log = train(runs, config, args.out, settings, progress=lambda text: print(text, flush=True))
+    log = train(runs, config, args.out, settings, progress=lambda text: print(text, flush=True)).log
     last = log["epochs"][-1]
     print(f"model in {args.out}: D0 {len(runs)} runs, {len(log['epochs']) - 1} DAgger epochs, validation accuracy "
           f"{100 * last['validation']['accuracy']:.1f} %, per-sample agreement with the expert "
@@ -102,8 +102,8 @@ def train_command(args: argparse.Namespace) -> None:
 def add_class_command(args: argparse.Namespace) -> None:
     import numpy as np
 
-    from qbot_lab.diagnosis.add_class import add_class
-    from qbot_lab.diagnosis.training import load_training_config
+    from qbot_lab.diagnosis.training.add_class import add_class
+    from qbot_lab.diagnosis.training.config import load_training_config
 
     settings = load_training_config(args.config)
     new, config = load_datasets([args.data])

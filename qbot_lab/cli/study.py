@@ -24,8 +24,8 @@ def register(commands) -> None:
 
     repro = commands.add_parser("reproduce", help="reproduce Table 2 and Figs. 8-12 end to end (resumable)")
     repro.add_argument("--scale", choices=SCALES, default="quick",
-                       help="quick (minutes) or paper (the paper's sizes: 26-29 min on 2 cores, about 40 with "
-                            "--lab-rollouts); default quick")
+                       help="quick (D0 of 100 runs a class, minutes) or paper (the paper's sizes, half an hour "
+                            "or more); default quick")
     repro.add_argument("--out", type=Path, default=Path("reproduction"),
                        help="output folder (default ./reproduction; resumed if unfinished)")
     repro.add_argument("--seed", type=seed, default=0, help="seed of every stage (default 0)")
@@ -86,12 +86,12 @@ def register(commands) -> None:
 
 
 def closed_loop_command(args: argparse.Namespace) -> None:
-    from qbot_lab.study.closed_loop import closed_loop
+    from qbot_lab.study.loop_comparison import closed_loop
 
     closed_loop(args.model, args.out, per_class=args.per_class, seed=args.seed, hold=args.hold,
                 latch=not args.no_latch, progress=print)
     if not args.no_video:
-        from qbot_lab.viz.closed_loop import example_video
+        from qbot_lab.viz.loop_video import example_video
 
         print("rendering the example video")
         example_video(args.model, args.seed, args.hold, args.out / "example.mp4", latch=not args.no_latch)
@@ -142,7 +142,7 @@ def reproduce_command(args: argparse.Namespace) -> None:
 def sweep_command(args: argparse.Namespace) -> None:
     from qbot_lab.cli.args import load_datasets
     from qbot_lab.data.executors import make_executor
-    from qbot_lab.diagnosis.training import load_training_config
+    from qbot_lab.diagnosis.training.config import load_training_config
     from qbot_lab.errors import ConfigError
     from qbot_lab.sim.config import load_config
     from qbot_lab.study.axes import parse_values

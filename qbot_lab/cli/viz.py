@@ -50,9 +50,9 @@ def render_command(args: argparse.Namespace) -> None:
     frames = (renderer.frame(k) for k in range(renderer.frames))
     width = args.width
     if args.side_by_side:
-        from qbot_lab.diagnosis.novice import Novice
+        from qbot_lab.diagnosis.novice.causal import Novice
 
-        novice = Novice.load(args.model)[0] if args.model is not None else None
+        novice = Novice.load(args.model) if args.model is not None else None
         panel = PlotPanel(run, args.width, args.height, novice)
         frames = (np.hstack([frame, panel.at(t)]) for frame, t in zip(frames, renderer.replay.times))
         width = 2 * args.width

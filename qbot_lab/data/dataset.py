@@ -26,6 +26,7 @@ import numpy as np
 from qbot_lab import __version__
 from qbot_lab.config import to_mapping
 from qbot_lab.data.platforms import config_from_mapping, fault_classes, get_platform, platform_of, simulator
+from qbot_lab.folders import claim_folder, read_json
 from qbot_lab.errors import ConfigError, QbotLabError, RunFileError
 from qbot_lab.runs import Run, load_run, write_bytes
 from qbot_lab.sim.config import ExperimentConfig
@@ -129,13 +130,6 @@ def _chunks(planned: Sequence[PlannedRun], spec: DatasetSpec, size: int) -> list
     return tasks
 
 
-def _read_json(path: Path) -> Any:
-    try:
-        return json.loads(path.read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise DatasetError(f"{path} is unreadable: {exc}") from None
-
-
 def _sha256(data: bytes) -> str:
     return hashlib.sha256(data).hexdigest()
 
@@ -161,31 +155,34 @@ def _prepare(out: Path, spec: DatasetSpec) -> bool:
     """Check ``out`` can hold this dataset; returns True when it is already complete."""
     wanted = spec.to_json()
     if (out / MANIFEST).exists():
-        manifest = {"platform": "qbot", **_read_json(out / MANIFEST)}  # manifests before platforms were qbot's
+        # manifests written before there were platforms were the QBot's
+        manifest = {"platform": "qbot", **read_json(out / MANIFEST, DatasetError)}
         if {k: manifest.get(k) for k in wanted} != wanted:
             raise DatasetError(f"{out} holds a different dataset (another configuration, classes, size or seed); "
                                "choose another --out")
         return True
-    if (out / PLAN).exists():
-        if _read_json(out / PLAN) != wanted:
-            raise DatasetError(f"{out} holds an unfinished dataset with other settings; choose another --out")
-    elif out.exists() and any(out.iterdir()):
-        raise DatasetError(f"{out} is not empty and holds no qbot_lab dataset; choose another --out")
+    claim_folder(out, PLAN, wanted, "dataset", DatasetError, key=None,
+                 differs="an unfinished one with another configuration, classes, size or seed")
     return False
 
 
 def generate(
     out: Path,
     spec: DatasetSpec,
-    executor,
+    executor=None,
     *,
     chunk_size: int = 32,
     progress: Callable[[int, int], None] | None = None,
 ) -> Path:
     """Make (or finish) the dataset ``spec`` in folder ``out``; returns the manifest's path.
 
+    ``executor`` runs the chunks (:func:`~qbot_lab.data.executors.make_executor`; default: this process);
     ``progress(done, total)`` is called at the start and after every chunk.
     """
+    if executor is None:
+        from qbot_lab.data.executors import make_executor
+
+        executor = make_executor("process", 1)
     out = Path(out)
     if _prepare(out, spec):
         dataset = Dataset(out)
@@ -237,7 +234,7 @@ class Dataset:
         if not path.is_file():
             raise DatasetError(f"{self.folder} has no {MANIFEST} (not a dataset, or not finished: run the same "
                                "'qbot-lab dataset' command again to finish it)")
-        self.manifest = _read_json(path)
+        self.manifest = read_json(path, DatasetError)
         if not isinstance(self.manifest, dict) or self.manifest.get("schema_version") != DATASET_SCHEMA:
             raise DatasetError(f"{path} is not a qbot_lab dataset manifest of schema version {DATASET_SCHEMA}")
         try:

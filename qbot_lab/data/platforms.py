@@ -48,7 +48,7 @@ class Platform:
     rational_orders : tuple of int
         Where not empty, the extended expert's hypotheses use rational operators (noise-free runs, where the
         equation-error fit is unbiased) and validation picks their order from these
-        (:mod:`qbot_lab.diagnosis.rational`); empty: FIRs of ``order_grid``.
+        (:mod:`qbot_lab.diagnosis.operators.rational`); empty: FIRs of ``order_grid``.
     healthy_relation : tuple of str
         The classes whose faults change no dynamics, so that their hypotheses use the healthy relation (with
         ``rational_orders`` only: on FIRs, which cannot hold vehicle 5's healthy relation, it measured worse).
@@ -98,7 +98,8 @@ def _qbot() -> Platform:
 
 
 def _cav() -> Platform:
-    from qbot_lab.cav.config import CAV_FAULTS, CAVConfig
+    from qbot_lab.cav.config import CAVConfig
+    from qbot_lab.cav.faults import fault_names, get_fault
     from qbot_lab.cav.simulate import simulate
 
     def switching(config, sequence, segment):
@@ -111,9 +112,10 @@ def _cav() -> Platform:
     # and FDI and delay, which change no car's dynamics, use the healthy relation
     return Platform(
         name="cav", config_class=CAVConfig, run=lambda config, seeds, threads: simulate(config, seeds),
-        faults=lambda: CAV_FAULTS, member="vehicle",
+        faults=fault_names, member="vehicle",
         order_grid=tuple((d, r) for d in (0, 5) for r in (50, 100, 150, 200)), yaw=False,
-        holding=lambda: ("delay",), dropping=lambda: (), switching=switching, rational_orders=(2, 4, 6, 8),
+        holding=lambda: tuple(name for name in fault_names() if get_fault(name).holds_messages),
+        dropping=lambda: (), switching=switching, rational_orders=(2, 4, 6, 8),
         healthy_relation=("fdi", "delay"))
 
 

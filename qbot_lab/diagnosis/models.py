@@ -8,22 +8,30 @@ A model folder holds ``expert.json`` (both experts' taps, the D0 experiment's co
 from __future__ import annotations
 
 import json
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-import numpy as np
 
 from qbot_lab.data.platforms import config_from_mapping
-from qbot_lab.diagnosis.expert import TransmissibilityExpert
-from qbot_lab.diagnosis.novice import CheckpointError, Novice
-from qbot_lab.diagnosis.scoring import score
+from qbot_lab.diagnosis.expert.classifier import TransmissibilityExpert
+from qbot_lab.diagnosis.novice.causal import CheckpointError, Novice
+from qbot_lab.diagnosis.scoring import decide, score
 from qbot_lab.runs import Run, write_bytes
 
-__all__ = ["load_model", "evaluate_model", "experiment_config", "read_expert_file", "write_expert_file", "TrainingLog"]
+__all__ = ["Model", "load_model", "current_keys", "evaluate_model", "experiment_config", "read_expert_file",
+           "write_expert_file", "TrainingLog"]
 
 #: Table 2 method keys and where each comes from in a model folder.
-METHODS = ("transmissibility", "transmissibility_extended", "novice_d0", "transmissibility_dagger")
+METHODS = ("transmissibility", "transmissibility_extended", "novice_d0", "dagger")
+
+#: Method keys of results written before the DAgger novice had one name (``dagger``), read as today's.
+LEGACY_METHODS = {"transmissibility_dagger": "dagger"}
+
+
+def current_keys(methods: dict[str, Any]) -> dict[str, Any]:
+    """``methods`` (a mapping keyed by method) with any older key read as today's, order kept."""
+    return {LEGACY_METHODS.get(key, key): value for key, value in methods.items()}
 
 
 def write_expert_file(folder: Path, extended: TransmissibilityExpert, paper: TransmissibilityExpert,
@@ -69,25 +77,95 @@ def experiment_config(folder: Path) -> Any:
     return config_from_mapping(saved["experiment"], saved.get("platform", "qbot"))
 
 
-def load_model(folder: Path) -> dict[str, Any]:
-    """The four classifiers of a model folder, keyed as in Table 2."""
+class Model(Mapping):
+    """A trained model: its two offline experts and two online novices, keyed as in Table 2 (:data:`METHODS`),
+    the experiment configuration its D0 came from (``config``) and the folder it was read from (``folder``; None
+    for a model trained in a temporary folder). A training also leaves its log in ``log``.
+
+    Examples
+    --------
+    >>> model = load_model("reproduction/model")          # doctest: +SKIP
+    >>> model.predict(runs)                                # per run, the DAgger novice's class
+    >>> model.decisions(run, "transmissibility_extended")  # per sample, the offline expert's
+    >>> stream = model.stream()                            # live: stream.step(v, yaw_rate) per 0.1 s sample
+    """
+
+    def __init__(self, classifiers: dict[str, Any], config: Any, folder: Path | None = None):
+        self.classifiers, self.config, self.folder = dict(classifiers), config, folder
+        self.log: dict[str, Any] | None = None
+
+    def __getitem__(self, method: str):
+        return self.classifiers[LEGACY_METHODS.get(method, method)]
+
+    def __iter__(self):
+        return iter(self.classifiers)
+
+    def __len__(self) -> int:
+        return len(self.classifiers)
+
+    def __repr__(self) -> str:
+        return f"Model(classes={self.classes_}, folder={self.folder})"
+
+    @property
+    def classes_(self) -> list[str]:
+        """The fault classes the model decides between, in its order."""
+        return list(self["dagger"].classes_)
+
+    def _method(self, method: str):
+        if LEGACY_METHODS.get(method, method) not in self.classifiers:
+            raise CheckpointError(f"no method {method!r} in the model; known: {', '.join(self.classifiers)}")
+        return self[method]
+
+    def predict(self, runs: Run | Sequence[Run], method: str = "dagger") -> list[str]:
+        """Per run, the class ``method`` decides from the run's measurements alone (its label is never read)."""
+        return self._method(method).predict([runs] if isinstance(runs, Run) else list(runs))
+
+    def decisions(self, run: Run, method: str = "dagger") -> list[str | None]:
+        """Per sample, the class ``method`` decides at that sample (the novices from the past alone; None where an
+        expert's noncausal window is undefined)."""
+        classes = self._method(method).classes_
+        return [classes[i] if i >= 0 else None for i in self._method(method).decisions(run)]
+
+    def stream(self, runs: int = 1, method: str = "dagger"):
+        """An online classifier of ``method`` (a novice) for live samples: ``step(v, yaw_rate)`` per sample, each
+        of shape (robots,), or (runs, robots) with ``runs`` > 1, returns the decision so far
+        (:class:`~qbot_lab.diagnosis.novice.online.OnlineClassifier`)."""
+        from qbot_lab.diagnosis.novice.online import OnlineClassifier
+
+        novice = self._method(method)
+        if not isinstance(novice, Novice):
+            raise CheckpointError(f"{method} is an offline expert: only the novices classify online")
+        platoon = self.config.platoon  # the testbed's robots, or the CAV platoon's vehicles
+        robots = platoon.robots if hasattr(platoon, "robots") else len(platoon.models)
+        return OnlineClassifier(novice, robots=robots, runs=runs)
+
+    def evaluate(self, runs: Sequence[Run]) -> dict[str, Any]:
+        """Every classifier on labelled ``runs``, as :func:`evaluate_model`."""
+        return evaluate_model(self, runs)
+
+
+def load_model(folder: Path) -> Model:
+    """The model in a folder written by ``qbot-lab train`` (or :func:`qbot_lab.train`), checkpoints read with
+    ``weights_only=True``."""
     folder = Path(folder)
     saved = read_expert_file(folder)
-    return {
+    classifiers = {
         "transmissibility": TransmissibilityExpert.from_json(saved["paper"]),
         "transmissibility_extended": TransmissibilityExpert.from_json(saved["extended"]),
-        "novice_d0": Novice.load(folder, "novice_d0")[0],
-        "transmissibility_dagger": Novice.load(folder, "novice")[0],
+        "novice_d0": Novice.load(folder, "novice_d0"),
+        "dagger": Novice.load(folder, "dagger"),
     }
+    return Model(classifiers, config_from_mapping(saved["experiment"], saved.get("platform", "qbot")), folder)
 
 
-def evaluate_model(folder: Path, runs: Sequence[Run]) -> dict[str, Any]:
-    """Every classifier of a model folder on ``runs``: per-class k/n, accuracy and confusion (``methods``), each
-    run's per-class mean residual norm, the basis of its decision (``run_scores``), and classify times (s)."""
+def evaluate_model(model: Model | Path, runs: Sequence[Run]) -> dict[str, Any]:
+    """Every classifier of a model (or model folder) on ``runs``: per-class k/n, accuracy and confusion
+    (``methods``), each run's per-class mean residual norm, the basis of its decision (``run_scores``), and
+    classify times (s)."""
     import time
 
-    model = load_model(folder)
-    classes = model["transmissibility_dagger"].classes_
+    model = model if isinstance(model, Model) else load_model(model)
+    classes = model.classes_
     truth = [run.label for run in runs]
     unknown = sorted(set(truth) - set(classes))
     if unknown:
@@ -97,7 +175,7 @@ def evaluate_model(folder: Path, runs: Sequence[Run]) -> dict[str, Any]:
         start = time.perf_counter()
         scores = [model[key].run_scores(run) for run in runs]
         timings[key] = time.perf_counter() - start
-        predicted = [classes[int(np.argmin(s))] for s in scores]
+        predicted = [decide(s, classes) for s in scores]
         methods[key] = score(truth, predicted, classes)
         run_scores[key] = [[float(x) for x in s] for s in scores]
     return {"classes": classes, "methods": methods, "run_scores": run_scores, "classify_s": timings}

@@ -1,4 +1,5 @@
-"""Scoring classifiers on labelled runs: per-class k/n, accuracy, confusion matrix, and their printout."""
+"""Scoring classifiers on labelled runs: the per-run decision, per-class k/n, accuracy, confusion matrix, and the
+one table layout every printout of results uses."""
 
 from __future__ import annotations
 
@@ -7,7 +8,7 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["score", "format_scores"]
+__all__ = ["score", "decide", "format_table", "per_class_cells", "format_scores"]
 
 
 def score(truth: Sequence[str], predicted: Sequence[str], classes: Sequence[str]) -> dict[str, Any]:
@@ -25,17 +26,42 @@ def score(truth: Sequence[str], predicted: Sequence[str], classes: Sequence[str]
             "classes": list(classes), "confusion": confusion.tolist()}
 
 
+def decide(scores: Sequence[float], classes: Sequence[str]) -> str:
+    """A run's decision: the class whose score (mean residual norm, or any lower-is-better score) is lowest."""
+    return classes[int(np.argmin(scores))]
+
+
+def format_table(head: Sequence[str], rows: Sequence[Sequence[str]], markdown: bool = False, rule: bool = False,
+                 split: int | None = None) -> str:
+    """Rows of cells as text: the first column left-aligned, the others right-aligned, two spaces apart, a dashed
+    ``rule`` under the head, ``|`` before column ``split``; or, with ``markdown``, a Markdown table."""
+    if markdown:
+        return "\n".join(["| " + " | ".join(head) + " |", "|" + "---|" * len(head),
+                          *("| " + " | ".join(r) + " |" for r in rows)])
+    widths = [max(len(r[i]) for r in [head, *rows]) for i in range(len(head))]
+
+    def line(cells: Sequence[str]) -> str:
+        text = [c.ljust(widths[0]) if i == 0 else c.rjust(widths[i]) for i, c in enumerate(cells)]
+        if split is None:
+            return "  ".join(text)
+        return "  ".join(text[:split]) + "  |  " + "  ".join(text[split:])
+
+    lines = [line(head), *([("-" * len(line(head)))] if rule else []), *(line(r) for r in rows)]
+    return "\n".join(lines)
+
+
+def per_class_cells(s: dict[str, Any], classes: Sequence[str]) -> list[str]:
+    """A method's row cells: per class k/n, then successes and accuracy."""
+    return [*(f"{s['per_class'][c]['correct']}/{s['per_class'][c]['total']}" for c in classes),
+            f"{s['correct']}/{s['total']}", f"{100 * s['accuracy']:.1f} %"]
+
+
 def format_scores(rows: dict[str, dict[str, Any]]) -> str:
     """A table in the paper's Table 2 layout (method, per-class k/n, successes, accuracy), then confusions."""
     classes = next(iter(rows.values()))["classes"]
-    head = f"{'method':<28}" + "".join(f"{c:>10}" for c in classes) + f"{'successes':>12}{'accuracy':>10}"
-    lines = [head, "-" * len(head)]
-    for method, s in rows.items():
-        cells = "".join(f"{s['per_class'][c]['correct']:>5}/{s['per_class'][c]['total']:<4}" for c in classes)
-        lines.append(f"{method:<28}{cells}{s['correct']:>7}/{s['total']:<4}{100 * s['accuracy']:>9.1f}%")
+    lines = [format_table(["method", *classes, "successes", "accuracy"],
+                          [[method, *per_class_cells(s, classes)] for method, s in rows.items()], rule=True)]
     for method, s in rows.items():
         lines.append(f"\nconfusion, {method} (rows: true class, columns: decided)")
-        lines.append(" " * 10 + "".join(f"{c:>8}" for c in classes))
-        for c, row in zip(classes, s["confusion"]):
-            lines.append(f"{c:>10}" + "".join(f"{n:>8}" for n in row))
+        lines.append(format_table(["", *classes], [[c, *map(str, row)] for c, row in zip(classes, s["confusion"])]))
     return "\n".join(lines)

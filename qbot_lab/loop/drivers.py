@@ -85,7 +85,7 @@ class ClassifierDriver(Driver):
     online : callable
         ``online(runs=n)`` gives a fresh streaming classifier of ``n`` runs, such as
         ``functools.partial(OnlineClassifier, novice, robots)``
-        (:class:`~qbot_lab.diagnosis.online.OnlineClassifier`): ``step_runs(v, yaw_rate, seq=...)``, ``classes``,
+        (:class:`~qbot_lab.diagnosis.novice.online.OnlineClassifier`): ``step_runs(v, yaw_rate, seq=...)``, ``classes``,
         ``window`` (samples), ``needs_gyro`` (the loop feeds the encoders' yaw rate, no gyro, and the followers'
         message sequence numbers as ``seq``). It is called at
         every :meth:`reset`, so a novice in training is used with its weights of the moment.

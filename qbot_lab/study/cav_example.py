@@ -10,7 +10,7 @@ from typing import Any
 import numpy as np
 
 from qbot_lab.cav.config import CAVConfig
-from qbot_lab.diagnosis.expert import TransmissibilityExpert
+from qbot_lab.diagnosis.expert.classifier import TransmissibilityExpert
 from qbot_lab.runs import Run
 
 __all__ = ["switching_example", "classify_windows", "plot_example", "run_example", "operator_check",
@@ -32,7 +32,7 @@ def _located_norms(classifier, run: Run) -> tuple[np.ndarray, np.ndarray, int]:
     and where each sample's window starts relative to it (0: k..k+w, the expert; -w: k-w..k, the novice)."""
     if isinstance(classifier, TransmissibilityExpert):
         anomaly = classifier.anomaly(run)
-        targets = [d.target for d in classifier.detectors]
+        targets = [d.target for d in classifier.detectors_]
         per_target = np.stack([classifier.class_norms(run, t) for t in targets])  # (targets, classes, N)
         located = np.argmax(np.where(np.isnan(anomaly), -np.inf, anomaly), axis=0)
         return per_target[located, :, np.arange(run.samples)].T, np.array(targets)[located], 0
@@ -95,7 +95,7 @@ def run_example(train: Path, model: Path | None, seed: int, out: Path) -> dict[s
     import json
 
     from qbot_lab.data.dataset import Dataset
-    from qbot_lab.diagnosis.offline import fit_experts
+    from qbot_lab.diagnosis.expert.fitting import fit_experts
     from qbot_lab.errors import QbotLabError
     from qbot_lab.runs import save_run, write_bytes
 
@@ -111,10 +111,10 @@ def run_example(train: Path, model: Path | None, seed: int, out: Path) -> dict[s
     out.mkdir(parents=True, exist_ok=True)
     if model is not None:
         from qbot_lab.cav.simulate import simulate
-        from qbot_lab.diagnosis.novice import Novice
+        from qbot_lab.diagnosis.novice.causal import Novice
         from qbot_lab.study.figures import plot_estimates
 
-        novice, _ = Novice.load(model)
+        novice = Novice.load(model)
         results["transmissibility_dagger (online)"] = classify_windows(novice, run, novice.params.window)
         examples = [simulate(dataset.config.replace(fault={"name": c}), [seed])[0] for c in novice.classes_]
         plot_estimates(novice, examples, out / "fig4_estimates.png", "CAV platoon: online estimates (DAgger)")
@@ -131,7 +131,7 @@ def operator_check(config: CAVConfig, seeds: list[int], d: int = 10, r: int = 50
     (the reference's and the fault's hold periods of 1-50 s put their energy below about 3 rad/s)."""
     from qbot_lab.cav.platoon import Platoon
     from qbot_lab.cav.simulate import simulate
-    from qbot_lab.diagnosis.transmissibility import FIRTransmissibility
+    from qbot_lab.diagnosis.operators.fir import FIRTransmissibility
 
     runs = simulate(config.replace(fault={"name": "fdi", "fdi_senders": [1]}), seeds)
     operator = FIRTransmissibility("v2", ("v1", "v3"), d=d, r=r, ridge=1e-9).fit(runs)

@@ -12,10 +12,10 @@ from typing import Any
 
 import numpy as np
 
-from qbot_lab.diagnosis.expert import fault_target
+from qbot_lab.diagnosis.expert.classifier import fault_target
 from qbot_lab.diagnosis.models import METHODS
-from qbot_lab.diagnosis.novice import Novice
-from qbot_lab.diagnosis.transmissibility import shift, signal
+from qbot_lab.diagnosis.novice.causal import Novice
+from qbot_lab.diagnosis.operators.fir import shift, signal
 from qbot_lab.figures import pyplot, save_png
 from qbot_lab.runs import Run
 from qbot_lab.study.table2 import NAMES, PAPER, PAPER_CLASSES, ROWS

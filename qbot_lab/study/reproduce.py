@@ -12,8 +12,7 @@ A second model, trained the same way but with DAgger's rollouts from the lab tie
 the expert labels them from their measured outputs alone), shows what DAgger does where it has something to
 correct; its novices before and after DAgger are scored under both protocols too. It is this project's addition,
 not the paper's, and it doubles DAgger's rollouts: the quick scale trains it unless told not to, the paper scale
-only when asked (``lab_rollouts``: its 4000 lab rollouts take the job from 26-29 to about 40 min on 2 cores),
-and a later call that asks for it adds it to the same folder.
+only when asked (``lab_rollouts``), and a later call that asks for it adds it to the same folder.
 
 One call runs every stage in turn, each reading the previous stages' files, and records each stage as it
 finishes, so an interrupted reproduction resumes from the first unfinished stage (and the dataset and training
@@ -24,7 +23,7 @@ stages resume inside themselves)::
     DIR/data/test, data/lab  held-out runs of the design and of the lab tier, from seeds disjoint from D0's
     DIR/model/               experts, novice before and after DAgger, DAgger log and plot (qbot-lab train)
     DIR/model_lab/           the same with DAgger's rollouts from the lab tier (it starts from model/'s D0 stage;
-                             with two workers or more, both train at once: diagnosis/side_by_side.py); made
+                             with two workers or more, both train at once: diagnosis/training/side_by_side.py); made
                              only with lab_rollouts (by default at the quick scale)
     DIR/evaluation.json      per protocol: every method's per-class k/n, confusion, per-run decisions and norms
     DIR/switching/           the switching-fault run, its online decisions and Fig. 10
@@ -47,8 +46,9 @@ from typing import Any
 
 from qbot_lab import __version__
 from qbot_lab.config import to_mapping
-from qbot_lab.diagnosis.training import TrainingConfig, load_training_config
+from qbot_lab.diagnosis.training.config import TrainingConfig, load_training_config
 from qbot_lab.errors import QbotLabError
+from qbot_lab.folders import claim_folder
 from qbot_lab.runs import write_bytes
 from qbot_lab.sim.config import ExperimentConfig, lab_tier
 
@@ -82,9 +82,9 @@ class Scale:
 
 
 def scale(name: str) -> Scale:
-    """``quick`` (D0 of 100 runs per class, ``training/quick.toml``, both models: minutes) or ``paper`` (the
-    paper's D0 of 2000 runs per class, K_e = 40 x K_r = 100, the paper's protocol alone unless the lab-rollout
-    model is asked for: 26-29 min on 2 cores, about 40 with it)."""
+    """``quick`` (D0 of 100 runs per class, ``training/quick.toml``, both models) or ``paper`` (the paper's D0 of
+    2000 runs per class, K_e = 40 x K_r = 100, the paper's protocol alone unless the lab-rollout model is asked
+    for); what each takes is in ``docs/benchmarks.md``."""
     from qbot_lab.paths import training_preset
 
     sizes = {"quick": 100, "paper": 2000}
@@ -93,30 +93,21 @@ def scale(name: str) -> Scale:
     return Scale(name, sizes[name], training=load_training_config(training_preset(name)), lab_rollouts=name == "quick")
 
 
+_named = scale  # for reproduce(), whose argument of that name may be a scale's name
+
+
 class _Stages:
     """``DIR/stages.json``: the reproduction asked for and the stages finished (atomically rewritten)."""
 
     def __init__(self, out: Path, wanted: dict[str, Any]):
         self.path = out / _STATE
-        if self.path.exists():
-            try:
-                saved = json.loads(self.path.read_text(encoding="utf-8"))
-                asked, self.done = saved["asked"], dict(saved["done"])
-            except (OSError, UnicodeDecodeError, json.JSONDecodeError, KeyError, TypeError) as exc:
-                raise ReproductionError(f"{self.path} is unreadable ({exc}); choose another --out") from None
-            if asked != wanted:
-                raise ReproductionError(f"{out} holds a reproduction with other settings (scale "
-                                        f"{asked.get('scale', {}).get('name')!r}, seed {asked.get('seed')}); "
-                                        "choose another --out")
-        elif out.exists() and any(out.iterdir()):
-            raise ReproductionError(f"{out} is not empty and holds no reproduction; choose another --out")
-        else:
-            self.done = {}
-        self.wanted = wanted
+        saved = claim_folder(out, _STATE, wanted, "reproduction", ReproductionError,
+                             differs="other settings: another scale, seed, protocol or configuration")
         try:
-            out.mkdir(parents=True, exist_ok=True)
-        except OSError as exc:
-            raise ReproductionError(f"cannot create {out}: {exc.strerror or exc}") from None
+            self.done = {} if saved is None else dict(saved["done"])
+        except (KeyError, TypeError, ValueError):
+            raise ReproductionError(f"{self.path} is unreadable (no finished stages); choose another --out") from None
+        self.wanted = wanted
         self._save()
 
     def _save(self) -> None:
@@ -155,7 +146,7 @@ def _versions() -> dict[str, str]:
     return versions
 
 
-def reproduce(out: Path, scale: Scale, seed: int = 0, workers: int = 1,
+def reproduce(out: Path, scale: Scale | str = "quick", seed: int = 0, workers: int = 1,
               say: Callable[[str], None] | None = None,
               progress: Callable[[str, int, int], None] | None = None, protocol: str = "paper",
               ladder: bool = False, lab_rollouts: bool | None = None) -> dict[str, Any]:
@@ -168,6 +159,8 @@ def reproduce(out: Path, scale: Scale, seed: int = 0, workers: int = 1,
     ``progress(stage, done, total)`` follows the dataset stages."""
     from qbot_lab.data.dataset import DatasetSpec
 
+    if isinstance(scale, str):
+        scale = _named(scale)
     if protocol not in PROTOCOLS:
         raise ReproductionError(f"unknown protocol {protocol!r}; known: {', '.join(PROTOCOLS)}")
     out, say = Path(out), say or (lambda text: None)
@@ -211,7 +204,7 @@ def reproduce(out: Path, scale: Scale, seed: int = 0, workers: int = 1,
 
     def model(folder: str) -> Callable[[], None]:
         def work() -> None:
-            from qbot_lab.diagnosis.dagger import start_from, train
+            from qbot_lab.diagnosis.training.dagger import start_from, train
 
             if folder != "model":
                 start_from(out / "model", out / folder)
@@ -220,7 +213,7 @@ def reproduce(out: Path, scale: Scale, seed: int = 0, workers: int = 1,
         return work
 
     def models_side_by_side(finished: Callable[[str], None]) -> None:  # each fills the cores the other leaves idle
-        from qbot_lab.diagnosis.side_by_side import TrainingJob, train_side_by_side
+        from qbot_lab.diagnosis.training.side_by_side import TrainingJob, train_side_by_side
 
         jobs = [TrainingJob(folder, data["train"], config, out / folder, replace(settings, rollout_tier=tier),
                             None if folder == "model" else out / "model") for folder, tier in tiers.items()]
@@ -291,7 +284,7 @@ def _evaluate(out: Path, train_runs: list, test_runs: list, baselines: dict, fit
               "classify_s": {**ours["classify_s"], "baselines": classify_s}, "baseline_fit_s": fit_s}
     if lab_rollouts:
         methods = evaluate_model(out / "model_lab", test_runs)["methods"]
-        result["dagger_lab"] = {key: methods[key] for key in ("novice_d0", "transmissibility_dagger")}
+        result["dagger_lab"] = {key: methods[key] for key in ("novice_d0", "dagger")}
     return result
 
 
@@ -304,7 +297,7 @@ def _report(out: Path, seeds: dict[str, int], asked: dict[str, Any],
             done: dict[str, float]) -> None:
     """results.json, table2.md and every figure, from the stages' files."""
     from qbot_lab.data.dataset import Dataset
-    from qbot_lab.diagnosis.novice import Novice
+    from qbot_lab.diagnosis.novice.causal import Novice
     from qbot_lab.study.figures import (
         plot_confusions,
         plot_estimates,
@@ -328,8 +321,8 @@ def _report(out: Path, seeds: dict[str, int], asked: dict[str, Any],
     test = Dataset(out / "data" / PROTOCOLS[protocol])
     examples = [test.run(test.labels.index(c)) for c in classes]
     for name, checkpoint, title in (("fig8_estimates_d0.png", "novice_d0", "online estimates before DAgger (D0)"),
-                                    ("fig9_estimates_dagger.png", "novice", "online estimates after DAgger")):
-        novice, _ = Novice.load(out / "model", checkpoint)
+                                    ("fig9_estimates_dagger.png", "dagger", "online estimates after DAgger")):
+        novice = Novice.load(out / "model", checkpoint)
         plot_estimates(novice, examples, figures / name, title)
     plot_switching(switching, figures / "fig10_switching.png")
     plot_mean_norms(classes, evaluation["truth"], evaluation["run_scores"], figures / "fig11_mean_norms.png")

@@ -23,7 +23,9 @@ from pathlib import Path
 from typing import Any
 
 from qbot_lab.config import to_mapping
+from qbot_lab.diagnosis.models import current_keys
 from qbot_lab.errors import QbotLabError
+from qbot_lab.folders import as_json, claim_folder
 from qbot_lab.runs import write_bytes
 from qbot_lab.study.axes import Value, get_axis, value_label
 
@@ -75,14 +77,14 @@ def sweep(out: Path, model: Path, train_runs: Sequence, axis: str, values: Seque
     out, say = Path(out), say or (lambda text: None)
     chosen = get_axis(axis)
     loaded = load_model(model)
-    classes = list(loaded["transmissibility_dagger"].classes_)
+    classes = list(loaded["dagger"].classes_)
     base = config if config is not None else _model_config(model)
     configs = [chosen.apply(base, value) for value in values]  # every value checked before any work
     specs = [DatasetSpec(c, classes=tuple(classes), per_class=per_class, seed=dataset_seed(seed, i))
              for i, c in enumerate(configs)]
     question = "retrain" if retrain else "fixed"
     if retrain and training is None:
-        from qbot_lab.diagnosis.training import load_training_config
+        from qbot_lab.diagnosis.training.config import load_training_config
 
         training = load_training_config("quick")
     asked = {"axis": axis, "meaning": chosen.meaning, "values": [_plain(v) for v in values], "question": question,
@@ -121,7 +123,7 @@ def sweep(out: Path, model: Path, train_runs: Sequence, axis: str, values: Seque
                               "wall_s": time.perf_counter() - start})
         _save(out, state, classes)
         say(f"[{axis} = {label}] " + ", ".join(f"{k} {100 * v['accuracy']:.0f} %" for k, v in scored.items()
-                                                 if k in ("transmissibility_extended", "transmissibility_dagger",
+                                                 if k in ("transmissibility_extended", "dagger",
                                                           "qd")))
     result = _save(out, state, classes)
     plot_sweep(result, out / "sweep.png")
@@ -159,7 +161,7 @@ def _dataset(folder: Path, spec, make_executor, progress, stage: str) -> list:
 
 
 def _train(folder: Path, runs, config, training, say) -> tuple[Path, float]:
-    from qbot_lab.diagnosis.dagger import train
+    from qbot_lab.diagnosis.training.dagger import train
 
     start = time.perf_counter()
     train(runs, config, folder, training, progress=lambda text: say(f"  {text}"))
@@ -183,24 +185,13 @@ def _score(model: Path, baselines: dict, runs, classes) -> dict[str, Any]:
 
 
 def _load(out: Path, asked: dict[str, Any]) -> dict[str, Any]:
-    path = out / _FILE
-    if path.exists():
-        try:
-            saved = json.loads(path.read_text(encoding="utf-8"))
-            old, runs = saved["asked"], saved["runs"]
-        except (OSError, UnicodeDecodeError, json.JSONDecodeError, KeyError, TypeError) as exc:
-            raise SweepError(f"{path} is unreadable ({exc}); choose another --out") from None
-        if json.loads(json.dumps(asked)) != old:
-            raise SweepError(f"{out} holds a sweep asked otherwise (axis {old.get('axis')!r}, values "
-                             f"{old.get('values')}, {old.get('question')}); choose another --out")
-        return {"asked": old, "runs": runs}
-    if out.exists() and any(out.iterdir()):
-        raise SweepError(f"{out} is not empty and holds no sweep; choose another --out")
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise SweepError(f"cannot create {out}: {exc.strerror or exc}") from None
-    return {"asked": json.loads(json.dumps(asked)), "runs": []}
+    saved = claim_folder(out, _FILE, asked, "sweep", SweepError, differs="another axis, values, model or question")
+    if saved is None:
+        return {"asked": as_json(asked), "runs": []}
+    if not isinstance(saved.get("runs"), list):
+        raise SweepError(f"{out / _FILE} is unreadable (no runs); choose another --out")
+    runs = [{**r, "scores": current_keys(r["scores"])} for r in saved["runs"]]  # sweeps of older versions too
+    return {"asked": saved["asked"], "runs": runs}
 
 
 def _save(out: Path, state: dict[str, Any], classes: Sequence[str]) -> dict[str, Any]:
@@ -230,7 +221,7 @@ def plot_sweep(result: dict[str, Any], path: Path) -> None:
     ranges = any(isinstance(v, list) for v in values)
     x = np.arange(len(values)) if ranges else np.array(values, dtype=float)
     fig, ax = plt.subplots(figsize=(8, 4.5))
-    ours = ("transmissibility_extended", "novice_d0", "transmissibility_dagger")
+    ours = ("transmissibility_extended", "novice_d0", "dagger")
     colours = plt.get_cmap("tab20").colors
     for i, (key, method) in enumerate(result["methods"].items()):
         if key == "transmissibility":
@@ -255,12 +246,11 @@ def describe_sweep(result: dict[str, Any]) -> str:
     """The sweep as a table: one row per method, one column per value (accuracy in %)."""
     from qbot_lab.study.table2 import NAMES
 
-    labels = _labels(result["values"])
-    width = max(len(NAMES.get(k, k).split(" (")[0]) for k in result["methods"])
-    head = f"{result['axis']:<{width}}" + "".join(f"{label:>10}" for label in labels)
-    rows = [f"{NAMES.get(k, k).split(' (')[0]:<{width}}" + "".join(f"{100 * a:>9.1f}%" for a in m["accuracy"])
-            for k, m in result["methods"].items()]
-    return "\n".join([head, "-" * len(head), *rows])
+    from qbot_lab.diagnosis.scoring import format_table
+
+    rows = [[NAMES.get(k, k).split(" (")[0], *(f"{100 * a:.1f} %" for a in m["accuracy"])]
+            for k, m in current_keys(result["methods"]).items()]
+    return format_table([result["axis"], *_labels(result["values"])], rows, rule=True)
 
 
 def describe_ladder(ladder: dict[str, Any]) -> list[str]:

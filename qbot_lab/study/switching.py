@@ -9,8 +9,8 @@ from typing import Any
 import numpy as np
 
 from qbot_lab.data.platforms import get_platform, platform_of
-from qbot_lab.diagnosis.novice import Novice
-from qbot_lab.diagnosis.online import OnlineClassifier
+from qbot_lab.diagnosis.novice.causal import Novice
+from qbot_lab.diagnosis.novice.online import OnlineClassifier
 from qbot_lab.runs import Run, save_run, write_bytes
 
 __all__ = ["switching_run", "follow", "plot_switching", "switching_experiment", "describe_segments"]
@@ -77,7 +77,7 @@ def switching_experiment(model: Path, seed: int, out: Path, segment: float = 90.
 
     from qbot_lab.diagnosis.models import experiment_config
 
-    novice, _ = Novice.load(model)
+    novice = Novice.load(model)
     run = switching_run(experiment_config(model), seed, segment=segment)
     result = follow(novice, run)
     out = Path(out)

@@ -4,6 +4,9 @@ from __future__ import annotations
 
 from typing import Any
 
+from qbot_lab.diagnosis.models import current_keys
+from qbot_lab.diagnosis.scoring import format_table, per_class_cells
+
 __all__ = ["ROWS", "NAMES", "PAPER", "format_table2", "markdown_table2", "format_dagger_lab"]
 
 #: Table 2 method keys, in the order we print them, and their names in the paper (or ours, for rows it lacks).
@@ -11,7 +14,7 @@ NAMES = {
     "transmissibility": "Transmissibility (paper operator, offline)",
     "transmissibility_extended": "Transmissibility, extended (offline expert)",
     "novice_d0": "Novice, D0 only (online)",
-    "transmissibility_dagger": "Transmissibility-DAgger (online)",
+    "dagger": "Transmissibility-DAgger (online)",
     "q_svm": "Q-SVM", "c_svm": "C-SVM", "qd": "QD", "g_nb": "G-NB", "ce_knn": "CE-KNN", "c_knn": "C-KNN",
     "rf": "RF", "be": "BE",
 }
@@ -19,7 +22,7 @@ ROWS = tuple(NAMES)
 
 #: The paper's Table 2 (correct runs of 40 per class: actuator disturbance, FDI, delay; accuracy as printed).
 PAPER = {
-    "transmissibility_dagger": ((37, 40, 38), 95.8),
+    "dagger": ((37, 40, 38), 95.8),
     "q_svm": ((28, 31, 35), 78.3), "c_svm": ((33, 25, 34), 76.6), "qd": ((38, 37, 28), 85.8),
     "g_nb": ((36, 29, 31), 80.0), "ce_knn": ((29, 34, 33), 80.0), "c_knn": ((25, 32, 31), 73.3),
     "rf": ((33, 29, 31), 77.5), "be": ((26, 27, 19), 60.0),
@@ -32,62 +35,37 @@ def _cells(methods: dict[str, dict[str, Any]], classes: list[str]) -> list[list[
     for key in ROWS:
         if key not in methods:
             continue
-        s = methods[key]
-        ours = [f"{s['per_class'][c]['correct']}/{s['per_class'][c]['total']}" for c in classes]
-        ours += [f"{s['correct']}/{s['total']}", f"{100 * s['accuracy']:.1f} %"]
         if key in PAPER and list(classes) == list(PAPER_CLASSES):
             counts, accuracy = PAPER[key]
             paper = [f"{k}/40" for k in counts] + [f"{sum(counts)}/120", f"{accuracy:.1f} %"]
         else:
             paper = ["-"] * (len(classes) + 2)
-        rows.append([NAMES[key], *ours, *paper])
+        rows.append([NAMES[key], *per_class_cells(methods[key], classes), *paper])
     return rows
 
 
-def _header(classes: list[str]) -> tuple[list[str], list[str]]:
+def _header(classes: list[str]) -> list[str]:
     ours = [*classes, "successes", "accuracy"]
-    return ["method", *ours, *(f"paper {c}" for c in ours)], ours
+    return ["method", *ours, *(f"paper {c}" for c in ours)]
 
 
 def format_table2(methods: dict[str, dict[str, Any]]) -> str:
     """Plain text: method, per-class k/n, successes, accuracy, then the paper's same columns."""
     classes = next(iter(methods.values()))["classes"]
-    head, ours = _header(classes)
-    rows = _cells(methods, classes)
-    widths = [max(len(r[i]) for r in [head, *rows]) for i in range(len(head))]
-    split = 1 + len(ours)
-
-    def line(cells):
-        left = "  ".join(c.ljust(widths[0]) if i == 0 else c.rjust(widths[i]) for i, c in enumerate(cells[:split]))
-        right = "  ".join(c.rjust(widths[split + i]) for i, c in enumerate(cells[split:]))
-        return f"{left}  |  {right}"
-
-    text = [line(head), "-" * len(line(head))]
-    text += [line(r) for r in rows]
-    return "\n".join(text)
+    return format_table(_header(classes), _cells(methods, classes), rule=True, split=len(classes) + 3)
 
 
 def markdown_table2(methods: dict[str, dict[str, Any]]) -> str:
     """The same table as Markdown."""
     classes = next(iter(methods.values()))["classes"]
-    head, _ = _header(classes)
-    rows = _cells(methods, classes)
-    out = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
-    out += ["| " + " | ".join(r) + " |" for r in rows]
-    return "\n".join(out)
+    return format_table(_header(classes), _cells(methods, classes), markdown=True)
 
 
 def format_dagger_lab(methods: dict[str, dict[str, Any]], markdown: bool = False) -> str:
     """The novices of the model whose DAgger rollouts came from the lab tier: before and after DAgger."""
     names = {"novice_d0": "Novice, D0 only (lab-rollout model)",
-             "transmissibility_dagger": "DAgger novice, rollouts from the lab"}
+             "dagger": "DAgger novice, rollouts from the lab"}
+    methods = current_keys(methods)
     classes = next(iter(methods.values()))["classes"]
-    head = ["method", *classes, "successes", "accuracy"]
-    rows = [[names[key], *(f"{m['per_class'][c]['correct']}/{m['per_class'][c]['total']}" for c in classes),
-             f"{m['correct']}/{m['total']}", f"{100 * m['accuracy']:.1f} %"] for key, m in methods.items()]
-    if markdown:
-        return "\n".join(["| " + " | ".join(head) + " |", "|" + "---|" * len(head),
-                          *("| " + " | ".join(r) + " |" for r in rows)])
-    widths = [max(len(r[i]) for r in [head, *rows]) for i in range(len(head))]
-    return "\n".join("  ".join(c.ljust(widths[0]) if i == 0 else c.rjust(widths[i]) for i, c in enumerate(r))
-                     for r in [head, *rows])
+    rows = [[names[key], *per_class_cells(m, classes)] for key, m in methods.items()]
+    return format_table(["method", *classes, "successes", "accuracy"], rows, markdown=markdown)

@@ -1,8 +1,8 @@
 """Offscreen video of a run: MuJoCo's renderer (EGL; software rendering where there is no GPU), a camera that
 keeps every robot in view, an overlay with time, fault and speeds, H.264 through imageio-ffmpeg.
 
-Tuned for CPU rendering: no shadows, reflections, skybox or multisampling (each costs more than it shows at
-640 x 480 on llvmpipe). The package sets ``MUJOCO_GL=egl`` (unless the user chose another backend) before
+Tuned for CPU rendering: no shadows, reflections, skybox or multisampling, and coarser tessellation (each costs
+more than it shows at 640 x 480 on llvmpipe). The package sets ``MUJOCO_GL=egl`` (unless the user chose another backend) before
 MuJoCo is first imported.
 """
 
@@ -16,14 +16,17 @@ import numpy as np
 
 from qbot_lab.errors import QbotLabError
 from qbot_lab.runs import Run
-from qbot_lab.viz.replay import Replay, fault_at
+from qbot_lab.viz.replay import Replay, fault_at, robot_colour
 
 __all__ = ["CAMERAS", "RunRenderer", "PlotPanel", "write_video", "RenderError"]
 
-#: Named views: (azimuth, elevation) in degrees; all track the robots' centre and zoom to keep them in view.
-CAMERAS = {"track": (90.0, -30.0), "side": (90.0, -8.0), "top": (90.0, -89.0), "chase": (180.0, -20.0)}
+#: Named views: (azimuth, elevation) in degrees; all track the robots and come as close as keeps them in view.
+#: ``track`` looks down on the platoon laid along the frame's diagonal, the longest line a frame holds, so that
+#: three robots 3 m apart each stand about 40 px tall at 640 x 480.
+CAMERAS = {"track": (55.0, -72.0), "side": (90.0, -8.0), "top": (90.0, -89.0), "chase": (180.0, -20.0)}
 _FOVY = 45.0  # degrees, MuJoCo's free-camera default
-_MARGIN = 0.5  # m added around the robots' spread
+_RADIUS, _HEIGHT = 0.18, 0.28  # m: what of a robot must stay in the frame (the base's radius, the Kinect's top)
+_MARGIN = 0.025  # of the frame's height, kept free around the robots
 _FOLLOW_DISTANCE = 1.6  # m from a followed robot
 
 
@@ -67,6 +70,9 @@ class RunRenderer:
         self.model.vis.global_.offwidth = max(width, self.model.vis.global_.offwidth)
         self.model.vis.global_.offheight = max(height, self.model.vis.global_.offheight)
         self.model.vis.quality.offsamples = 0
+        # cylinders of 20 facets and spheres of 3 stacks: MuJoCo's 28 x 16 drew the robots' look in as many
+        # triangles again as the whole scene had before it, which software rendering pays for vertex by vertex
+        self.model.vis.quality.numslices, self.model.vis.quality.numstacks = 20, 3
         self.data = mujoco.MjData(self.model)
         self.replay = Replay.of(run, fps)
         self.run, self.width, self.height, self.fps, self.camera_name = run, width, height, fps, camera
@@ -110,11 +116,24 @@ class RunRenderer:
             self.cam.distance = _FOLLOW_DISTANCE
             return
         xy = self.replay.poses[:, frame, :2]
-        low, high = xy.min(axis=0) - _MARGIN, xy.max(axis=0) + _MARGIN
-        self.cam.lookat[:] = [*(0.5 * (low + high)), 0.15]
-        aspect = self.width / self.height
-        half_extent = max(0.5 * (high[0] - low[0]) / aspect, 0.5 * (high[1] - low[1]), 0.6)
-        self.cam.distance = 1.05 * half_extent / np.tan(np.radians(_FOVY / 2)) + 0.5
+        self.cam.lookat[:] = [*(0.5 * (xy.min(axis=0) + xy.max(axis=0))), 0.5 * _HEIGHT]
+        self.cam.distance = self._fitting_distance(xy)
+
+    def _fitting_distance(self, xy: np.ndarray) -> float:
+        """The smallest camera distance (m) at which every robot (a box of its radius and height around each of
+        ``xy``, (robots, 2) in m) lies inside the frame with its margin, for the camera's angles and lookat."""
+        az, el = np.radians(self.cam.azimuth), np.radians(self.cam.elevation)
+        forward = np.array([np.cos(az) * np.cos(el), np.sin(az) * np.cos(el), np.sin(el)])
+        up = np.array([-np.cos(az) * np.sin(el), -np.sin(az) * np.sin(el), np.cos(el)])
+        right = np.cross(forward, up)
+        corners = np.array([[dx, dy, dz] for dx in (-_RADIUS, _RADIUS) for dy in (-_RADIUS, _RADIUS)
+                            for dz in (0.0, _HEIGHT)])
+        points = (np.c_[xy, np.zeros(len(xy))][:, None, :] + corners[None]).reshape(-1, 3) - self.cam.lookat
+        focal = 0.5 * self.height / np.tan(np.radians(_FOVY / 2))  # pixels
+        half = np.array([0.5 * self.width, 0.5 * self.height]) - _MARGIN * self.height  # pixels from the centre
+        # a point at (x, y) across the view and z along it is inside where |x, y| focal <= half (z + distance)
+        across = np.abs(np.c_[points @ right, points @ up]) * focal / half
+        return float(np.max(across.max(axis=1) - points @ forward))
 
     def _update(self, segmentation: bool = False) -> None:
         flags = self._mujoco.mjtRndFlag
@@ -196,7 +215,7 @@ class PlotPanel:
         fig, axes = plt.subplots(rows, 1, figsize=(width / 100, height / 100), dpi=100, sharex=True, squeeze=False)
         speed = axes[0, 0]
         for i in range(run.robots):
-            speed.plot(run.t, run.v[i], lw=0.9, label=f"qbot{i + 1}")
+            speed.plot(run.t, run.v[i], lw=0.9, label=f"qbot{i + 1}", color=robot_colour(i))
         speed.set(ylabel="speed (m/s)", xlim=(run.t[0], run.t[-1]))
         speed.legend(fontsize=7, loc="upper right", ncol=run.robots)
         if novice is not None:

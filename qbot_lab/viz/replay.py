@@ -16,7 +16,18 @@ import numpy as np
 from qbot_lab.errors import QbotLabError
 from qbot_lab.runs import Run
 
-__all__ = ["Replay", "fault_at", "platoon_model"]
+__all__ = ["Replay", "fault_at", "platoon_model", "robot_colour", "LOOK_XML"]
+
+#: The robots' look for pictures (massless visual geoms, never simulated), added to each robot's base.
+LOOK_XML = "mjcf/qbot2e/look.xml"
+#: Each robot's colour, in the pictures' colour bands and in the plots beside them (matplotlib's ``tab10``).
+ROBOT_COLOURS = ("#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b", "#e377c2", "#7f7f7f",
+                 "#bcbd22", "#17becf")
+
+
+def robot_colour(index: int) -> str:
+    """The colour of robot ``index`` (0-based) as ``#rrggbb``."""
+    return ROBOT_COLOURS[index % len(ROBOT_COLOURS)]
 
 
 @dataclass(frozen=True)
@@ -61,11 +72,22 @@ class Replay:
 
 
 def platoon_model(run: Run):
-    """The composed platoon scene (``mujoco.MjModel``) with the run's robots at its recorded spacing."""
-    from qbot_lab.sim.scene import compose_platoon
+    """The composed platoon scene (``mujoco.MjModel``) with the run's robots at its recorded spacing, each dressed
+    in the QBot 2e's look (:data:`LOOK_XML`) with its colour band; the simulated model is left as it is."""
+    from qbot_lab.paths import asset_path
+    from qbot_lab.sim.scene import ROOT_BODY, compose_platoon, load_spec
+
+    robots = iter(range(run.robots))
+
+    def dress(spec) -> None:  # called once per robot, in order
+        look = load_spec(asset_path(LOOK_XML))
+        colour = robot_colour(next(robots)).lstrip("#")
+        for part in ("band", "marker"):
+            look.geom(part).rgba = [int(colour[k : k + 2], 16) / 255 for k in (0, 2, 4)] + [1.0]
+        spec.body(ROOT_BODY).add_frame().attach_body(look.body("look"), "look_", "")
 
     spacing = float(run.meta.get("config", {}).get("platoon", {}).get("spacing", 3.0))
-    return compose_platoon(run.robots, spacing, 0.005)
+    return compose_platoon(run.robots, spacing, 0.005, edit=dress)
 
 
 def fault_at(run: Run, t: float) -> tuple[str, str | None]:

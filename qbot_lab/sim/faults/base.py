@@ -122,7 +122,7 @@ class Fault:
 
     ``holds_messages``: the fault holds V2V messages back in time (an expert's lag-aware operator is for it).
     ``drops_messages``: the fault loses V2V messages, so receivers hold old ones (an expert's operator on held
-    speeds is for it, :mod:`qbot_lab.diagnosis.holds`).
+    speeds is for it, :mod:`qbot_lab.diagnosis.operators.holds`).
     """
 
     name: ClassVar[str]

@@ -3,7 +3,7 @@ fitted transfer functions with a common denominator,
 
     A(q) z(k) = sum_m B_m(q) y_m(k),   A(q) = 1 + a_1 q^-1 + .. + a_na q^-na,   B_m(q) = b_m0 + .. + b_m,nb q^-nb
 
-where the FIR operators of :mod:`~qbot_lab.diagnosis.transmissibility` need as many taps as a relation's
+where the FIR operators of :mod:`~qbot_lab.diagnosis.operators.fir` need as many taps as a relation's
 slowest mode is long (the CAV platoon's model-2 cars: 17 s, beyond a 20 s FIR's reach), a rational operator
 holds it with ``na`` poles. It is the form of the model-based transmissibility itself (paper (5.17): a ratio of
 the vehicles' transfer functions). The coefficients come from the equation-error least squares (ARX) on the
@@ -22,7 +22,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from qbot_lab.diagnosis.transmissibility import check_runs, searched_lags, shift, signal, windowed_norm
+from qbot_lab.diagnosis.operators.fir import check_runs, searched_lags, shift, signal, windowed_norm
 from qbot_lab.errors import QbotLabError
 from qbot_lab.runs import Run
 

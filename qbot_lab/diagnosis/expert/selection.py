@@ -7,7 +7,7 @@ from typing import Any
 
 import numpy as np
 
-from qbot_lab.diagnosis.scoring import score
+from qbot_lab.diagnosis.scoring import decide, score
 from qbot_lab.runs import Run
 
 __all__ = ["search_sample", "validation_split", "margin", "select"]
@@ -75,7 +75,7 @@ def select(
     for name, make in candidates.items():
         expert = make().fit(fit_runs)
         scores = [expert.run_scores(run) for run in validation_runs]
-        predicted = [expert.classes_[int(np.argmin(s))] for s in scores]
+        predicted = [decide(s, expert.classes_) for s in scores]
         result = score(truth, predicted, classes)
         margins = [margin(s, expert.classes_.index(t)) for s, t in zip(scores, truth)]
         rows.append({"candidate": name, "accuracy": result["accuracy"], "mean_margin": float(np.mean(margins)),

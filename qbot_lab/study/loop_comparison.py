@@ -1,6 +1,6 @@
 """``qbot-lab closed-loop``: every class of a trained model run under four drivers (``none``, ``oracle``, the D0
 novice, the DAgger novice), the policies acting on their held decisions, scored as in
-:mod:`qbot_lab.loop.closed_loop`; the results as ``closed_loop.json`` and a figure of spacing error over time."""
+:mod:`qbot_lab.loop.engine`; the results as ``closed_loop.json`` and a figure of spacing error over time."""
 
 from __future__ import annotations
 
@@ -11,8 +11,10 @@ from pathlib import Path
 
 import numpy as np
 
-from qbot_lab.loop.closed_loop import loop_scores, loop_seeds, run_closed_loop, spacing_errors
+from qbot_lab.loop.engine import loop_scores, loop_seeds, run_closed_loop, spacing_errors
 from qbot_lab.loop.drivers import ClassifierDriver, Driver, NoMitigation, Oracle
+from qbot_lab.errors import QbotLabError
+from qbot_lab.folders import claim_folder, read_json
 from qbot_lab.runs import write_bytes
 
 __all__ = ["DRIVERS", "make_driver", "closed_loop", "plot_spacing"]
@@ -24,14 +26,14 @@ DRIVERS = ("none", "oracle", "novice_d0", "dagger")
 def make_driver(name: str, model: Path, sample_time: float, hold: float, robots: int, latch: bool = True) -> Driver:
     """Driver ``name`` of :data:`DRIVERS`; the novices are read from the model folder ``model`` (``hold`` and
     ``latch`` as :class:`~qbot_lab.loop.drivers.ClassifierDriver` takes them)."""
-    from qbot_lab.diagnosis.novice import Novice
-    from qbot_lab.diagnosis.online import OnlineClassifier
+    from qbot_lab.diagnosis.novice.causal import Novice
+    from qbot_lab.diagnosis.novice.online import OnlineClassifier
 
     if name == "none":
         return NoMitigation()
     if name == "oracle":
         return Oracle()
-    novice, _ = Novice.load(model, "novice_d0" if name == "novice_d0" else "novice")
+    novice = Novice.load(model, "novice_d0" if name == "novice_d0" else "dagger")
     return ClassifierDriver(functools.partial(OnlineClassifier, novice, robots), name, sample_time, hold, latch)
 
 
@@ -39,18 +41,22 @@ def closed_loop(model: Path, out: Path, per_class: int = 40, seed: int = 0, hold
                 threads: int = 2, progress: Callable[[str], None] | None = None) -> dict:
     """Every class of ``model`` under each of :data:`DRIVERS`, ``per_class`` held-out runs each; writes
     ``closed_loop.json`` and ``spacing.png`` into ``out``. Each (driver, class) result is kept in
-    ``out/parts`` as it finishes, so an interrupted call resumes (a part made with other settings is made
-    again)."""
+    ``out/parts`` as it finishes, so an interrupted call resumes; ``out/asked.json`` holds the settings, and a
+    folder asked otherwise is refused."""
     from qbot_lab.diagnosis.models import experiment_config
-    from qbot_lab.diagnosis.novice import Novice
+    from qbot_lab.diagnosis.novice.causal import Novice
 
     say = progress or (lambda text: None)
     out, model = Path(out), Path(model)
     config = experiment_config(model)
-    novice, _ = Novice.load(model, "novice")
+    novice = Novice.load(model, "dagger")
     classes, window = list(novice.classes_), novice.params.window
-    (out / "parts").mkdir(parents=True, exist_ok=True)
     settings = {"per_class": per_class, "seed": seed, "hold_s": hold, "latch": latch}
+    asked = {**settings, "model": str(model.resolve())}
+    if claim_folder(out, "asked.json", asked, "closed-loop study", QbotLabError,
+                    differs="another model, per-class count, seed, hold or latch") is None:
+        write_bytes(out / "asked.json", json.dumps({"asked": asked}).encode())
+    (out / "parts").mkdir(exist_ok=True)
     results: dict = {"classes": classes, "drivers": {}, **settings, "model": str(model)}
     curves: dict = {}
     for name in DRIVERS:
@@ -58,7 +64,7 @@ def closed_loop(model: Path, out: Path, per_class: int = 40, seed: int = 0, hold
         results["drivers"][name] = {}
         for label in classes:
             part = out / "parts" / f"{name}-{label}.json"
-            saved = json.loads(part.read_text()) if part.is_file() else {}
+            saved = read_json(part) if part.is_file() else {}
             if saved.get("settings") != settings:
                 batch = run_closed_loop(config.replace(fault={"name": label}), loop_seeds(seed, label, per_class),
                                         driver, threads)

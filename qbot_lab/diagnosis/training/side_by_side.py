@@ -1,12 +1,12 @@
 """Two trainings on the same D0 at once, in two processes, the second starting from the first's D0 stage.
 
-A DAgger training alternates work that fills every core (the rollouts' simulations) with work that fills about
-one (labelling, retraining, calibration, validation). Two trainings side by side fill each other's gaps: the
-reproduction's design-rollout and lab-rollout models share D0, its experts and the D0 novice, so the second
-starts (:func:`~qbot_lab.diagnosis.dagger.start_from`) as soon as the first has saved its D0 stage, and from then
+A DAgger training alternates work that fills every core (the rollouts' simulations) with work that fills about one
+(labelling, retraining, calibration, validation). Two trainings side by side fill each other's gaps: the
+reproduction's design-rollout and lab-rollout models share D0, its experts and the D0 novice, so the second starts
+(:func:`~qbot_lab.diagnosis.training.dagger.start_from`) as soon as the first has saved its D0 stage, and from then
 on both run their DAgger epochs together, each on half the cores, until one ends: the other then has them all from
-its next epoch. Each training gives the same files as it would alone: nothing random depends on the process it
-runs in, nor on its number of threads.
+its next epoch. Each training gives the same files as it would alone: nothing random depends on the process it runs
+in, nor on its number of threads.
 """
 
 from __future__ import annotations
@@ -17,7 +17,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from qbot_lab.diagnosis.training import TrainingConfig
+from qbot_lab.diagnosis.training.config import TrainingConfig
 
 __all__ = ["TrainingJob", "train_side_by_side"]
 
@@ -46,7 +46,7 @@ def _train(job: TrainingJob, cores: int, messages: Any, alone: Any) -> None:
     from threadpoolctl import threadpool_limits
 
     from qbot_lab.data.dataset import Dataset
-    from qbot_lab.diagnosis.dagger import start_from, train
+    from qbot_lab.diagnosis.training.dagger import start_from, train
 
     def use(count: int) -> int:
         torch.set_num_threads(count)

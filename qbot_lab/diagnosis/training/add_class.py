@@ -10,13 +10,13 @@ from pathlib import Path
 from typing import Any
 
 from qbot_lab.data.platforms import get_platform
-from qbot_lab.diagnosis.dagger import DaggerRun, ValidationRuns, dagger_epochs, plot_log
-from qbot_lab.diagnosis.expert import Hypothesis, TransmissibilityExpert, _robot_operators
+from qbot_lab.diagnosis.training.dagger import DaggerRun, ValidationRuns, dagger_epochs, plot_log
+from qbot_lab.diagnosis.expert.classifier import Hypothesis, TransmissibilityExpert, _robot_operators
 from qbot_lab.diagnosis.models import TrainingLog, read_expert_file, write_expert_file
-from qbot_lab.diagnosis.rational import RationalTransmissibility
-from qbot_lab.diagnosis.novice import Novice, operator_specs
-from qbot_lab.diagnosis.rollouts import rollouts, training_samples
-from qbot_lab.diagnosis.training import TrainingConfig, rollout_config
+from qbot_lab.diagnosis.operators.rational import RationalTransmissibility
+from qbot_lab.diagnosis.novice.causal import Novice, operator_specs
+from qbot_lab.diagnosis.training.rollouts import rollouts, training_samples
+from qbot_lab.diagnosis.training.config import TrainingConfig, rollout_config
 from qbot_lab.errors import QbotLabError
 from qbot_lab.runs import Run
 
@@ -37,7 +37,7 @@ def add_class(model: Path, new: Sequence[Run], old: Sequence[Run], config: Any, 
 
     Returns a log with the compute spent (wall time, network-sample updates) for comparison with :func:`train`.
     """
-    from qbot_lab.diagnosis.networks import EnsembleMLP
+    from qbot_lab.diagnosis.novice.networks import EnsembleMLP
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
@@ -47,11 +47,11 @@ def add_class(model: Path, new: Sequence[Run], old: Sequence[Run], config: Any, 
     saved = read_expert_file(model)
     expert = TransmissibilityExpert.from_json(saved["extended"])
     paper = TransmissibilityExpert.from_json(saved["paper"])
-    trained, _ = Novice.load(model, "novice")
+    trained = Novice.load(model, "dagger")
     label = new[0].label
     if any(run.label != label for run in new) or label in trained.classes_:
         raise QbotLabError(f"give runs of one new class; the model already knows {', '.join(trained.classes_)}")
-    template = expert.hypotheses[0].operators[0]
+    template = expert.hypotheses_[0].operators[0]
     if isinstance(template, RationalTransmissibility):
         raise QbotLabError(f"{model}'s expert uses rational operators (a CAV model); adding a class to it is not "
                            "supported: train the classes together (qbot-lab train)")
@@ -61,14 +61,14 @@ def add_class(model: Path, new: Sequence[Run], old: Sequence[Run], config: Any, 
     turn = template.inputs[1][0] if len(template.inputs) > 1 else "w"
     added = [Hypothesis(label, target, _robot_operators(target, template.d, template.r, template.ridge, lag,
                                                         platform.yaw, template.max_lag, yaw_signal=turn, hold=hold),
-                        expert.hypotheses[0].weights)
-             for target in sorted({h.target for h in expert.hypotheses})]
+                        expert.hypotheses_[0].weights)
+             for target in sorted({h.target for h in expert.hypotheses_})]
     for hypothesis in added:
         hypothesis.fit([run for run in new if hypothesis.matches(run)], old)
-    expert.hypotheses += added
+    expert.hypotheses_ += added
     paper_new = Hypothesis(label, None, [operator_from_paper(paper)])
     paper_new.fit(new)
-    paper.hypotheses.append(paper_new)
+    paper.hypotheses_.append(paper_new)
     classes = [*trained.classes_, label]
     novice = Novice(operator_specs(expert), classes, trained.params)
     index = {(s.site, s.output): i for i, s in enumerate(novice.specs)}
@@ -100,7 +100,7 @@ def add_class(model: Path, new: Sequence[Run], old: Sequence[Run], config: Any, 
     state = DaggerRun(out, rollout_config(config, settings), classes, expert, novice, runs, x_all, y_all,
                       x_all[:, :0], y_all[:, :0], settings, validation, log, header, say)
     updates += dagger_epochs(state, 0)
-    novice.save(out, "novice", extra={"epochs": settings.dagger_epochs, "added_class": label})
+    novice.save(out, "dagger", extra={"epochs": settings.dagger_epochs, "added_class": label})
     plot_log(log.entries, out / "dagger.png")
     wall = time.perf_counter() - started
     return {**header, "epochs": log.entries, "wall_s": wall, "network_sample_updates": updates}
@@ -108,7 +108,7 @@ def add_class(model: Path, new: Sequence[Run], old: Sequence[Run], config: Any, 
 
 def operator_from_paper(paper: TransmissibilityExpert):
     """A fresh, unfitted copy of the paper expert's operator (same orders)."""
-    from qbot_lab.diagnosis.transmissibility import FIRTransmissibility
+    from qbot_lab.diagnosis.operators.fir import FIRTransmissibility
 
-    op = paper.hypotheses[0].operators[0]
+    op = paper.hypotheses_[0].operators[0]
     return FIRTransmissibility(op.output, op.inputs, d=op.d, r=op.r, ridge=op.ridge)

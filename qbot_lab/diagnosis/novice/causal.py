@@ -13,21 +13,26 @@ norms locate the fault, and the lowest class norm at that robot decides.
 from __future__ import annotations
 
 import json
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from qbot_lab.diagnosis.expert import LAG_WEIGHTS, Site, TransmissibilityExpert, fault_target
-from qbot_lab.diagnosis.holds import hold_open
-from qbot_lab.diagnosis.transmissibility import check_runs, searched_lags, shift, signal
+from qbot_lab.diagnosis.expert.classifier import LAG_WEIGHTS, Site, TransmissibilityExpert, fault_target
+from qbot_lab.diagnosis.operators.holds import hold_open
+from qbot_lab.diagnosis.operators.fir import check_runs, searched_lags, shift, signal
+from qbot_lab.diagnosis.scoring import decide
 from qbot_lab.errors import QbotLabError
 from qbot_lab.runs import Run, write_bytes
 
 __all__ = ["OperatorSpec", "operator_specs", "expert_targets", "causal_windows", "causal_norm", "realigned_norm",
            "Novice", "CheckpointError", "NoviceParams"]
+
+
+#: Checkpoint names of a model folder before the DAgger novice had one name (``dagger``) everywhere.
+LEGACY_CHECKPOINTS = {"dagger": "novice"}
 
 
 class CheckpointError(QbotLabError):
@@ -40,10 +45,10 @@ class OperatorSpec:
 
     ``group`` names the hypothesis (``class@member``) or detector (``healthy@member``) it belongs to, for people;
     the code finds a network's hypothesis by its :attr:`site`. ``hold_gate``: its hypothesis' gate
-    (:attr:`qbot_lab.diagnosis.expert.Hypothesis.hold_gate`), None for an ungated one. ``priced``: its
+    (:attr:`qbot_lab.diagnosis.expert.classifier.Hypothesis.hold_gate`), None for an ungated one. ``priced``: its
     hypothesis' norm carries a lag's price (the expert's rational lag-aware hypotheses, whose ``weight`` here
     leaves it out): the novice sets its own (:meth:`Novice.calibrate`). ``lags``: a delay-aware network
-    (:attr:`~qbot_lab.diagnosis.rational.RationalTransmissibility.realigns_estimate`) imitates its operator at
+    (:attr:`~qbot_lab.diagnosis.operators.rational.RationalTransmissibility.realigns_estimate`) imitates its operator at
     lag 0, and its norm is, per window, the smallest over these lags (low, high; samples) of the residual against
     its own estimate delayed by the lag (:func:`realigned_norm`), as the expert's; None for any other network.
     """
@@ -67,7 +72,7 @@ class OperatorSpec:
 def operator_specs(expert: TransmissibilityExpert) -> list[OperatorSpec]:
     """The networks a novice needs to imitate ``expert`` (its hypotheses, then its detectors)."""
     specs = []
-    for hypothesis in [*expert.hypotheses, *expert.detectors]:
+    for hypothesis in [*expert.hypotheses_, *expert.detectors_]:
         priced = hypothesis.priced
         price = expert.lag_weight if priced else 1.0
         for operator, weight in zip(hypothesis.operators, hypothesis.weights):
@@ -82,7 +87,7 @@ def expert_targets(expert: TransmissibilityExpert, run: Run) -> np.ndarray:
     """Every operator's estimate on ``run``, shape (networks, N), at lag 0 for an operator that realigns its
     estimate (the network's norm searches the lag); NaN where the noncausal estimate is undefined."""
     rows = []
-    for hypothesis in [*expert.hypotheses, *expert.detectors]:
+    for hypothesis in [*expert.hypotheses_, *expert.detectors_]:
         for operator in hypothesis.operators:
             rows.append(operator.estimate(run) if operator.realigns_estimate else operator.predict(run)[0])
     return np.stack(rows)
@@ -126,7 +131,7 @@ def realigned_norm(z: np.ndarray, estimate: np.ndarray, lags: tuple[int, int], w
 class NoviceParams:
     """The novice's shape: ``history`` input samples and ``older`` ones every ``older_step`` before those,
     ``hidden`` layer widths, residual ``window``, and whether each network has a linear path beside its layers
-    (:class:`~qbot_lab.diagnosis.networks.EnsembleMLP`)."""
+    (:class:`~qbot_lab.diagnosis.novice.networks.EnsembleMLP`)."""
 
     history: int = 40
     hidden: tuple[int, ...] = (128,) * 6
@@ -156,7 +161,7 @@ class Novice:
     """
 
     def __init__(self, specs: Sequence[OperatorSpec], classes: Sequence[str], params: NoviceParams = NoviceParams()):
-        from qbot_lab.diagnosis.networks import EnsembleMLP
+        from qbot_lab.diagnosis.novice.networks import EnsembleMLP
 
         self.specs, self.classes_, self.params = list(specs), list(classes), params
         width = {len(spec.inputs) for spec in self.specs}
@@ -227,10 +232,10 @@ class Novice:
             self._price_lag(runs, norms)
 
     def _price_lag(self, runs: Sequence[Run], norms: Sequence[dict[Site, np.ndarray]]) -> None:
-        """The lag's price as the expert's is chosen (:func:`qbot_lab.diagnosis.offline.fit_experts`): of
-        :data:`~qbot_lab.diagnosis.expert.LAG_WEIGHTS`, the one with the most ``runs`` right, then the largest
-        worst margin; ``norms`` are their group norms at price 1."""
-        from qbot_lab.diagnosis.selection import margin
+        """The lag's price as the expert's is chosen (:func:`~qbot_lab.diagnosis.expert.fitting.fit_experts`): of
+        :data:`~qbot_lab.diagnosis.expert.classifier.LAG_WEIGHTS`, the one with the most ``runs`` right, then the
+        largest worst margin; ``norms`` are their group norms at price 1."""
+        from qbot_lab.diagnosis.expert.selection import margin
 
         sites = {spec.site for spec in self.specs if spec.priced}
         best = None
@@ -294,11 +299,25 @@ class Novice:
 
     def predict(self, runs: Sequence[Run]) -> list[str]:
         """Per-run decisions: the class with the lowest mean norm."""
-        return [self.classes_[int(np.argmin(self.run_scores(run)))] for run in runs]
+        return [decide(self.run_scores(run), self.classes_) for run in runs]
 
     # ---- checkpoints: state_dict + JSON, never a pickle --------------------------------------------------
 
-    def save(self, folder: Path, name: str = "novice", extra: dict[str, Any] | None = None) -> None:
+    def fit(self, x: np.ndarray, y: np.ndarray, *, epochs: int, batch: int = 512, lr: float = 1e-3, seed: int = 0,
+            progress: Callable[[int, float], None] | None = None) -> Novice:
+        """Learn the networks' input and output scaling from samples ``x`` (networks, samples, inputs) and the
+        expert's targets ``y`` (networks, samples), then train on them for ``epochs`` passes (D0); the losses per
+        pass are kept in ``losses_``. Calibrate (:meth:`calibrate`) before deciding."""
+        self.net.set_scaling(x, y)
+        return self.partial_fit(x, y, epochs=epochs, batch=batch, lr=lr, seed=seed, progress=progress)
+
+    def partial_fit(self, x: np.ndarray, y: np.ndarray, *, epochs: int, batch: int = 512, lr: float = 1e-3,
+                    seed: int = 0, progress: Callable[[int, float], None] | None = None) -> Novice:
+        """Go on training on ``x``, ``y`` with the scaling kept (a DAgger retraining); losses in ``losses_``."""
+        self.losses_ = self.net.fit(x, y, epochs=epochs, batch=batch, lr=lr, seed=seed, progress=progress)
+        return self
+
+    def save(self, folder: Path, name: str = "dagger", extra: dict[str, Any] | None = None) -> None:
         """Write ``<name>.pt`` (the networks' state_dict) and ``<name>.json`` (everything else), atomically."""
         import io
 
@@ -314,11 +333,15 @@ class Novice:
         write_bytes(folder / f"{name}.json", json.dumps(meta, indent=1).encode())
 
     @classmethod
-    def load(cls, folder: Path, name: str = "novice") -> tuple[Novice, dict[str, Any]]:
-        """Read a checkpoint written by :meth:`save` (``weights_only=True``); returns the novice and its JSON."""
+    def load(cls, folder: Path, name: str = "dagger") -> Novice:
+        """Read a checkpoint written by :meth:`save` (``weights_only=True``); its JSON is kept in ``checkpoint_``.
+        ``dagger`` reads ``novice`` in a model folder written before the DAgger novice had one name."""
         import torch
 
         folder = Path(folder)
+        if name in LEGACY_CHECKPOINTS and not (folder / f"{name}.json").exists() \
+                and (folder / f"{LEGACY_CHECKPOINTS[name]}.json").exists():
+            name = LEGACY_CHECKPOINTS[name]
         meta_path, weights_path = folder / f"{name}.json", folder / f"{name}.pt"
         for path in (meta_path, weights_path):
             if not path.is_file():
@@ -344,4 +367,5 @@ class Novice:
         except Exception as exc:  # torch raises many kinds for a bad file: all mean the same to a user
             raise CheckpointError(f"{weights_path} is corrupt or does not fit {meta_path}: "
                                   f"{' '.join(str(exc).split())[:200]}") from None
-        return novice, meta
+        novice.checkpoint_ = meta
+        return novice

@@ -27,12 +27,12 @@ __all__ = ["signal", "check_runs", "shift", "searched_lags", "FIRTransmissibilit
 def signal(run: Run, name: str) -> np.ndarray:
     """The signal ``name`` of a run: ``"v<i>"`` forward speed, ``"w<i>"`` yaw rate from the wheel encoders, or
     ``"g<i>"`` yaw rate from the gyro, of robot ``i`` (1-based); ``"h<i>"``, robot ``i - 1``'s speed as robot
-    ``i`` holds it from its messages, beyond the link's usual age (:mod:`qbot_lab.diagnosis.holds`)."""
+    ``i`` holds it from its messages, beyond the link's usual age (:mod:`qbot_lab.diagnosis.operators.holds`)."""
     kind, index = name[0], int(name[1:]) - 1
     if kind == "h":
         if not 1 <= index < run.robots:
             raise QbotLabError(f"unknown signal {name!r}: a follower of a run of {run.robots} robots holds it")
-        from qbot_lab.diagnosis.holds import held_speed
+        from qbot_lab.diagnosis.operators.holds import held_speed
 
         return held_speed(run.v[index - 1], run.msg_seq[index - 1])
     if kind == "g" and run.gyro is None:

@@ -8,11 +8,11 @@ from typing import Any
 
 import numpy as np
 
-from qbot_lab.diagnosis.expert import LAG_WEIGHTS, extended_expert, fault_targets, paper_expert
+from qbot_lab.diagnosis.expert.classifier import LAG_WEIGHTS, extended_expert, fault_targets, paper_expert
 from qbot_lab.diagnosis.scoring import score
-from qbot_lab.diagnosis.selection import search_sample, select, validation_split
-from qbot_lab.diagnosis.training import TrainingConfig
-from qbot_lab.diagnosis.transmissibility import check_runs
+from qbot_lab.diagnosis.expert.selection import search_sample, select, validation_split
+from qbot_lab.diagnosis.training.config import TrainingConfig
+from qbot_lab.diagnosis.operators.fir import check_runs
 from qbot_lab.data.platforms import platform_of_run
 from qbot_lab.errors import QbotLabError
 from qbot_lab.runs import Run
@@ -40,8 +40,8 @@ def reversed_detectors(fit: Sequence[Run], held: Sequence[Run], targets: Sequenc
     relative residual on the ``held`` healthy runs. A FIR of the forward relation needs the robot's slow modes;
     the backward one needs its zeros' (the CAV platoon's model-2 cars: a 17 s mode, zeros at 4 s; model 3: a
     4.4 s pair)."""
-    from qbot_lab.diagnosis.expert import fault_target
-    from qbot_lab.diagnosis.transmissibility import FIRTransmissibility, signal
+    from qbot_lab.diagnosis.expert.classifier import fault_target
+    from qbot_lab.diagnosis.operators.fir import FIRTransmissibility, signal
 
     chosen = []
     for target in targets:
@@ -65,7 +65,7 @@ def fit_experts(train: Sequence[Run], classes: Sequence[str], window: int = 100,
                 rng: np.random.Generator | None = None, validation: float = 0.25,
                 yaw_signal: str = "w", search_per_class: int = TrainingConfig.search_per_class) -> dict[str, Any]:
     """Choose orders (and, for the extended expert, show each addition's gain) on a validation split of at most
-    ``search_per_class`` training runs per class (:func:`~qbot_lab.diagnosis.selection.search_sample`), then fit
+    ``search_per_class`` training runs per class (:func:`~qbot_lab.diagnosis.expert.selection.search_sample`), then fit
     the chosen experts on all training runs. ``yaw_signal``: the yaw channel of the extended expert's operators,
     ``"w"`` (the encoders) or ``"g"`` (the gyro)."""
     rng = rng if rng is not None else np.random.default_rng(0)

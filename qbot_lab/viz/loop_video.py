@@ -5,7 +5,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from qbot_lab.loop.closed_loop import loop_seeds, run_closed_loop
+from qbot_lab.loop.engine import loop_seeds, run_closed_loop
 from qbot_lab.runs import fault_member
 
 __all__ = ["example_video"]
@@ -15,12 +15,12 @@ def example_video(model: Path, seed: int, hold: float, path: Path, latch: bool =
     """One motor-fault run (or the model's first fault class) under the DAgger novice of ``model``, written to
     ``path``; returns the codec."""
     from qbot_lab.diagnosis.models import experiment_config
-    from qbot_lab.diagnosis.novice import Novice
-    from qbot_lab.study.closed_loop import make_driver
+    from qbot_lab.diagnosis.novice.causal import Novice
+    from qbot_lab.study import make_driver
     from qbot_lab.viz.render import RunRenderer, write_video
 
     config = experiment_config(model)
-    classes = Novice.load(model, "novice")[0].classes_
+    classes = Novice.load(model, "dagger").classes_
     label = "motor" if "motor" in classes else next(c for c in classes if c != "none")
     driver = make_driver("dagger", model, config.sim.sample_time, hold, config.platoon.robots, latch)
     batch = run_closed_loop(config.replace(fault={"name": label}), loop_seeds(seed, label, 1), driver)

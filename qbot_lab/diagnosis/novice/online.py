@@ -2,7 +2,7 @@
 
 It runs the novice's networks in numpy on ring buffers of the samples they read (back to the oldest) and of the
 last ``window + 1`` squared residuals, so a step costs a handful of small matrix products and never looks at a
-future sample. Its decisions equal :meth:`qbot_lab.diagnosis.novice.Novice.decisions` on the whole run.
+future sample. Its decisions equal :meth:`qbot_lab.diagnosis.novice.causal.Novice.decisions` on the whole run.
 """
 
 from __future__ import annotations
@@ -11,10 +11,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from qbot_lab.diagnosis.expert import Site
-from qbot_lab.diagnosis.holds import HoldReader
+from qbot_lab.diagnosis.expert.classifier import Site
+from qbot_lab.diagnosis.operators.holds import HoldReader
 from qbot_lab.errors import QbotLabError
-from qbot_lab.diagnosis.novice import Novice
+from qbot_lab.diagnosis.novice.causal import Novice
 
 __all__ = ["OnlineDecision", "OnlineClassifier"]
 
@@ -125,9 +125,10 @@ class OnlineClassifier:
         self.reset()
 
     def _init_realigned(self, specs, runs: int) -> None:
-        """Buffers of the delay-aware networks (:attr:`~qbot_lab.diagnosis.novice.OperatorSpec.lags`): a ring of
+        """Buffers of the delay-aware networks (:attr:`~qbot_lab.diagnosis.novice.causal.OperatorSpec.lags`): a ring of
         each one's past estimates, long enough for its longest lag, and a ring of ``window + 1`` squared residuals
-        per lag, so its norm is the smallest over its lags, as :func:`~qbot_lab.diagnosis.novice.realigned_norm`."""
+        per lag, so its norm is the smallest over its lags, as
+        :func:`~qbot_lab.diagnosis.novice.causal.realigned_norm`."""
         lagged = [g for g, spec in enumerate(specs) if spec.lags is not None]
         self._realigned = (np.array(lagged, dtype=int)[:, None] * runs + np.arange(runs)).ravel()
         spans = [range(specs[g].lags[0], specs[g].lags[1] + 1) for g in lagged]

@@ -22,11 +22,11 @@ Two experts are built here:
   or motor faults at qbot2), so every hypothesis would look alike. FDI, unobservable in the outputs, is then
   the class left when neither a yaw signature (motor) nor a lag (delay) explains the deviation. A class that
   loses messages (dos) reads the predecessor's speed as the robot holds it, from the sequence numbers it
-  records (:mod:`qbot_lab.diagnosis.holds`), and is open only where those show a hold: without one its
+  records (:mod:`qbot_lab.diagnosis.operators.holds`), and is open only where those show a hold: without one its
   operators are the healthy ones, which match FDI's as closely as FDI's own.
 
 On noise-free runs whose relations have modes longer than a FIR can hold (the CAV platoon), the bank's operators
-are rational (:mod:`qbot_lab.diagnosis.rational`), and the classes whose faults change no dynamics (FDI, delay)
+are rational (:mod:`..operators.rational`), and the classes whose faults change no dynamics (FDI, delay)
 use the healthy relation itself: FDI's residual is then the injected signal's response, delay's the healthy
 relation's with the predecessor's speed realigned by the lag that explains the run best. That lag is fitted to
 each run, so the delay hypothesis' norm carries a price (a weight chosen by validation).
@@ -34,20 +34,23 @@ each run, so the delay hypothesis' norm carries a price (a weight chosen by vali
 
 from __future__ import annotations
 
+import copy
+
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import NamedTuple
 
 import numpy as np
 
-from qbot_lab.diagnosis.holds import hold_gate, hold_open
-from qbot_lab.diagnosis.rational import RationalTransmissibility
-from qbot_lab.diagnosis.transmissibility import (
+from qbot_lab.diagnosis.operators.holds import hold_gate, hold_open
+from qbot_lab.diagnosis.operators.rational import RationalTransmissibility
+from qbot_lab.diagnosis.operators.fir import (
     FIRTransmissibility,
     check_runs,
     operator_from_json,
     operator_to_json,
 )
+from qbot_lab.diagnosis.scoring import decide
 from qbot_lab.errors import QbotLabError
 from qbot_lab.runs import Run, fault_member
 
@@ -82,7 +85,7 @@ class Hypothesis:
 
     ``weights`` scale each operator's norm before they are added (default 1 each). A hypothesis whose operators
     read held speeds (lost messages) is open only where the receiver's record shows a hold of ``hold_gate``
-    samples or more (:mod:`qbot_lab.diagnosis.holds`; learnt by :meth:`fit`). ``healthy_relation``: the fault
+    samples or more (:mod:`qbot_lab.diagnosis.operators.holds`; learnt by :meth:`fit`). ``healthy_relation``: the fault
     changes no dynamics (a message falsified or delayed), so the operators are the healthy relation at the
     target, fitted where it is healthy; a delay-aware one learns only its lags on the hypothesis' own runs.
     """
@@ -127,7 +130,7 @@ class Hypothesis:
         """Identify the operators on ``runs`` (this hypothesis' own), or, with ``healthy_relation``, on
         ``healthy`` (runs in which the target is healthy); a hypothesis that reads held speeds also learns its
         gate from the holds on its link in ``runs`` and in ``others`` (runs of the other classes,
-        :func:`qbot_lab.diagnosis.holds.hold_gate`)."""
+        :func:`qbot_lab.diagnosis.operators.holds.hold_gate`)."""
         for operator in self.operators:
             operator.fit(healthy if self.healthy_relation else runs)
             if self.healthy_relation and operator.lag_input is not None:
@@ -170,19 +173,22 @@ class TransmissibilityExpert:
 
     def __init__(self, hypotheses: list[Hypothesis], window: int = 100, detectors: list[Hypothesis] | None = None,
                  lag_weight: float = 1.0):
-        self.hypotheses, self.window, self.detectors = hypotheses, window, detectors or []
+        self.hypotheses, self.window, self.detectors = hypotheses, window, detectors
         self.lag_weight = lag_weight
 
     @property
     def classes_(self) -> list[str]:
         """The fault classes, in first-appearance order of the bank."""
-        return list(dict.fromkeys(h.label for h in self.hypotheses))
+        return list(dict.fromkeys(h.label for h in getattr(self, "hypotheses_", self.hypotheses)))
 
     def fit(self, runs: Sequence[Run]) -> TransmissibilityExpert:
-        """Identify every hypothesis' operators on the training runs that match it."""
-        longest = max(op.length for h in [*self.hypotheses, *self.detectors] for op in h.operators)
+        """Identify every hypothesis' operators on the training runs that match it: fitted copies of the bank
+        (``hypotheses_``, ``detectors_``); the hypotheses it was handed stay as they were."""
+        self.hypotheses_ = copy.deepcopy(list(self.hypotheses))
+        self.detectors_ = copy.deepcopy(list(self.detectors or []))
+        longest = max(op.length for h in [*self.hypotheses_, *self.detectors_] for op in h.operators)
         check_runs(runs, need=longest + self.window + 1)
-        for hypothesis in self.hypotheses:
+        for hypothesis in self.hypotheses_:
             own = [run for run in runs if hypothesis.matches(run)]
             if not own:
                 raise QbotLabError(f"no training runs of {hypothesis.name}")
@@ -190,7 +196,7 @@ class TransmissibilityExpert:
                 if hypothesis.healthy_relation else ()
             hypothesis.fit(own, [run for run in runs if run.label != hypothesis.label], healthy)
         self.detector_levels_ = []
-        for detector in self.detectors:
+        for detector in self.detectors_:
             healthy = [run for run in runs if fault_target(run) != detector.target]
             if not healthy:
                 raise QbotLabError(f"no training runs in which qbot{detector.target} is healthy")
@@ -201,20 +207,22 @@ class TransmissibilityExpert:
         return self
 
     def _check(self, run: Run) -> None:
-        if not hasattr(self, "samples_"):
+        if not hasattr(self, "samples_"):  # set by fit, or by from_json for a fitted expert
             raise QbotLabError("the expert is not fitted")
-        longest = max(op.length for h in [*self.hypotheses, *self.detectors] for op in h.operators)
+        longest = max(op.length for h in [*self.hypotheses_, *self.detectors_] for op in h.operators)
         check_runs([run], need=longest + self.window + 1)
 
     def to_json(self) -> dict:
         """The fitted expert as JSON values: every operator's taps, the detectors' levels."""
+        if not hasattr(self, "hypotheses_"):
+            raise QbotLabError("the expert is not fitted: nothing to save")
         def hyp(h: Hypothesis) -> dict:
             return {"label": h.label, "target": h.target, "weights": h.weights, "hold_gate": h.hold_gate,
                     "healthy_relation": h.healthy_relation, "operators": [_operator_json(op) for op in h.operators]}
 
         return {"kind": "qbot_lab.expert", "window": self.window, "lag_weight": self.lag_weight,
-                "hypotheses": [hyp(h) for h in self.hypotheses],
-                "detectors": [hyp(h) for h in self.detectors],
+                "hypotheses": [hyp(h) for h in self.hypotheses_],
+                "detectors": [hyp(h) for h in self.detectors_],
                 "detector_levels": getattr(self, "detector_levels_", []), "samples": getattr(self, "samples_", None)}
 
     @classmethod
@@ -225,8 +233,10 @@ class TransmissibilityExpert:
                               h.get("hold_gate"), bool(h.get("healthy_relation", False)))
 
         try:
-            expert = cls([hyp(h) for h in data["hypotheses"]], window=int(data["window"]),
-                         detectors=[hyp(h) for h in data["detectors"]], lag_weight=float(data.get("lag_weight", 1.0)))
+            hypotheses, detectors = [hyp(h) for h in data["hypotheses"]], [hyp(h) for h in data["detectors"]]
+            expert = cls(hypotheses, window=int(data["window"]), detectors=detectors,
+                         lag_weight=float(data.get("lag_weight", 1.0)))
+            expert.hypotheses_, expert.detectors_ = hypotheses, detectors
             expert.detector_levels_ = [float(x) for x in data["detector_levels"]]
             if data["samples"] is not None:
                 expert.samples_ = int(data["samples"])
@@ -237,7 +247,7 @@ class TransmissibilityExpert:
     def anomaly(self, run: Run) -> np.ndarray:
         """Per detector robot, its healthy norm relative to its healthy level, shape (detectors, N)."""
         self._check(run)
-        return np.stack([d.norm(run, self.window) / level for d, level in zip(self.detectors, self.detector_levels_)])
+        return np.stack([d.norm(run, self.window) / level for d, level in zip(self.detectors_, self.detector_levels_)])
 
     def class_norms(self, run: Run, target: int | None = None, per_sample: bool = True) -> np.ndarray:
         """Per class, the residual norm of its hypothesis (at ``target``, if the bank has several), (classes, N);
@@ -246,7 +256,7 @@ class TransmissibilityExpert:
         self._check(run)
         rows = []
         for label in self.classes_:
-            candidates = [h for h in self.hypotheses if h.label == label and (target is None or h.target in
+            candidates = [h for h in self.hypotheses_ if h.label == label and (target is None or h.target in
                                                                               (None, target))]
             # a class whose faults never enter the located robot cannot be the cause there
             opens = [h.open(run, self.window) for h in candidates]
@@ -257,9 +267,9 @@ class TransmissibilityExpert:
 
     def locate(self, run: Run) -> int | None:
         """The robot the fault is located at (None without detectors)."""
-        if not self.detectors:
+        if not self.detectors_:
             return None
-        return self.detectors[int(np.argmax(np.nanmean(self.anomaly(run), axis=1)))].target
+        return self.detectors_[int(np.argmax(np.nanmean(self.anomaly(run), axis=1)))].target
 
     def run_scores(self, run: Run) -> np.ndarray:
         """Per class, the mean residual norm over the run at the located robot: the per-run decision's basis."""
@@ -274,7 +284,7 @@ class TransmissibilityExpert:
     def predict(self, runs: Sequence[Run]) -> list[str]:
         """Per-run decisions: the class with the lowest mean residual norm (from the measured signals alone; a
         run's label is never read)."""
-        return [self.classes_[int(np.argmin(self.run_scores(run)))] for run in runs]
+        return [decide(self.run_scores(run), self.classes_) for run in runs]
 
 
 def _operator_json(op) -> dict:
@@ -301,9 +311,9 @@ def _robot_operators(target: int, d: int, r: int, ridge: float, lag: bool, yaw: 
     ``yaw``, its yaw rate from both speeds. ``reverse``: the predecessor's speed from the robot's instead (the
     inverse relation; better where the robot's own dynamics are slower than its zeros, see :func:`fit_experts`).
     ``yaw_signal``: the yaw channel, ``"w"`` (the encoders) or ``"g"`` (the gyro). ``hold``: the predecessor's
-    speed as the robot holds it from its messages (``"h<target>"``, :mod:`qbot_lab.diagnosis.holds`) in place of
+    speed as the robot holds it from its messages (``"h<target>"``, :mod:`..operators.holds`) in place of
     the speed itself, for faults that drop messages. ``rational`` > 0: rational operators of that order
-    (:mod:`qbot_lab.diagnosis.rational`, poles and zeros) in place of the FIRs (not for ``reverse``)."""
+    (:mod:`qbot_lab.diagnosis.operators.rational`, poles and zeros) in place of the FIRs (not for ``reverse``)."""
     sender = f"v{target - 1}"
     if reverse:
         return [FIRTransmissibility(sender, (f"v{target}",), d=d, r=r, ridge=ridge, max_lag=max_lag)]
@@ -335,18 +345,18 @@ def extended_expert(classes: Sequence[str], robots: int = 3, d: int = 10, r: int
 
     ``locate``, ``yaw`` and ``lag`` switch its three additions off one by one (for the ablation); ``holding``
     names the classes whose faults hold messages back, which get the lag-aware operator; ``dropping``, those whose
-    faults lose messages, which get operators on held speeds (:mod:`qbot_lab.diagnosis.holds`). Yaw-rate norms
+    faults lose messages, which get operators on held speeds (:mod:`qbot_lab.diagnosis.operators.holds`). Yaw-rate norms
     are weighted by ``track / 2`` (m), which turns rad/s into the m/s of the wheel-speed difference that
     causes them, so speed and yaw channels add up on one scale. ``targets`` lists, per class, the robots its
     fault can enter (default: every follower); :func:`fault_targets` reads them off training runs.
     ``reverse_detectors``: robots whose healthy detector runs the inverse relation (speed only). ``yaw_signal``
     names the yaw channel the operators use (``"w"``: the encoders, ``"g"``: the gyro; see
     :class:`qbot_lab.data.platforms.Platform`). ``rational`` > 0: the hypotheses' operators are rational, of that
-    order (:mod:`qbot_lab.diagnosis.rational`); ``healthy_relation`` names the classes whose faults change no
+    order (:mod:`qbot_lab.diagnosis.operators.rational`); ``healthy_relation`` names the classes whose faults change no
     dynamics (their operators are the healthy relation, :class:`Hypothesis`); ``lag_weight`` multiplies the norm
     of such a hypothesis if it is lag-aware (:attr:`Hypothesis.priced`): its lag is fitted to each run, which
     lowers its residual on other classes' runs too, and the weight is that freedom's price (chosen by
-    validation: :func:`~qbot_lab.diagnosis.offline.fit_experts`).
+    validation: :func:`~qbot_lab.diagnosis.expert.fitting.fit_experts`).
     """
     if healthy_relation and not rational:
         raise QbotLabError("extended_expert: healthy_relation needs rational operators (rational > 0)")

@@ -13,8 +13,8 @@ import numpy as np
 
 from qbot_lab.data.dataset import run_seed
 from qbot_lab.data.platforms import platform_of, simulator
-from qbot_lab.diagnosis.expert import TransmissibilityExpert
-from qbot_lab.diagnosis.novice import Novice, causal_windows, expert_targets
+from qbot_lab.diagnosis.expert.classifier import TransmissibilityExpert
+from qbot_lab.diagnosis.novice.causal import Novice, causal_windows, expert_targets
 from qbot_lab.runs import Run, write_bytes
 
 if TYPE_CHECKING:
@@ -42,8 +42,8 @@ def _simulate(config: ExperimentConfig, seeds: Sequence[int], driver: Novice | N
         return simulator(platform_of(config), threads=threads)(config, seeds)
     import functools
 
-    from qbot_lab.diagnosis.online import OnlineClassifier
-    from qbot_lab.loop.closed_loop import run_closed_loop
+    from qbot_lab.diagnosis.novice.online import OnlineClassifier
+    from qbot_lab.loop.engine import run_closed_loop
     from qbot_lab.loop.drivers import ClassifierDriver
 
     online = functools.partial(OnlineClassifier, driver, config.platoon.robots)
@@ -53,7 +53,7 @@ def _simulate(config: ExperimentConfig, seeds: Sequence[int], driver: Novice | N
 
 def rollout_driver(out: Path, epoch: int, in_the_loop: bool) -> Novice | None:
     """The novice in charge of epoch ``epoch``'s rollouts: the one trained before it (None: nobody)."""
-    return Novice.load(out, "novice_d0" if epoch == 1 else f"round-{epoch - 1:03d}")[0] if in_the_loop else None
+    return Novice.load(out, "novice_d0" if epoch == 1 else f"round-{epoch - 1:03d}") if in_the_loop else None
 
 
 def expert_decisions(expert: TransmissibilityExpert, run: Run, window: int) -> np.ndarray:

@@ -16,7 +16,7 @@ __all__ = ["TrainingConfig", "ROLLOUT_TIERS", "YAW_SIGNALS", "load_training_conf
 #: Where DAgger's rollouts may come from.
 ROLLOUT_TIERS = ("design", "lab")
 #: The yaw-rate channels an expert may read, and their signal letters (see
-#: :func:`qbot_lab.diagnosis.transmissibility.signal`).
+#: :func:`qbot_lab.diagnosis.operators.fir.signal`).
 YAW_SIGNALS = {"encoders": "w", "gyro": "g"}
 
 
@@ -133,6 +133,17 @@ class TrainingConfig:
             raise QbotLabError("training.in_the_loop needs training.yaw = 'encoders' (the loop feeds no gyro)")
         if not (0.0 <= self.beta <= 1.0 and 0.0 <= self.beta_decay <= 1.0) or not 0 < self.lr < 1:
             raise QbotLabError("training.beta and beta_decay must lie in [0, 1], lr in (0, 1)")
+
+    @classmethod
+    def preset(cls, name: str) -> TrainingConfig:
+        """A packaged preset by name (``quick``, ``paper``, ``lab``, ``loop``, ``cav``, ...) or a TOML file."""
+        return load_training_config(name)
+
+    def replace(self, **changes) -> TrainingConfig:
+        """A copy with ``changes`` (checked as the constructor checks them)."""
+        from dataclasses import replace
+
+        return replace(self, **changes)
 
 
 def load_training_config(path: Path | str | None) -> TrainingConfig:

@@ -1,0 +1,57 @@
+"""Resumable output folders: a long job (a dataset, a reproduction, a sweep, a closed-loop study) keeps what it was
+asked for in one JSON file of its folder, so that the same command resumes it and any other is refused with one
+line instead of mixing two jobs' results."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+from qbot_lab.errors import QbotLabError
+
+__all__ = ["claim_folder", "read_json", "as_json"]
+
+
+def as_json(value: Any) -> Any:
+    """``value`` as it reads back from JSON (tuples become lists, keys strings), for comparing with a saved one."""
+    return json.loads(json.dumps(value))
+
+
+def read_json(path: Path, error: type[QbotLabError] = QbotLabError) -> Any:
+    """The JSON value in ``path``; raises ``error`` naming the file when it cannot be read or parsed."""
+    try:
+        return json.loads(Path(path).read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise error(f"{path} is unreadable ({exc})") from None
+
+
+def claim_folder(out: Path, marker: str, asked: Any, kind: str, error: type[QbotLabError] = QbotLabError,
+                 key: str | None = "asked", differs: str = "") -> Any | None:
+    """Make ``out`` the folder of the job ``asked`` (a JSON value): returns what ``out/marker`` holds where the same
+    job was begun there (to resume), or None for a new job (``out`` created, empty or absent before).
+
+    ``marker`` holds ``asked`` under ``key`` (or is ``asked`` itself, with ``key`` None). Refused with ``error``: a
+    marker that asked otherwise (``differs`` says how), an unreadable one, and a non-empty folder without one."""
+    out = Path(out)
+    path = out / marker
+    if path.exists():
+        try:
+            saved = read_json(path, error)
+        except error as exc:
+            raise error(f"{exc}; choose another --out") from None
+        try:
+            earlier = saved if key is None else saved[key]
+        except (KeyError, TypeError):
+            raise error(f"{path} is unreadable (no {key!r}); choose another --out") from None
+        if earlier != as_json(asked):
+            raise error(f"{out} holds a {kind} asked otherwise{f' ({differs})' if differs else ''}; "
+                        "choose another --out")
+        return saved
+    if out.exists() and (not out.is_dir() or any(out.iterdir())):
+        raise error(f"{out} is not empty and holds no {kind}; choose another --out")
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise error(f"cannot create {out}: {exc.strerror or exc}") from None
+    return None
