@@ -115,7 +115,7 @@ def run_example(train: Path, model: Path | None, seed: int, out: Path) -> dict[s
         from qbot_lab.study.figures import plot_estimates
 
         novice = Novice.load(model)
-        results["transmissibility_dagger (online)"] = classify_windows(novice, run, novice.params.window)
+        results["dagger (online)"] = classify_windows(novice, run, novice.params.window)
         examples = [simulate(dataset.config.replace(fault={"name": c}), [seed])[0] for c in novice.classes_]
         plot_estimates(novice, examples, out / "fig4_estimates.png", "CAV platoon: online estimates (DAgger)")
     save_run(run, out / "example_run.npz")

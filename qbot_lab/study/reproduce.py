@@ -297,6 +297,7 @@ def _report(out: Path, seeds: dict[str, int], asked: dict[str, Any],
             done: dict[str, float]) -> None:
     """results.json, table2.md and every figure, from the stages' files."""
     from qbot_lab.data.dataset import Dataset
+    from qbot_lab.diagnosis.models import current_keys
     from qbot_lab.diagnosis.novice.causal import Novice
     from qbot_lab.study.figures import (
         plot_confusions,
@@ -309,6 +310,10 @@ def _report(out: Path, seeds: dict[str, int], asked: dict[str, Any],
     from qbot_lab.study.table2 import format_dagger_lab, format_table2, markdown_table2
 
     protocols = json.loads((out / "evaluation.json").read_text(encoding="utf-8"))["protocols"]
+    for p in protocols.values():  # a folder of an earlier version keys the DAgger novice otherwise
+        for key in ("methods", "run_scores", "classify_s", "dagger_lab"):
+            if key in p:
+                p[key] = current_keys(p[key])
     protocol = asked["protocol"]
     evaluation = protocols[protocol]
     switching = json.loads((out / "switching" / "switching.json").read_text(encoding="utf-8"))

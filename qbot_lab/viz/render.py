@@ -2,8 +2,8 @@
 keeps every robot in view, an overlay with time, fault and speeds, H.264 through imageio-ffmpeg.
 
 Tuned for CPU rendering: no shadows, reflections, skybox or multisampling, and coarser tessellation (each costs
-more than it shows at 640 x 480 on llvmpipe). The package sets ``MUJOCO_GL=egl`` (unless the user chose another backend) before
-MuJoCo is first imported.
+more than it shows at 640 x 480 on llvmpipe). The package sets ``MUJOCO_GL=egl`` (unless the user chose another
+backend) before MuJoCo is first imported.
 """
 
 from __future__ import annotations

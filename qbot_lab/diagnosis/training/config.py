@@ -62,8 +62,7 @@ class TrainingConfig:
         change nothing in the training, only its log; scoring them costs as much as labelling as many rollouts.
     search_per_class : int
         D0 runs per class, at most, that the experts' order search reads (evenly spread; the chosen experts are
-        then fitted on all of D0): the search fits dozens of candidate experts, so its cost grew with D0 (at the
-        CAV paper scale, the expert it chose on 100 runs per class scored 100 % on 240 held-out runs).
+        then fitted on all of D0): the search fits dozens of candidate experts, so its cost would grow with D0.
     batch, lr : int, float
         Minibatch size and Adam learning rate.
     beta : float
