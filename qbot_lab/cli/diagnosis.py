@@ -34,6 +34,21 @@ def register(commands) -> None:
     evaluate.add_argument("--out", type=Path, help="write the results as JSON here")
     evaluate.set_defaults(handler=evaluate_command)
 
+    detect = commands.add_parser("detect", help="calibrate a model's fault detectors to a false-alarm rate on "
+                                 "healthy runs of its training tier (detection.json)")
+    detect.add_argument("--model", type=Path, required=True, help="model folder (qbot-lab train)")
+    detect.add_argument("--runs", type=int, default=100,
+                        help="healthy training-tier runs simulated to calibrate on (default 100, at least 10)")
+    detect.add_argument("--rate", type=float, default=0.1,
+                        help="false alarms per hour of platoon operation, in (0, 1) (default 0.1)")
+    detect.add_argument("--hold", type=int, default=5,
+                        help="samples the statistic must stay above its threshold before an alarm (default 5)")
+    detect.add_argument("--seed", type=seed, default=0, help="seed of the calibration runs (default 0)")
+    detect.add_argument("--commission", type=Path,
+                        help="a dataset of at most 10 healthy runs of the robots themselves (the lab tier): "
+                             "calibrated again on them alone, reported as a row of its own")
+    detect.set_defaults(handler=detect_command)
+
     add = commands.add_parser("add-class", help="add a fault class to a trained model by continuing DAgger")
     add.add_argument("--model", type=Path, required=True, help="trained model folder")
     add.add_argument("--data", type=Path, required=True, help="dataset of the new class")
@@ -99,6 +114,51 @@ def train_command(args: argparse.Namespace) -> None:
           f"{log['network_sample_updates']:.3g} network-sample updates")
 
 
+def format_detection(block: dict) -> str:
+    """One row per method: false alarms, detections, delays from onset (s), and the four-class accuracy."""
+    from qbot_lab.diagnosis.scoring import format_table
+
+    def spread(s):
+        return "-" if s["median"] is None else f"{s['median']:.1f} / {s['p95']:.1f}"
+
+    rows = [[method, f"{b['false_alarms']}/{b['healthy_runs']}",
+             "-" if b["false_alarms_per_hour"] is None else f"{b['false_alarms_per_hour']:.2f}",
+             f"{b['detected']}/{b['fault_runs']}", spread(b["delay_s"]),
+             f"{b['correct_after_detection']}/{b['fault_runs']}", spread(b["to_correct_s"]),
+             f"{100 * b['four_class']['accuracy']:.1f} %"] for method, b in block.items()]
+    return format_table(["method", "false alarms", "per hour", "detected", "delay s (median / p95)",
+                         "class@member", "to it s (median / p95)", "four-class"], rows, rule=True)
+
+
+def detect_command(args: argparse.Namespace) -> None:
+    from qbot_lab.diagnosis.detection import calibrate_methods, check_rate, healthy_runs
+    from qbot_lab.diagnosis.models import load_model, write_detection
+
+    check_rate(args.rate)
+    model = load_model(args.model)
+    commissioned = None
+    if args.commission is not None:  # checked before the calibration runs are simulated
+        lab, _ = load_datasets([args.commission])
+        if len(lab) > 10 or any(run.label != "none" for run in lab):
+            raise QbotLabError(f"--commission takes at most 10 healthy runs (class none); {args.commission} holds "
+                               f"{len(lab)} runs of {', '.join(sorted({run.label for run in lab}))}")
+    runs = healthy_runs(model.config, args.runs, args.seed)
+    detectors = calibrate_methods(model.classifiers, runs, args.rate, args.hold)
+    if args.commission is not None:
+        if len(lab) < 10:
+            raise QbotLabError(f"--commission needs 10 healthy runs to calibrate on, {args.commission} holds "
+                               f"{len(lab)}")
+        commissioned = calibrate_methods(model.classifiers, lab, args.rate, args.hold)
+    about = {"tier": "training", "runs": len(runs), "seed": args.seed, "rate_per_hour": args.rate,
+             "hold": args.hold, "commission": str(args.commission) if commissioned else None}
+    write_detection(args.model, detectors, about, commissioned)
+    for name, found in (("training tier", detectors), ("commissioned", commissioned or {})):
+        for method, detector in found.items():
+            print(f"{name:>13} {method:<26} threshold {detector.threshold:7.3f}  (healthy maxima: largest "
+                  f"{detector.largest:.3f} of {detector.runs} runs of {detector.run_s:.0f} s)")
+    print(f"wrote {args.model / 'detection.json'}: {args.rate:g} false alarms per hour, held {args.hold} samples")
+
+
 def add_class_command(args: argparse.Namespace) -> None:
     import numpy as np
 
@@ -129,6 +189,11 @@ def evaluate_command(args: argparse.Namespace) -> None:
     results = evaluate_model(args.model, runs)
     print(f"{len(runs)} runs of {', '.join(map(str, args.data))}, model {args.model}")
     print(format_scores(results["methods"]))
+    for key, title in (("detection", "calibrated on healthy training-tier runs"),
+                       ("detection_commissioned", "commissioned on healthy runs of the robots")):
+        if key in results:
+            print(f"\ndetection, {title}:")
+            print(format_detection(results[key]))
     if out is not None:
         write_bytes(out, json.dumps(results, indent=1, sort_keys=True).encode())
         print(f"wrote {out}")

@@ -1,6 +1,7 @@
 """A trained model folder (``qbot-lab train``): its format, its experts and novices loaded safely, and scoring.
 
 A model folder holds ``expert.json`` (both experts' taps, the D0 experiment's configuration and platform),
+``detection.json`` where a detector has been calibrated for it (``qbot-lab detect``),
 ``novice_d0.{pt,json}``, ``round-NNN.{pt,json}`` per DAgger epoch, ``novice.{pt,json}`` (the final DAgger novice),
 ``aggregate-NNN.json`` (which rollout samples each epoch added), ``log.json`` and ``dagger.png``. Checkpoints are
 ``state_dict`` plus JSON, loaded with ``weights_only=True``."""
@@ -12,6 +13,7 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 
 from qbot_lab.data.platforms import config_from_mapping
 from qbot_lab.diagnosis.expert.classifier import TransmissibilityExpert
@@ -90,8 +92,10 @@ class Model(Mapping):
     >>> stream = model.stream()                            # live: stream.step(v, yaw_rate) per 0.1 s sample
     """
 
-    def __init__(self, classifiers: dict[str, Any], config: Any, folder: Path | None = None):
+    def __init__(self, classifiers: dict[str, Any], config: Any, folder: Path | None = None,
+                 detectors: dict[str, Any] | None = None, commissioned: dict[str, Any] | None = None):
         self.classifiers, self.config, self.folder = dict(classifiers), config, folder
+        self.detectors, self.commissioned = dict(detectors or {}), dict(commissioned or {})
         self.log: dict[str, Any] | None = None
 
     def __getitem__(self, method: str):
@@ -129,7 +133,8 @@ class Model(Mapping):
     def stream(self, runs: int = 1, method: str = "dagger"):
         """An online classifier of ``method`` (a novice) for live samples: ``step(v, yaw_rate)`` per sample, each
         of shape (robots,), or (runs, robots) with ``runs`` > 1, returns the decision so far
-        (:class:`~qbot_lab.diagnosis.novice.online.OnlineClassifier`)."""
+        (:class:`~qbot_lab.diagnosis.novice.online.OnlineClassifier`), with the model's calibrated detector where
+        it has one (``decision.detected``)."""
         from qbot_lab.diagnosis.novice.online import OnlineClassifier
 
         novice = self._method(method)
@@ -137,11 +142,30 @@ class Model(Mapping):
             raise CheckpointError(f"{method} is an offline expert: only the novices classify online")
         platoon = self.config.platoon  # the testbed's robots, or the CAV platoon's vehicles
         robots = platoon.robots if hasattr(platoon, "robots") else len(platoon.models)
-        return OnlineClassifier(novice, robots=robots, runs=runs)
+        return OnlineClassifier(novice, robots=robots, runs=runs, detector=self.detectors.get(method))
 
     def evaluate(self, runs: Sequence[Run]) -> dict[str, Any]:
         """Every classifier on labelled ``runs``, as :func:`evaluate_model`."""
         return evaluate_model(self, runs)
+
+    def diagnose(self, run: Run, method: str = "dagger") -> dict[str, Any]:
+        """Healthy or faulty, and since when: the time of ``method``'s first alarm (s, None: healthy throughout),
+        and then its class and the member it is located at (the run's class, located where most samples after
+        the alarm place it); needs a calibrated detector (``qbot-lab detect``)."""
+        from qbot_lab.diagnosis.detection import site_decisions, statistic
+        from qbot_lab.diagnosis.scoring import decide
+
+        if method not in self.detectors:
+            raise CheckpointError(f"no calibrated detector for {method!r} in the model: run qbot-lab detect first")
+        classifier = self._method(method)
+        alarm = self.detectors[method].alarm(statistic(classifier, run))
+        if alarm is None:
+            return {"alarm_s": None, "class": "healthy", "member": None}
+        _, robots = site_decisions(classifier, run)
+        after = robots[alarm:][robots[alarm:] > 0]
+        member = int(np.bincount(after).argmax()) if after.size else None
+        return {"alarm_s": float(run.t[alarm]), "class": decide(classifier.run_scores(run), classifier.classes_),
+                "member": member}
 
 
 def load_model(folder: Path) -> Model:
@@ -155,7 +179,41 @@ def load_model(folder: Path) -> Model:
         "novice_d0": Novice.load(folder, "novice_d0"),
         "dagger": Novice.load(folder, "dagger"),
     }
-    return Model(classifiers, config_from_mapping(saved["experiment"], saved.get("platform", "qbot")), folder)
+    detectors, commissioned = read_detection(folder)
+    return Model(classifiers, config_from_mapping(saved["experiment"], saved.get("platform", "qbot")), folder,
+                 detectors, commissioned)
+
+
+#: A model folder's calibrated detectors (``qbot-lab detect``).
+DETECTION_FILE = "detection.json"
+
+
+def write_detection(folder: Path, detectors: dict[str, Any], about: dict[str, Any],
+                    commissioned: dict[str, Any] | None = None) -> None:
+    """Write ``detection.json``: the detectors per method calibrated on healthy training-tier runs (``about``
+    says which), and those commissioned on a few healthy runs of the robots themselves, if any."""
+    data = {"kind": "qbot_lab.detection", "schema_version": 1, "calibration": about,
+            "methods": {k: d.to_json() for k, d in detectors.items()}}
+    if commissioned:
+        data["commissioned"] = {k: d.to_json() for k, d in commissioned.items()}
+    write_bytes(Path(folder) / DETECTION_FILE, json.dumps(data, indent=1).encode())
+
+
+def read_detection(folder: Path) -> tuple[dict[str, Any], dict[str, Any]]:
+    """The detectors of ``detection.json`` (empty where the model has none): calibrated, commissioned."""
+    from qbot_lab.diagnosis.detection import Detector
+
+    path = Path(folder) / DETECTION_FILE
+    if not path.is_file():
+        return {}, {}
+    try:
+        data = json.loads(path.read_text(encoding="utf-8"))
+        if data.get("kind") != "qbot_lab.detection":
+            raise KeyError("kind")
+        return ({k: Detector.from_json(v) for k, v in data["methods"].items()},
+                {k: Detector.from_json(v) for k, v in data.get("commissioned", {}).items()})
+    except (json.JSONDecodeError, UnicodeDecodeError, KeyError, TypeError, AttributeError) as exc:
+        raise CheckpointError(f"{path} is not a detector file (corrupt, or lacks {exc})") from None
 
 
 def evaluate_model(model: Model | Path, runs: Sequence[Run]) -> dict[str, Any]:
@@ -167,9 +225,19 @@ def evaluate_model(model: Model | Path, runs: Sequence[Run]) -> dict[str, Any]:
     model = model if isinstance(model, Model) else load_model(model)
     classes = model.classes_
     truth = [run.label for run in runs]
-    unknown = sorted(set(truth) - set(classes))
+    unknown = sorted(set(truth) - set(classes) - ({"none"} if model.detectors else set()))
     if unknown:
-        raise CheckpointError(f"the runs hold class(es) {', '.join(unknown)} the model was not trained on")
+        hint = " (healthy runs need a calibrated detector: qbot-lab detect)" if unknown == ["none"] else ""
+        raise CheckpointError(f"the runs hold class(es) {', '.join(unknown)} the model was not trained on{hint}")
+    extra = {}
+    if model.detectors:
+        from qbot_lab.diagnosis.detection import score_detection
+
+        extra["detection"] = score_detection(model.classifiers, model.detectors, runs)
+        if model.commissioned:
+            extra["detection_commissioned"] = score_detection(model.classifiers, model.commissioned, runs)
+        runs = [run for run in runs if run.label != "none"]  # the classification tables: the fault runs
+        truth = [run.label for run in runs]
     methods, run_scores, timings = {}, {}, {}
     for key in METHODS:
         start = time.perf_counter()
@@ -178,4 +246,4 @@ def evaluate_model(model: Model | Path, runs: Sequence[Run]) -> dict[str, Any]:
         predicted = [decide(s, classes) for s in scores]
         methods[key] = score(truth, predicted, classes)
         run_scores[key] = [[float(x) for x in s] for s in scores]
-    return {"classes": classes, "methods": methods, "run_scores": run_scores, "classify_s": timings}
+    return {"classes": classes, "methods": methods, "run_scores": run_scores, "classify_s": timings, **extra}

@@ -87,7 +87,8 @@ class ClassifierDriver(Driver):
         ``functools.partial(OnlineClassifier, novice, robots)``
         (:class:`~qbot_lab.diagnosis.novice.online.OnlineClassifier`): ``step_runs(v, yaw_rate, seq=...)``, ``classes``,
         ``window`` (samples), ``needs_gyro`` (the loop feeds the encoders' yaw rate, no gyro, and the followers'
-        message sequence numbers as ``seq``). It is called at
+        message sequence numbers as ``seq``); with a ``detector``, its ``alarms``, and a run's decisions act only
+        once it has raised one. It is called at
         every :meth:`reset`, so a novice in training is used with its weights of the moment.
     name : str
         The driver's name in results (``novice_d0``, ``dagger``).
@@ -116,6 +117,8 @@ class ClassifierDriver(Driver):
 
     def decide(self, observation):
         index, robot, _ = self._online.step_runs(observation.v, observation.yaw_rate, seq=observation.msg_seq)
+        # with a calibrated detector, a run is healthy to the driver until its first alarm
+        detected = self._online.alarms >= 0 if getattr(self._online, "detector", None) is not None else None
         self._k += 1
         same = (index == self._candidate) & (robot == self._candidate_robot)
         self._streak = np.where(same, self._streak + 1, 1)
@@ -124,7 +127,7 @@ class ClassifierDriver(Driver):
             return self._held
         classes = self._online.classes
         for run in np.flatnonzero(self._streak >= self.hold):
-            if self.latch and self._held[run].label != "none":
+            if (self.latch and self._held[run].label != "none") or (detected is not None and not detected[run]):
                 continue
             decided = Decision(classes[index[run]], int(robot[run]))
             if decided != self._held[run]:

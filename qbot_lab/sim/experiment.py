@@ -23,6 +23,7 @@ from qbot_lab.signals import band_limited_noise
 from qbot_lab.sim.channel import Channel
 from qbot_lab.sim.config import ExperimentConfig
 from qbot_lab.sim.faults import TimeGrid, get_fault
+from qbot_lab.sim.faults.base import draw_onset, from_onset
 from qbot_lab.sim.lab import draw_lab, gyro_reading
 from qbot_lab.sim.mitigation import Mitigation
 from qbot_lab.sim.rangefinder import RangeFollower, depth_reading
@@ -130,6 +131,11 @@ class Experiment:
             self._gyro = {name: np.stack([getattr(s, name) for s in self.lab])
                           for name in ("gyro_bias", "gyro_scale", "gyro_noise")}
         realizations = [self.fault.realize(r["fault"], cfg, self.grid) for r in rngs]
+        if cfg.fault.onset != (0.0, 0.0) and self.fault.name != "none":  # drawn after the class's own draws
+            for r, realization in zip(rngs, realizations):
+                onset = draw_onset(r["fault"], cfg)
+                from_onset(realization.effects, self.grid, onset)
+                realization.params["onset"] = onset
         self.fault_params = [f.params for f in realizations]
         effects = [f.effects for f in realizations]
         ticks = cfg.ticks_per_sample

@@ -33,8 +33,12 @@ def make_driver(name: str, model: Path, sample_time: float, hold: float, robots:
         return NoMitigation()
     if name == "oracle":
         return Oracle()
+    from qbot_lab.diagnosis.models import read_detection
+
     novice = Novice.load(model, "novice_d0" if name == "novice_d0" else "dagger")
-    return ClassifierDriver(functools.partial(OnlineClassifier, novice, robots), name, sample_time, hold, latch)
+    detector = read_detection(model)[0].get(name)  # with one calibrated, the driver acts on detected faults alone
+    return ClassifierDriver(functools.partial(OnlineClassifier, novice, robots, detector=detector), name,
+                            sample_time, hold, latch)
 
 
 def closed_loop(model: Path, out: Path, per_class: int = 40, seed: int = 0, hold: float = 2.0, latch: bool = True,

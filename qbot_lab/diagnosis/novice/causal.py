@@ -283,6 +283,14 @@ class Novice:
         norms = self.group_norms(run) if norms is None else norms
         return self._located_class_norms(self._gated(run, norms, per_sample), per_sample)
 
+    def site_decisions(self, run: Run, norms: dict[Site, np.ndarray] | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """Per sample, the decided class (index into :attr:`classes_`) and the robot it is located at, from the
+        past alone."""
+        norms = self._gated(run, self.group_norms(run) if norms is None else norms, per_sample=True)
+        anomaly = np.stack([norms[d] / level for d, level in zip(self.detectors, self.detector_levels_)])
+        robots = np.asarray(self.detector_targets)[np.argmax(anomaly, axis=0)]
+        return np.argmin(self._located_class_norms(norms, per_sample=True), axis=0), robots
+
     def decisions(self, run: Run, norms: dict[Site, np.ndarray] | None = None) -> np.ndarray:
         """The online decision at every sample (index into :attr:`classes_`), from the past alone (from the
         run's :meth:`group_norms` ``norms`` where given)."""

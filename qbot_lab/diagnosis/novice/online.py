@@ -21,12 +21,14 @@ __all__ = ["OnlineDecision", "OnlineClassifier"]
 
 @dataclass(frozen=True)
 class OnlineDecision:
-    """One step's output: the decided class, its index, every class's residual norm, and the located robot."""
+    """One step's output: the decided class, its index, every class's residual norm, the located robot, and,
+    with a calibrated detector, whether a fault has been detected by now (None without one)."""
 
     label: str
     index: int
     norms: np.ndarray
     robot: int
+    detected: bool | None = None
 
 
 class OnlineClassifier:
@@ -48,9 +50,13 @@ class OnlineClassifier:
         Robots in the platoon (the sample size of :meth:`step`).
     runs : int
         Runs stepped together by :meth:`step_runs`.
+    detector : Detector, optional
+        A calibrated detector (:mod:`qbot_lab.diagnosis.detection`): each step then says whether a fault has been
+        detected, at the sample :func:`~qbot_lab.diagnosis.detection.first_alarm` finds on the whole run.
     """
 
-    def __init__(self, novice: Novice, robots: int = 3, runs: int = 1):
+    def __init__(self, novice: Novice, robots: int = 3, runs: int = 1, detector=None):
+        self.detector = detector
         net = novice.net
         self.classes = novice.classes_
         self.window, self.robots, self.runs = novice.params.window, robots, runs
@@ -155,6 +161,8 @@ class OnlineClassifier:
         self._holds.reset()
         self._excess[...] = 0.0
         self._k = 0
+        self._above = np.zeros(self.runs, dtype=int)  # samples in a row the statistic has held the threshold
+        self._alarm = np.full(self.runs, -1)  # the sample of each run's first alarm, -1 before it
 
     def step(self, v: np.ndarray, yaw_rate: np.ndarray, gyro: np.ndarray | None = None,
              seq: np.ndarray | None = None) -> OnlineDecision:
@@ -168,7 +176,13 @@ class OnlineClassifier:
         located = int(np.argmax(self._anomaly.reshape(-1)))
         class_norms = self._norms.reshape(-1)[self._class_rows[:, located]]
         index = int(np.argmin(class_norms))
-        return OnlineDecision(self.classes[index], index, class_norms, int(self._targets[located]))
+        detected = None if self.detector is None else bool(self._alarm[0] >= 0)
+        return OnlineDecision(self.classes[index], index, class_norms, int(self._targets[located]), detected)
+
+    @property
+    def alarms(self) -> np.ndarray:
+        """Per run, the sample of its first alarm (-1: none yet, or no detector)."""
+        return self._alarm.copy()
 
     def step_runs(self, v: np.ndarray, yaw_rate: np.ndarray, gyro: np.ndarray | None = None,
                   seq: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -228,6 +242,11 @@ class OnlineClassifier:
             self._norms[self._gated_rows] = np.where(opened, self._norms[self._gated_rows], np.inf)
         np.take(self._norms, self._detector_rows, axis=0, out=self._anomaly, mode="clip")
         np.divide(self._anomaly, self._levels, out=self._anomaly)
+        if self.detector is not None and self._k > self.window:  # a full window ends at this sample
+            above = self._anomaly.max(axis=0) >= self.detector.threshold
+            self._above = np.where(above, self._above + 1, 0)
+            self._alarm = np.where((self._alarm < 0) & (self._above >= self.detector.hold), self._k - 1,
+                                   self._alarm)
 
     def _realigned_norms(self) -> None:
         """The delay-aware networks' norms (into the norms of this step): per lag, the residual against the

@@ -147,7 +147,12 @@ class DaggerTrainer:
         out, settings, d0, config = self.out, self.settings, self.d0, self.config
         out.mkdir(parents=True, exist_ok=True)
         say = self._say
-        classes = list(dict.fromkeys(run.label for run in d0))
+        # healthy runs (class none) may sit in D0: no class of their own, but the novice's networks learn from
+        # them and its detectors' healthy levels come from them too; the experts are fitted on the faulty runs
+        classes = [label for label in dict.fromkeys(run.label for run in d0) if label != "none"]
+        faulty = [run for run in d0 if run.label != "none"]
+        if not classes:
+            raise QbotLabError("D0 holds healthy runs alone: the classifiers need runs of at least one fault class")
         self._started = time.perf_counter()
         watch = Stopwatch()
         params = self.params
@@ -161,7 +166,7 @@ class DaggerTrainer:
         else:
             say("choosing the experts' FIR orders by validation on D0")
             with watch("expert_fit"):
-                fitted = fit_experts(d0, classes, settings.window, np.random.default_rng([settings.seed, 3]),
+                fitted = fit_experts(faulty, classes, settings.window, np.random.default_rng([settings.seed, 3]),
                                      yaw_signal=YAW_SIGNALS[settings.yaw], search_per_class=settings.search_per_class)
             expert, paper = fitted["experts"]["transmissibility_extended"], fitted["experts"]["transmissibility"]
             orders = fitted["orders"]

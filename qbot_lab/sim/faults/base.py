@@ -26,7 +26,7 @@ if TYPE_CHECKING:
 
 __all__ = ["TimeGrid", "FaultEffects", "FaultRealization", "Fault", "FaultConfig", "register", "unregister",
            "fault_names", "get_fault", "link_name", "check_robots", "check_links", "noise_at", "draw_frequency",
-           "noise"]
+           "noise", "draw_onset", "from_onset"]
 
 _REGISTRY: dict[str, type[Fault]] = {}
 
@@ -143,7 +143,7 @@ def register(cls: type[Fault]) -> type[Fault]:
     """Class decorator: make a fault class available by its ``name``."""
     if cls.name in _REGISTRY:
         raise ValueError(f"fault {cls.name!r} is registered already")
-    if cls.name in ("name", "frequency"):
+    if cls.name in _HEAD_KEYS:
         raise ValueError(f"fault name {cls.name!r} is taken by a [fault] key")
     _REGISTRY[cls.name] = cls
     return cls
@@ -206,6 +206,30 @@ class _Head:
 
     name: str = "none"
     frequency: tuple[float, float] = (0.02, 1.0)
+    onset: tuple[float, float] = (0.0, 0.0)
+
+
+#: The ``[fault]`` keys that are not a class's table.
+_HEAD_KEYS = tuple(f.name for f in dataclasses.fields(_Head))
+
+
+def draw_onset(rng: np.random.Generator, config: ExperimentConfig) -> float:
+    """A fault's onset in s: ``fault.onset`` where it is one value, else uniform over its range (a draw only
+    then, so runs without a range keep their bits)."""
+    low, high = config.fault.onset
+    return float(low) if low == high else float(rng.uniform(low, high))
+
+
+def from_onset(effects: FaultEffects, grid: TimeGrid, onset: float) -> FaultEffects:
+    """``effects`` with nothing before ``onset`` (s): the wheel commands of earlier ticks and the messages sent
+    earlier are left as they are without the fault."""
+    if onset > 0.0:
+        before_tick, before_sample = grid.ticks < onset - 1e-9, grid.samples < onset - 1e-9
+        effects.wheel_offset[before_tick] = 0.0
+        effects.payload_offset[:, before_sample] = 0.0
+        effects.link_delay[:, before_sample] = 0.0
+        effects.link_drop[:, before_sample] = False
+    return effects
 
 
 class FaultConfig:
@@ -218,25 +242,30 @@ class FaultConfig:
     frequency : tuple of float
         Range in Hz of the fault signal's frequency, drawn uniformly per run (paper: 0.02 to 1 Hz); the noise
         is held for 1 / frequency s.
+    onset : float or tuple of float
+        When the fault begins, in s: one value, or a range drawn uniformly per run (default 0: from the start, as
+        in the paper). Before it the run is healthy; the run records it (``meta["fault"]["onset"]``).
     **sections
         Settings of registered fault classes by name (their ``Settings`` dataclass); missing ones take their
         defaults. Read one as an attribute: ``config.fault.delay.delay``.
     """
 
-    def __init__(self, name: str = _Head.name, frequency: tuple[float, float] = _Head.frequency, **sections: Any):
+    def __init__(self, name: str = _Head.name, frequency: tuple[float, float] = _Head.frequency,
+                 onset: float | tuple[float, float] = _Head.onset, **sections: Any):
         if name not in _REGISTRY:
             raise ConfigError(f"unknown fault {name!r}; known: {', '.join(_REGISTRY)}")
         check_range("fault.frequency", frequency, strict=True)
+        onset = _onset_pair(onset)
         tables = _tables()
         unknown = sorted(set(sections) - set(tables))
         if unknown:
             raise ConfigError(f"unknown configuration key fault.{unknown[0]!r}; known: "
-                              f"{', '.join(sorted(['name', 'frequency', *tables]))}")
+                              f"{', '.join(sorted([*_HEAD_KEYS, *tables]))}")
         values = {key: sections.get(key) or kind() for key, kind in tables.items()}
         for key, value in values.items():
             if not isinstance(value, tables[key]):
                 raise ConfigError(f"fault.{key} must be a {tables[key].__name__}, got {value!r}")
-        object.__setattr__(self, "_values", {"name": name, "frequency": tuple(frequency), **values})
+        object.__setattr__(self, "_values", {"name": name, "frequency": tuple(frequency), "onset": onset, **values})
 
     def __getattr__(self, key: str) -> Any:
         try:
@@ -258,12 +287,17 @@ class FaultConfig:
 
     def check(self, config: ExperimentConfig, span: float) -> None:
         """The running class' checks against the rest of ``config`` (it acts for ``span`` s)."""
+        if self.onset[1] >= config.sim.duration:
+            raise ConfigError(f"fault.onset reaches {self.onset[1]} s, not before the run's end "
+                              f"({config.sim.duration} s)")
         get_fault(self.name).check(config, span)
 
     def to_mapping(self) -> dict:
-        """JSON- and TOML-ready values: ``name``, ``frequency``, then one table per fault class with settings."""
-        return {key: (list(value) if key == "frequency" else value if key == "name" else to_mapping(value))
-                for key, value in self._values.items()}
+        """JSON- and TOML-ready values: ``name``, ``frequency``, ``onset`` (only where it is not 0, so that the
+        configurations of runs faulty from the start read as before onsets existed), then one table per fault
+        class with settings."""
+        return {key: (list(value) if key in ("frequency", "onset") else value if key == "name" else to_mapping(value))
+                for key, value in self._values.items() if key != "onset" or value != (0.0, 0.0)}
 
     @classmethod
     def from_mapping(cls, values: Mapping[str, Any], prefix: str = "fault.") -> FaultConfig:
@@ -271,13 +305,25 @@ class FaultConfig:
         if not isinstance(values, Mapping):
             raise ConfigError(f"{prefix.rstrip('.')} must be a table, got {values!r}")
         tables = _tables()
-        unknown = sorted(set(values) - {"name", "frequency", *tables})
+        unknown = sorted(set(values) - {*_HEAD_KEYS, *tables})
         if unknown:
             raise ConfigError(f"unknown configuration key {prefix}{unknown[0]!r}; known: "
-                              f"{', '.join(sorted(['name', 'frequency', *tables]))}")
-        head = from_mapping({k: v for k, v in values.items() if k not in tables}, _Head, prefix)
+                              f"{', '.join(sorted([*_HEAD_KEYS, *tables]))}")
+        head = {k: v for k, v in values.items() if k not in tables}
+        if "onset" in head and not isinstance(head["onset"], (list, tuple)):  # one value: from then on
+            head["onset"] = [head["onset"], head["onset"]]
+        head = from_mapping(head, _Head, prefix)
         sections = {k: from_mapping(v, tables[k], f"{prefix}{k}.") for k, v in values.items() if k in tables}
-        return cls(head.name, head.frequency, **sections)
+        return cls(head.name, head.frequency, head.onset, **sections)
+
+
+def _onset_pair(onset: Any) -> tuple[float, float]:
+    """``fault.onset`` as a checked (low, high) pair in s: finite, at least 0, not reversed."""
+    pair = (onset, onset) if not isinstance(onset, (list, tuple)) else tuple(onset)
+    if any(isinstance(v, bool) or not isinstance(v, (int, float)) for v in pair):
+        raise ConfigError(f"fault.onset must be a number of seconds or a [low, high] pair, got {onset!r}")
+    check_range("fault.onset", tuple(float(v) for v in pair))
+    return float(pair[0]), float(pair[1])
 
 
 def _tables() -> dict[str, type]:

@@ -1,0 +1,223 @@
+"""Healthy or faulty, and since when: output-only fault detection with a calibrated false-alarm rate.
+
+The statistic is the one the experts and novices already locate faults with: at each robot, its healthy
+operator's residual norm relative to that norm's healthy level (a fault at the robot, or on its incoming link,
+breaks the healthy relation there); at each sample, the largest over the robots. An alarm is raised once the
+statistic has stayed above a threshold for ``hold`` samples, and the decision is ``healthy`` until then.
+
+The threshold is calibrated on healthy runs of the training tier alone, to a false-alarm rate per hour of platoon
+operation: the largest held statistic of a healthy run follows an extreme-value law, a Gumbel fitted to those
+maxima (:func:`scipy.stats.gumbel_r.fit`) gives the level a run of ``T`` s exceeds with probability
+``rate * T / 3600``, and that level is the threshold. A few hundred healthy runs cannot show a rate of one alarm in
+ten hours by counting; the fitted tail extrapolates it, and how many calibration runs lie above the threshold is
+kept beside it (Basseville and Nikiforov, *Detection of Abrupt Changes*, 1993, Ch. 2 frames the trade-off of
+false alarms against delay).
+
+The novices' statistic is causal (the window ``k - w .. k``); the offline expert's windows are noncausal, so its
+statistic at sample k is that of the window ending at k, and the FIR's look-ahead (``d`` samples) comes on top.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import asdict, dataclass
+from typing import Any
+
+import numpy as np
+
+from qbot_lab.errors import QbotLabError
+from qbot_lab.runs import Run
+
+__all__ = ["Detector", "statistic", "held", "calibrate", "first_alarm", "site_decisions", "score_detection",
+           "healthy_runs", "calibrate_methods", "DETECTING", "DEFAULT_RATE", "DEFAULT_HOLD", "check_rate"]
+
+#: False alarms per hour of platoon operation the threshold is calibrated to, unless told otherwise.
+DEFAULT_RATE = 0.1
+#: Samples the statistic must stay above the threshold before an alarm (0.5 s at the paper's 10 Hz).
+DEFAULT_HOLD = 5
+
+
+def check_rate(rate: float) -> float:
+    """Refuse a false-alarm rate that is not a number in (0, 1) per hour."""
+    if isinstance(rate, bool) or not isinstance(rate, (int, float)) or not 0.0 < rate < 1.0:
+        raise QbotLabError(f"the false-alarm rate must lie in (0, 1) per hour, got {rate!r}")
+    return float(rate)
+
+
+def statistic(classifier: Any, run: Run) -> np.ndarray:
+    """Per sample, the largest healthy-operator norm over the robots relative to its healthy level, shape (N,);
+    NaN where no full window ends (the novices' own causal windows; the expert's window ending at the sample)."""
+    from qbot_lab.diagnosis.expert.classifier import TransmissibilityExpert
+
+    if isinstance(classifier, TransmissibilityExpert):
+        anomaly = classifier.anomaly(run)  # windows k .. k + w
+        w = classifier.window
+        ending = np.full(anomaly.shape, np.nan)
+        ending[:, w:] = anomaly[:, :-w]
+    else:
+        norms = classifier.group_norms(run, networks=[i for i, s in enumerate(classifier.specs)
+                                                      if s.label == "healthy"])
+        ending = np.stack([norms[d] / level for d, level in zip(classifier.detectors, classifier.detector_levels_)])
+        ending[:, : classifier.params.window] = np.nan
+    with np.errstate(all="ignore"):
+        return np.where(np.all(np.isnan(ending), axis=0), np.nan, np.nanmax(np.nan_to_num(ending, nan=-np.inf),
+                                                                            axis=0))
+
+
+def held(values: np.ndarray, hold: int) -> np.ndarray:
+    """Per sample, the smallest of the last ``hold`` values (NaN counts as below any threshold): what has stayed
+    above a level for ``hold`` samples."""
+    filled = np.where(np.isnan(values), -np.inf, values)
+    if hold <= 1:
+        return filled
+    windows = np.lib.stride_tricks.sliding_window_view(np.concatenate([np.full(hold - 1, -np.inf), filled]), hold)
+    return windows.min(axis=1)
+
+
+@dataclass(frozen=True)
+class Detector:
+    """A calibrated alarm: ``threshold`` on the statistic held for ``hold`` samples, set for ``rate`` false alarms
+    per hour on ``runs`` healthy runs of ``run_s`` s each, the Gumbel ``location`` and ``scale`` fitted to their
+    maxima, and the ``largest`` of those (the threshold is never below it)."""
+
+    threshold: float
+    hold: int
+    rate: float
+    runs: int
+    run_s: float
+    largest: float
+    location: float
+    scale: float
+
+    def to_json(self) -> dict[str, Any]:
+        return asdict(self)
+
+    @classmethod
+    def from_json(cls, data: dict[str, Any]) -> Detector:
+        try:
+            return cls(**{key: data[key] for key in cls.__dataclass_fields__})
+        except (KeyError, TypeError) as exc:
+            raise QbotLabError(f"not a saved detector: {exc}") from None
+
+    def alarm(self, values: np.ndarray) -> int | None:
+        """The first sample at which the statistic ``values`` (N,) has stayed above the threshold for ``hold``
+        samples, or None."""
+        return first_alarm(values, self)
+
+
+def first_alarm(values: np.ndarray, detector: Detector) -> int | None:
+    """The first sample of ``values`` whose held value reaches ``detector.threshold``, or None."""
+    above = np.flatnonzero(held(values, detector.hold) >= detector.threshold)
+    return int(above[0]) if above.size else None
+
+
+def calibrate(statistics: Sequence[np.ndarray], sample_time: float, rate: float = DEFAULT_RATE,
+              hold: int = DEFAULT_HOLD) -> Detector:
+    """The threshold for ``rate`` false alarms per hour from healthy runs' statistics (each (N,), sampled every
+    ``sample_time`` s)."""
+    from scipy.stats import gumbel_r
+
+    rate = check_rate(rate)
+    if isinstance(hold, bool) or not isinstance(hold, int) or hold < 1:
+        raise QbotLabError(f"hold must be a whole number of samples, at least 1, got {hold!r}")
+    maxima = np.array([np.max(held(s, hold)) for s in statistics])
+    maxima = maxima[np.isfinite(maxima)]
+    if len(maxima) < 10:
+        raise QbotLabError(f"calibrating a detector takes at least 10 healthy runs with a full window, got "
+                           f"{len(maxima)}")
+    run_s = float(np.median([len(s) for s in statistics])) * sample_time
+    per_run = min(rate * run_s / 3600.0, 0.5)  # the chance that a healthy run raises an alarm
+    location, scale = gumbel_r.fit(maxima)
+    threshold = float(max(gumbel_r.ppf(1.0 - per_run, location, scale), maxima.max()))
+    return Detector(threshold, hold, rate, int(len(maxima)), run_s, float(maxima.max()), float(location),
+                    float(scale))
+
+
+def site_decisions(classifier: Any, run: Run) -> tuple[np.ndarray, np.ndarray]:
+    """Per sample, the decided class (index into ``classes_``; -1 where none) and the robot it is located at, for
+    the window ending at the sample (the expert's windows moved to end there)."""
+    from qbot_lab.diagnosis.expert.classifier import TransmissibilityExpert
+
+    classes, robots = classifier.site_decisions(run)
+    if isinstance(classifier, TransmissibilityExpert):
+        w = classifier.window
+        classes = np.concatenate([np.full(w, -1), classes[:-w]])
+        robots = np.concatenate([np.full(w, -1), robots[:-w]])
+    return classes, robots
+
+
+def score_detection(classifiers: dict[str, Any], detectors: dict[str, Detector], runs: Sequence[Run]
+                    ) -> dict[str, Any]:
+    """Per method with a detector: false alarms on the healthy runs (label ``none``), detections of the faulty
+    ones, the delay from each fault's onset to its alarm and to the first correct ``class@member`` after it (s),
+    and the four-class table (``none`` where no alarm was raised, else the method's per-run class)."""
+    from qbot_lab.diagnosis.scoring import decide, score
+    from qbot_lab.runs import fault_member
+
+    out = {}
+    healthy = [run for run in runs if run.label == "none"]
+    for method, detector in detectors.items():
+        classifier = classifiers[method]
+        classes = list(classifier.classes_)
+        alarms, predicted, delays, to_correct = [], [], [], []
+        for run in runs:
+            dt = float(run.t[1] - run.t[0])
+            alarm = detector.alarm(statistic(classifier, run))
+            alarms.append(alarm)
+            predicted.append("none" if alarm is None else decide(classifier.run_scores(run), classes))
+            if run.label == "none" or alarm is None:
+                continue
+            onset = float(run.meta["fault"].get("onset", 0.0))
+            delays.append(alarm * dt - onset)
+            decided, located = site_decisions(classifier, run)
+            right = np.flatnonzero((np.arange(run.samples) >= alarm) & (decided == classes.index(run.label))
+                                   & (located == fault_member(run.meta["fault"])))
+            to_correct.append(float(right[0] * dt - onset) if right.size else None)
+        false = sum(a is not None for a, run in zip(alarms, runs) if run.label == "none")
+        hours = sum(float(run.t[-1] - run.t[0]) for run in healthy) / 3600.0
+        faulty = len(runs) - len(healthy)
+        reached = [d for d in to_correct if d is not None]
+        out[method] = {
+            "healthy_runs": len(healthy), "false_alarms": int(false),
+            "false_alarms_per_hour": false / hours if hours else None,
+            "fault_runs": faulty, "detected": len(delays),
+            "delay_s": _spread(delays), "to_correct_s": _spread(reached),
+            "correct_after_detection": len(reached),
+            "four_class": score([run.label for run in runs], predicted, ["none", *classes]),
+            "threshold": detector.threshold,
+        }
+    return out
+
+
+def _spread(values: Sequence[float]) -> dict[str, float | None]:
+    """Median and 95th percentile (s), None for none."""
+    if not values:
+        return {"median": None, "p95": None}
+    return {"median": float(np.median(values)), "p95": float(np.percentile(values, 95))}
+
+
+#: The methods that carry healthy operators, and so a detection statistic (the paper's operator has none).
+DETECTING = ("transmissibility_extended", "novice_d0", "dagger")
+#: Dataset seed of the calibration runs, offset by the user's seed: their run seeds are nobody else's.
+CALIBRATION_SEED = 7_000_003
+
+
+def healthy_runs(config: Any, count: int, seed: int = 0, threads: int = 2) -> list[Run]:
+    """``count`` healthy runs of ``config``'s tier and platform, with run seeds of their own."""
+    from qbot_lab.data.dataset import run_seed
+    from qbot_lab.data.platforms import platform_of, simulator
+
+    if isinstance(count, bool) or not isinstance(count, int) or count < 10:
+        raise QbotLabError(f"calibrating takes at least 10 healthy runs, got {count!r}")
+    seeds = [run_seed(CALIBRATION_SEED + seed, "none", i) for i in range(count)]
+    return simulator(platform_of(config), threads)(config.replace(fault={"name": "none"}), seeds)
+
+
+def calibrate_methods(classifiers: dict[str, Any], runs: Sequence[Run], rate: float = DEFAULT_RATE,
+                      hold: int = DEFAULT_HOLD) -> dict[str, Detector]:
+    """A detector per method of :data:`DETECTING` in ``classifiers``, calibrated on the healthy ``runs``."""
+    if any(run.label != "none" for run in runs):
+        raise QbotLabError("detectors are calibrated on healthy runs alone (class none)")
+    sample_time = float(runs[0].t[1] - runs[0].t[0])
+    return {method: calibrate([statistic(classifiers[method], run) for run in runs], sample_time, rate, hold)
+            for method in DETECTING if method in classifiers}
