@@ -104,11 +104,14 @@ def test_detect_and_evaluate_report_false_alarms_and_delays(tmp_path, capsys):
     saved = json.loads((tmp_path / "model" / "detection.json").read_text())
     assert set(saved["methods"]) == {"transmissibility_extended", "novice_d0", "dagger"}
     out = tmp_path / "eval.json"
-    assert main(["evaluate", "--model", folder, "--data", str(healthy), str(faults), "--out", str(out)]) == 0
-    assert "false alarms" in capsys.readouterr().out
+    roc = tmp_path / "roc.png"
+    assert main(["evaluate", "--model", folder, "--data", str(healthy), str(faults), "--out", str(out),
+                 "--roc", str(roc)]) == 0
+    assert "false alarms" in capsys.readouterr().out and roc.read_bytes()[:4] == b"\x89PNG"
     block = json.loads(out.read_text())["detection"]["dagger"]
     assert block["healthy_runs"] == 12 and block["fault_runs"] == 9 and 0 <= block["false_alarms"] <= 12
     assert block["four_class"]["classes"] == ["none", "motor", "fdi", "delay"]
+    assert all(0.0 <= block["roc"][c]["auc"] <= 1.0 for c in ("motor", "fdi", "delay"))
     if block["detected"]:
         assert block["delay_s"]["median"] > -10.0  # from the onset (an alarm before it is a false one)
     diagnosis = model.__class__  # the same answers through the Python surface

@@ -32,6 +32,8 @@ def register(commands) -> None:
     evaluate.add_argument("--model", type=Path, required=True, help="model folder (qbot-lab train)")
     evaluate.add_argument("--data", type=Path, nargs="+", required=True, help="dataset folder(s) to score on")
     evaluate.add_argument("--out", type=Path, help="write the results as JSON here")
+    evaluate.add_argument("--roc", type=Path, help="with a calibrated detector and healthy runs among the data: the "
+                          "detection statistic's ROC per method and fault class, as a PNG here")
     evaluate.set_defaults(handler=evaluate_command)
 
     detect = commands.add_parser("detect", help="calibrate a model's fault detectors to a false-alarm rate on "
@@ -121,13 +123,18 @@ def format_detection(block: dict) -> str:
     def spread(s):
         return "-" if s["median"] is None else f"{s['median']:.1f} / {s['p95']:.1f}"
 
+    def auc(b):
+        areas = [c["auc"] for c in b["roc"].values() if c is not None]
+        return f"{min(areas):.3f}" if areas else "-"
+
     rows = [[method, f"{b['false_alarms']}/{b['healthy_runs']}",
              "-" if b["false_alarms_per_hour"] is None else f"{b['false_alarms_per_hour']:.2f}",
              f"{b['detected']}/{b['fault_runs']}", spread(b["delay_s"]),
              f"{b['correct_after_detection']}/{b['fault_runs']}", spread(b["to_correct_s"]),
-             f"{100 * b['four_class']['accuracy']:.1f} %"] for method, b in block.items()]
+             f"{100 * b['four_class']['accuracy']:.1f} %", auc(b)] for method, b in block.items()]
     return format_table(["method", "false alarms", "per hour", "detected", "delay s (median / p95)",
-                         "class@member", "to it s (median / p95)", "four-class"], rows, rule=True)
+                         "class@member", "to it s (median / p95)", "four-class", "AUROC (worst class)"], rows,
+                        rule=True)
 
 
 def detect_command(args: argparse.Namespace) -> None:
@@ -185,8 +192,11 @@ def evaluate_command(args: argparse.Namespace) -> None:
     from qbot_lab.runs import check_writable, write_bytes
 
     out = check_writable(args.out) if args.out else None
+    roc = check_writable(args.roc) if args.roc else None
     runs, _ = load_datasets(args.data)
     results = evaluate_model(args.model, runs)
+    if roc is not None and "detection" not in results:
+        raise QbotLabError("--roc needs a model with a calibrated detector (qbot-lab detect)")
     print(f"{len(runs)} runs of {', '.join(map(str, args.data))}, model {args.model}")
     print(format_scores(results["methods"]))
     for key, title in (("detection", "calibrated on healthy training-tier runs"),
@@ -194,6 +204,11 @@ def evaluate_command(args: argparse.Namespace) -> None:
         if key in results:
             print(f"\ndetection, {title}:")
             print(format_detection(results[key]))
+    if roc is not None:
+        from qbot_lab.diagnosis.detection import plot_roc
+
+        plot_roc(results["detection"], roc)
+        print(f"wrote {roc}")
     if out is not None:
         write_bytes(out, json.dumps(results, indent=1, sort_keys=True).encode())
         print(f"wrote {out}")

@@ -29,7 +29,8 @@ from qbot_lab.errors import QbotLabError
 from qbot_lab.runs import Run
 
 __all__ = ["Detector", "statistic", "held", "calibrate", "first_alarm", "site_decisions", "score_detection",
-           "healthy_runs", "calibrate_methods", "DETECTING", "DEFAULT_RATE", "DEFAULT_HOLD", "check_rate"]
+           "healthy_runs", "calibrate_methods", "plot_roc", "DETECTING", "DEFAULT_RATE", "DEFAULT_HOLD",
+           "check_rate"]
 
 #: False alarms per hour of platoon operation the threshold is calibrated to, unless told otherwise.
 DEFAULT_RATE = 0.1
@@ -59,9 +60,8 @@ def statistic(classifier: Any, run: Run) -> np.ndarray:
                                                       if s.label == "healthy"])
         ending = np.stack([norms[d] / level for d, level in zip(classifier.detectors, classifier.detector_levels_)])
         ending[:, : classifier.params.window] = np.nan
-    with np.errstate(all="ignore"):
-        return np.where(np.all(np.isnan(ending), axis=0), np.nan, np.nanmax(np.nan_to_num(ending, nan=-np.inf),
-                                                                            axis=0))
+    largest = np.where(np.isnan(ending), -np.inf, ending).max(axis=0)
+    return np.where(np.isneginf(largest), np.nan, largest)
 
 
 def held(values: np.ndarray, hold: int) -> np.ndarray:
@@ -146,12 +146,29 @@ def site_decisions(classifier: Any, run: Run) -> tuple[np.ndarray, np.ndarray]:
     return classes, robots
 
 
+def diagnose(classifier: Any, detector: Detector, run: Run) -> dict[str, Any]:
+    """Healthy or faulty, and since when: the first alarm (its sample and time in s; None: healthy throughout),
+    then the class (the classifier's per-run decision) and the member most samples after the alarm locate it
+    at."""
+    from qbot_lab.diagnosis.scoring import decide
+
+    alarm = detector.alarm(statistic(classifier, run))
+    if alarm is None:
+        return {"alarm": None, "alarm_s": None, "class": "healthy", "member": None}
+    _, robots = site_decisions(classifier, run)
+    after = robots[alarm:][robots[alarm:] > 0]
+    return {"alarm": alarm, "alarm_s": float(run.t[alarm]), "class": decide(classifier.run_scores(run),
+                                                                           classifier.classes_),
+            "member": int(np.bincount(after).argmax()) if after.size else None}
+
+
 def score_detection(classifiers: dict[str, Any], detectors: dict[str, Detector], runs: Sequence[Run]
                     ) -> dict[str, Any]:
     """Per method with a detector: false alarms on the healthy runs (label ``none``), detections of the faulty
-    ones, the delay from each fault's onset to its alarm and to the first correct ``class@member`` after it (s),
+    ones, the delay from each fault's onset to its alarm and to the first sample after it deciding the right
+    ``class@member`` (s), the detected runs whose diagnosis (:func:`diagnose`) names the right class and member,
     and the four-class table (``none`` where no alarm was raised, else the method's per-run class)."""
-    from qbot_lab.diagnosis.scoring import decide, score
+    from qbot_lab.diagnosis.scoring import score
     from qbot_lab.runs import fault_member
 
     out = {}
@@ -159,19 +176,23 @@ def score_detection(classifiers: dict[str, Any], detectors: dict[str, Detector],
     for method, detector in detectors.items():
         classifier = classifiers[method]
         classes = list(classifier.classes_)
-        alarms, predicted, delays, to_correct = [], [], [], []
+        alarms, predicted, delays, to_correct, peaks, diagnosed = [], [], [], [], [], 0
         for run in runs:
             dt = float(run.t[1] - run.t[0])
-            alarm = detector.alarm(statistic(classifier, run))
+            values = statistic(classifier, run)
+            peaks.append(float(np.max(held(values, detector.hold))))
+            verdict = diagnose(classifier, detector, run)
+            alarm = verdict["alarm"]
             alarms.append(alarm)
-            predicted.append("none" if alarm is None else decide(classifier.run_scores(run), classes))
+            predicted.append("none" if alarm is None else verdict["class"])
             if run.label == "none" or alarm is None:
                 continue
-            onset = float(run.meta["fault"].get("onset", 0.0))
+            onset, member = float(run.meta["fault"].get("onset", 0.0)), fault_member(run.meta["fault"])
             delays.append(alarm * dt - onset)
+            diagnosed += int(verdict["class"] == run.label and verdict["member"] == member)
             decided, located = site_decisions(classifier, run)
             right = np.flatnonzero((np.arange(run.samples) >= alarm) & (decided == classes.index(run.label))
-                                   & (located == fault_member(run.meta["fault"])))
+                                   & (located == member))
             to_correct.append(float(right[0] * dt - onset) if right.size else None)
         false = sum(a is not None for a, run in zip(alarms, runs) if run.label == "none")
         hours = sum(float(run.t[-1] - run.t[0]) for run in healthy) / 3600.0
@@ -182,11 +203,50 @@ def score_detection(classifiers: dict[str, Any], detectors: dict[str, Detector],
             "false_alarms_per_hour": false / hours if hours else None,
             "fault_runs": faulty, "detected": len(delays),
             "delay_s": _spread(delays), "to_correct_s": _spread(reached),
-            "correct_after_detection": len(reached),
+            "correct_after_detection": diagnosed,
             "four_class": score([run.label for run in runs], predicted, ["none", *classes]),
             "threshold": detector.threshold,
+            "roc": _roc([run.label for run in runs], peaks, classes),
         }
     return out
+
+
+def _roc(labels: Sequence[str], peaks: Sequence[float], classes: Sequence[str]) -> dict[str, Any]:
+    """Per fault class, the ROC of the runs' largest held statistic, healthy runs against that class's: the
+    curve's false and true positive rates and its area (None where either side has no run)."""
+    from sklearn.metrics import roc_auc_score, roc_curve
+
+    labels, peaks = np.asarray(labels), np.nan_to_num(np.asarray(peaks), neginf=-1e9)
+    out = {}
+    for label in classes:
+        keep = (labels == "none") | (labels == label)
+        truth = labels[keep] == label
+        if truth.all() or not truth.any():
+            out[label] = None
+            continue
+        fpr, tpr, _ = roc_curve(truth, peaks[keep])
+        out[label] = {"auc": float(roc_auc_score(truth, peaks[keep])), "fpr": fpr.tolist(), "tpr": tpr.tolist()}
+    return out
+
+
+def plot_roc(block: dict[str, Any], path) -> None:
+    """The detection statistic's ROC per method (panels) and fault class (lines) of a :func:`score_detection`
+    result, as a PNG."""
+    from qbot_lab.figures import pyplot, save_png
+
+    plt = pyplot()
+    fig, axes = plt.subplots(1, len(block), figsize=(3.4 * len(block), 3.3), squeeze=False)
+    for ax, (method, result) in zip(axes[0], block.items()):
+        for label, curve in result["roc"].items():
+            if curve is not None:
+                ax.plot(curve["fpr"], curve["tpr"], lw=1.2, label=f"{label} (AUC {curve['auc']:.3f})")
+        ax.plot([0, 1], [0, 1], color="0.7", lw=0.8, ls=":")
+        ax.set(title=method, xlabel="healthy runs alarmed", xlim=(0, 1), ylim=(0, 1.02))
+        ax.legend(fontsize=7, loc="lower right")
+    axes[0, 0].set_ylabel("fault runs alarmed")
+    fig.suptitle("detection statistic: healthy runs against each fault class", fontsize=9)
+    fig.tight_layout()
+    save_png(fig, path)
 
 
 def _spread(values: Sequence[float]) -> dict[str, float | None]:

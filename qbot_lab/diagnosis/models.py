@@ -13,8 +13,6 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 from qbot_lab.data.platforms import config_from_mapping
 from qbot_lab.diagnosis.expert.classifier import TransmissibilityExpert
 from qbot_lab.diagnosis.novice.causal import CheckpointError, Novice
@@ -152,20 +150,12 @@ class Model(Mapping):
         """Healthy or faulty, and since when: the time of ``method``'s first alarm (s, None: healthy throughout),
         and then its class and the member it is located at (the run's class, located where most samples after
         the alarm place it); needs a calibrated detector (``qbot-lab detect``)."""
-        from qbot_lab.diagnosis.detection import site_decisions, statistic
-        from qbot_lab.diagnosis.scoring import decide
+        from qbot_lab.diagnosis.detection import diagnose
 
         if method not in self.detectors:
             raise CheckpointError(f"no calibrated detector for {method!r} in the model: run qbot-lab detect first")
-        classifier = self._method(method)
-        alarm = self.detectors[method].alarm(statistic(classifier, run))
-        if alarm is None:
-            return {"alarm_s": None, "class": "healthy", "member": None}
-        _, robots = site_decisions(classifier, run)
-        after = robots[alarm:][robots[alarm:] > 0]
-        member = int(np.bincount(after).argmax()) if after.size else None
-        return {"alarm_s": float(run.t[alarm]), "class": decide(classifier.run_scores(run), classifier.classes_),
-                "member": member}
+        verdict = diagnose(self._method(method), self.detectors[method], run)
+        return {key: verdict[key] for key in ("alarm_s", "class", "member")}
 
 
 def load_model(folder: Path) -> Model:
