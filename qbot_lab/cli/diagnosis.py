@@ -142,6 +142,10 @@ def detect_command(args: argparse.Namespace) -> None:
     from qbot_lab.diagnosis.models import load_model, write_detection
 
     check_rate(args.rate)
+    if args.hold < 1:
+        raise QbotLabError(f"--hold must be at least 1 sample, got {args.hold}")
+    if args.runs < 10:
+        raise QbotLabError(f"--runs must be at least 10 healthy runs, got {args.runs}")
     model = load_model(args.model)
     commissioned = None
     if args.commission is not None:  # checked before the calibration runs are simulated
