@@ -115,6 +115,22 @@ def test_a_ladder_is_added_to_a_finished_reproduction(replica, monkeypatch):
 
 
 @pytest.mark.slow
+def test_detection_is_added_to_a_finished_reproduction(replica):
+    out, results = replica
+    kept = (out / "evaluation.json").stat().st_mtime_ns
+    again = reproduce(out, REDUCED, seed=0, workers=1, detection=True)
+    assert (out / "evaluation.json").stat().st_mtime_ns == kept  # only the detection stage and the report ran
+    assert again["protocols"]["paper"]["methods"] == results["protocols"]["paper"]["methods"]
+    for name in ("paper", "same"):
+        block = again["protocols"][name]["detection"]["dagger"]
+        assert block["healthy_runs"] == 50 and block["fault_runs"] == 30
+        assert block["four_class"]["classes"] == ["none", "motor", "fdi", "delay"]
+        assert 0.0 <= block["roc"]["fdi"]["auc"] <= 1.0
+    assert "### Detection" in (out / "table2.md").read_text()
+    assert (out / "figures" / "detection_roc.png").is_file() and (out / "model" / "detection.json").is_file()
+
+
+@pytest.mark.slow
 def test_a_folder_of_another_reproduction_is_refused(replica, tmp_path):
     out, _ = replica
     with pytest.raises(ReproductionError, match="other settings"):

@@ -116,27 +116,6 @@ def train_command(args: argparse.Namespace) -> None:
           f"{log['network_sample_updates']:.3g} network-sample updates")
 
 
-def format_detection(block: dict) -> str:
-    """One row per method: false alarms, detections, delays from onset (s), and the four-class accuracy."""
-    from qbot_lab.diagnosis.scoring import format_table
-
-    def spread(s):
-        return "-" if s["median"] is None else f"{s['median']:.1f} / {s['p95']:.1f}"
-
-    def auc(b):
-        areas = [c["auc"] for c in b["roc"].values() if c is not None]
-        return f"{min(areas):.3f}" if areas else "-"
-
-    rows = [[method, f"{b['false_alarms']}/{b['healthy_runs']}",
-             "-" if b["false_alarms_per_hour"] is None else f"{b['false_alarms_per_hour']:.2f}",
-             f"{b['detected']}/{b['fault_runs']}", spread(b["delay_s"]),
-             f"{b['correct_after_detection']}/{b['fault_runs']}", spread(b["to_correct_s"]),
-             f"{100 * b['four_class']['accuracy']:.1f} %", auc(b)] for method, b in block.items()]
-    return format_table(["method", "false alarms", "per hour", "detected", "delay s (median / p95)",
-                         "class@member", "to it s (median / p95)", "four-class", "AUROC (worst class)"], rows,
-                        rule=True)
-
-
 def detect_command(args: argparse.Namespace) -> None:
     from qbot_lab.diagnosis.detection import calibrate_methods, check_rate, healthy_runs
     from qbot_lab.diagnosis.models import load_model, write_detection
@@ -191,6 +170,7 @@ def add_class_command(args: argparse.Namespace) -> None:
 def evaluate_command(args: argparse.Namespace) -> None:
     import json
 
+    from qbot_lab.diagnosis.detection import format_detection
     from qbot_lab.diagnosis.models import evaluate_model
     from qbot_lab.diagnosis.scoring import format_scores
     from qbot_lab.runs import check_writable, write_bytes

@@ -39,6 +39,10 @@ def register(commands) -> None:
     repro.add_argument("--ladder", action="store_true",
                        help="add the standard difficulty ladder (four axes, five values, 20 runs per class each) "
                             "with its figures; may be added to a finished reproduction")
+    repro.add_argument("--detection", action="store_true",
+                       help="calibrate the model's fault detectors on healthy design-tier runs and score them under "
+                            "both protocols on healthy runs and faults that begin in 10-30 s; may be added to a "
+                            "finished reproduction")
     repro.add_argument("--lab-rollouts", action=argparse.BooleanOptionalAction, default=None,
                        help="train the second model, whose DAgger rollouts come from the lab tier (this project's "
                             "addition, not the paper's; it doubles DAgger's rollouts); default: yes at the quick "
@@ -118,7 +122,7 @@ def reproduce_command(args: argparse.Namespace) -> None:
     with stage_bars() as progress:
         results = reproduce(args.out, scale(args.scale), args.seed, args.workers,
                             say=lambda text: print(text, flush=True), progress=progress, protocol=args.protocol,
-                            ladder=args.ladder, lab_rollouts=args.lab_rollouts)
+                            ladder=args.ladder, lab_rollouts=args.lab_rollouts, detection=args.detection)
     for name in sorted(results["protocols"], key=lambda n: n != args.protocol):
         entry = results["protocols"][name]
         tier = {"lab": "lab-tier", "test": "design-tier"}[entry["held_out"]]
@@ -127,6 +131,12 @@ def reproduce_command(args: argparse.Namespace) -> None:
         print(entry["table2"])
         if "dagger_lab_table" in entry:
             print("\n" + entry["dagger_lab_table"])
+        if "detection" in entry:
+            from qbot_lab.diagnosis.detection import format_detection
+
+            print(f"\ndetection ({entry['detection']['dagger']['healthy_runs']} healthy {tier} runs, faults "
+                  "beginning in 10-30 s; detectors calibrated on healthy design-tier runs):\n")
+            print(format_detection(entry["detection"]))
     print("\nswitching-fault run (DAgger novice, online):")
     print("\n".join(describe_segments({"segments": results["switching"]})))
     stages = results["timings"]["stages_s"]

@@ -28,9 +28,9 @@ import numpy as np
 from qbot_lab.errors import QbotLabError
 from qbot_lab.runs import Run
 
-__all__ = ["Detector", "statistic", "held", "calibrate", "first_alarm", "site_decisions", "score_detection",
-           "healthy_runs", "calibrate_methods", "plot_roc", "DETECTING", "DEFAULT_RATE", "DEFAULT_HOLD",
-           "check_rate"]
+__all__ = ["Detector", "statistic", "held", "calibrate", "first_alarm", "site_decisions", "diagnose",
+           "score_detection", "format_detection", "plot_roc", "healthy_runs", "calibrate_methods", "DETECTING",
+           "DEFAULT_RATE", "DEFAULT_HOLD", "check_rate"]
 
 #: False alarms per hour of platoon operation the threshold is calibrated to, unless told otherwise.
 DEFAULT_RATE = 0.1
@@ -209,6 +209,28 @@ def score_detection(classifiers: dict[str, Any], detectors: dict[str, Detector],
             "roc": _roc([run.label for run in runs], peaks, classes),
         }
     return out
+
+
+def format_detection(block: dict[str, Any], markdown: bool = False) -> str:
+    """A :func:`score_detection` result as a table, one row per method: false alarms, detections, the delays from
+    onset (s), the runs diagnosed right, the four-class accuracy and the worst class's AUROC."""
+    from qbot_lab.diagnosis.scoring import format_table
+
+    def spread(s):
+        return "-" if s["median"] is None else f"{s['median']:.1f} / {s['p95']:.1f}"
+
+    def auc(b):
+        areas = [c["auc"] for c in b["roc"].values() if c is not None]
+        return f"{min(areas):.3f}" if areas else "-"
+
+    rows = [[method, f"{b['false_alarms']}/{b['healthy_runs']}",
+             "-" if b["false_alarms_per_hour"] is None else f"{b['false_alarms_per_hour']:.2f}",
+             f"{b['detected']}/{b['fault_runs']}", spread(b["delay_s"]),
+             f"{b['correct_after_detection']}/{b['fault_runs']}", spread(b["to_correct_s"]),
+             f"{100 * b['four_class']['accuracy']:.1f} %", auc(b)] for method, b in block.items()]
+    return format_table(["method", "false alarms", "per hour", "detected", "delay s (median / p95)",
+                         "class@member", "to it s (median / p95)", "four-class", "AUROC (worst class)"], rows,
+                        rule=not markdown, markdown=markdown)
 
 
 def _roc(labels: Sequence[str], peaks: Sequence[float], classes: Sequence[str]) -> dict[str, Any]:

@@ -54,8 +54,13 @@ from qbot_lab.sim.config import ExperimentConfig, lab_tier
 
 __all__ = ["Scale", "scale", "SCALES", "STAGES", "PROTOCOLS", "reproduce", "ReproductionError"]
 
-#: The stages in order (``ladder`` only when asked for).
-STAGES = ("train_data", "test_data", "lab_data", "model", "model_lab", "evaluation", "switching", "ladder", "report")
+#: The stages in order (``ladder`` and ``detection`` only when asked for).
+STAGES = ("train_data", "test_data", "lab_data", "model", "model_lab", "evaluation", "switching", "ladder",
+          "detection", "report")
+#: With ``detection``: when the held-out faults begin (s), drawn per run, and how many healthy runs a protocol's
+#: held-out set has beside them, per held-out fault run of a class.
+DETECTION_ONSET = (10.0, 30.0)
+DETECTION_HEALTHY = 5
 SCALES = ("quick", "paper")
 #: Where each protocol's held-out runs come from (the dataset folder under ``DIR/data``).
 PROTOCOLS = {"paper": "lab", "same": "test"}
@@ -149,10 +154,13 @@ def _versions() -> dict[str, str]:
 def reproduce(out: Path, scale: Scale | str = "quick", seed: int = 0, workers: int = 1,
               say: Callable[[str], None] | None = None,
               progress: Callable[[str, int, int], None] | None = None, protocol: str = "paper",
-              ladder: bool = False, lab_rollouts: bool | None = None) -> dict[str, Any]:
+              ladder: bool = False, lab_rollouts: bool | None = None, detection: bool = False) -> dict[str, Any]:
     """Run (or finish) the reproduction of ``scale`` with ``seed`` in folder ``out``; returns ``results.json``'s
     content, whose top-level table is ``protocol``'s (``paper``: scored on the lab tier; ``same``: on the design
-    tier). ``ladder`` adds the standard difficulty ladder (:data:`qbot_lab.study.sweep.LADDER`) with the fixed
+    tier). ``detection`` calibrates the design model's detectors on healthy design-tier runs and scores them under
+    both protocols on healthy runs and on faults that begin in :data:`DETECTION_ONSET` (``detection.json``, a
+    section of ``table2.md``), also in a finished reproduction. ``ladder`` adds the standard difficulty ladder
+    (:data:`qbot_lab.study.sweep.LADDER`) with the fixed
     model, also to a finished reproduction. ``lab_rollouts``: train the lab-rollout model (``model_lab``; None: as
     ``scale.lab_rollouts``); without it none is trained, one trained earlier in ``out`` is kept and reported, and
     a later call with it trains it and scores everything again. ``say`` gets one line per step;
@@ -168,7 +176,8 @@ def reproduce(out: Path, scale: Scale | str = "quick", seed: int = 0, workers: i
     lab_rollouts = scale.lab_rollouts if lab_rollouts is None else lab_rollouts
     config = ExperimentConfig()
     lab = lab_tier(config)
-    seeds = {"train": seed, "test": seed + 1, "lab": seed + 2, "switching": seed, "training": seed}
+    seeds = {"train": seed, "test": seed + 1, "lab": seed + 2, "switching": seed, "training": seed,
+             "detection": seed + 3}
     specs = {"train": DatasetSpec(config, per_class=scale.train_per_class, seed=seeds["train"]),
              "test": DatasetSpec(config, per_class=scale.test_per_class, seed=seeds["test"]),
              "lab": DatasetSpec(lab, per_class=scale.test_per_class, seed=seeds["lab"])}
@@ -244,6 +253,29 @@ def reproduce(out: Path, scale: Scale | str = "quick", seed: int = 0, workers: i
                             say=lambda text: say(f"  {text}"), progress=progress)
         write_bytes(out / "ladder" / "ladder.json", json.dumps(result).encode())
 
+    def detection_stage() -> None:
+        from qbot_lab.data.dataset import Dataset, generate
+        from qbot_lab.data.executors import make_executor
+        from qbot_lab.diagnosis.detection import calibrate_methods, healthy_runs, score_detection
+        from qbot_lab.diagnosis.models import load_model, write_detection
+
+        model = load_model(out / "model")
+        calibration = healthy_runs(config, max(10, scale.test_per_class * 5 // 2), seed, threads=workers)
+        detectors = calibrate_methods(model.classifiers, calibration)
+        write_detection(out / "model", detectors, {"tier": "design", "runs": len(calibration), "seed": seed})
+        result = {}
+        for name, tier in (("paper", lab), ("same", config)):
+            held_out = []
+            for kind, spec in (("healthy", DatasetSpec(tier, classes=("none",), seed=seeds["detection"],
+                                                       per_class=DETECTION_HEALTHY * scale.test_per_class)),
+                               ("onset", DatasetSpec(tier.replace(fault={"onset": list(DETECTION_ONSET)}),
+                                                     per_class=scale.test_per_class, seed=seeds["detection"] + 1))):
+                folder = out / "data" / f"{kind}_{PROTOCOLS[name]}"
+                generate(folder, spec, make_executor("process", workers))
+                held_out += list(Dataset(folder))
+            result[name] = score_detection(model.classifiers, detectors, held_out)
+        write_bytes(out / "detection.json", json.dumps({"protocols": result}).encode())
+
     def report() -> None:
         _report(out, seeds, asked, stages.done)
 
@@ -252,10 +284,11 @@ def reproduce(out: Path, scale: Scale | str = "quick", seed: int = 0, workers: i
         models = [(tuple(tiers), models_side_by_side)]
     work = [("train_data", dataset("train")), ("test_data", dataset("test")), ("lab_data", dataset("lab")),
             *models, ("evaluation", evaluation), ("switching", switching)]
-    if ladder:
-        work.append(("ladder", difficulty_ladder))
-        if "ladder" not in stages.done:
-            stages.done.pop("report", None)  # the report is written again, with the ladder
+    for wanted, name, stage in ((ladder, "ladder", difficulty_ladder), (detection, "detection", detection_stage)):
+        if wanted:
+            work.append((name, stage))
+            if name not in stages.done:
+                stages.done.pop("report", None)  # the report is written again, with it
     for name, stage in [*work, ("report", report)]:
         if isinstance(name, tuple):
             stages.run_together(name, stage, say)
@@ -306,6 +339,7 @@ def _report(out: Path, seeds: dict[str, int], asked: dict[str, Any],
         plot_per_class,
         plot_transfer,
     )
+    from qbot_lab.diagnosis.detection import format_detection, plot_roc
     from qbot_lab.study.switching import plot_switching
     from qbot_lab.study.table2 import format_dagger_lab, format_table2, markdown_table2
 
@@ -337,6 +371,10 @@ def _report(out: Path, seeds: dict[str, int], asked: dict[str, Any],
     shutil.copyfile(out / "model" / "dagger.png", figures / "dagger.png")
     if lab_rollouts:
         shutil.copyfile(out / "model_lab" / "dagger.png", figures / "dagger_lab_rollouts.png")
+    detection = out / "detection.json"
+    detection = json.loads(detection.read_text(encoding="utf-8"))["protocols"] if detection.exists() else None
+    if detection is not None:
+        plot_roc(detection[protocol], figures / "detection_roc.png")
     ladder = out / "ladder" / "ladder.json"
     if ladder.exists():
         ladder = json.loads(ladder.read_text(encoding="utf-8"))
@@ -351,6 +389,10 @@ def _report(out: Path, seeds: dict[str, int], asked: dict[str, Any],
         sections += [f"## Protocol `{name}`: {_DESCRIBE[name]}", markdown_table2(protocols[name]["methods"])]
         if lab_rollouts:
             sections.append(format_dagger_lab(protocols[name]["dagger_lab"], markdown=True))
+        if detection is not None:
+            sections += [f"### Detection: healthy runs and faults that begin in {DETECTION_ONSET[0]:g}-"
+                         f"{DETECTION_ONSET[1]:g} s (detectors calibrated on healthy design-tier runs)",
+                         format_detection(detection[name], markdown=True)]
     write_bytes(out / "table2.md", ("\n\n".join(sections) + "\n").encode())
 
     def dagger_log(entries: list) -> list:
@@ -380,6 +422,11 @@ def _report(out: Path, seeds: dict[str, int], asked: dict[str, Any],
         results["dagger_lab_rollouts"] = dagger_log(log_lab["epochs"])
     if ladder is not None:
         results["ladder"] = ladder
+    if detection is not None:  # the ROC curves stay in detection.json; their areas come along
+        for name, block in detection.items():
+            results["protocols"][name]["detection"] = {
+                method: {**b, "roc": {c: None if r is None else {"auc": r["auc"]} for c, r in b["roc"].items()}}
+                for method, b in block.items()}
     write_bytes(out / "results.json", json.dumps(results, indent=1).encode())
 
 
