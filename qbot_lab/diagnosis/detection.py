@@ -19,6 +19,7 @@ statistic at sample k is that of the window ending at k, and the FIR's look-ahea
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass
 from typing import Any
@@ -146,68 +147,90 @@ def site_decisions(classifier: Any, run: Run) -> tuple[np.ndarray, np.ndarray]:
     return classes, robots
 
 
+class _Evidence:
+    """What a classifier computes of one run for detection, each at most once whatever the detectors asking:
+    the statistic, the per-sample sites and the per-run class."""
+
+    def __init__(self, classifier: Any, run: Run):
+        self.classifier, self.run = classifier, run
+        self.values = statistic(classifier, run)
+
+    @functools.cached_property
+    def sites(self) -> tuple[np.ndarray, np.ndarray]:
+        return site_decisions(self.classifier, self.run)
+
+    @functools.cached_property
+    def decided(self) -> str:
+        from qbot_lab.diagnosis.scoring import decide
+
+        return decide(self.classifier.run_scores(self.run), self.classifier.classes_)
+
+    def verdict(self, detector: Detector) -> dict[str, Any]:
+        """:func:`diagnose`'s answer for ``detector``."""
+        alarm = detector.alarm(self.values)
+        if alarm is None:
+            return {"alarm": None, "alarm_s": None, "class": "healthy", "member": None}
+        robots = self.sites[1][alarm:]
+        after = robots[robots > 0]
+        return {"alarm": alarm, "alarm_s": float(self.run.t[alarm]), "class": self.decided,
+                "member": int(np.bincount(after).argmax()) if after.size else None}
+
+
 def diagnose(classifier: Any, detector: Detector, run: Run) -> dict[str, Any]:
     """Healthy or faulty, and since when: the first alarm (its sample and time in s; None: healthy throughout),
     then the class (the classifier's per-run decision) and the member most samples after the alarm locate it
     at."""
-    from qbot_lab.diagnosis.scoring import decide
-
-    alarm = detector.alarm(statistic(classifier, run))
-    if alarm is None:
-        return {"alarm": None, "alarm_s": None, "class": "healthy", "member": None}
-    _, robots = site_decisions(classifier, run)
-    after = robots[alarm:][robots[alarm:] > 0]
-    return {"alarm": alarm, "alarm_s": float(run.t[alarm]), "class": decide(classifier.run_scores(run),
-                                                                           classifier.classes_),
-            "member": int(np.bincount(after).argmax()) if after.size else None}
+    return _Evidence(classifier, run).verdict(detector)
 
 
-def score_detection(classifiers: dict[str, Any], detectors: dict[str, Detector], runs: Sequence[Run]
-                    ) -> dict[str, Any]:
-    """Per method with a detector: false alarms on the healthy runs (label ``none``), detections of the faulty
-    ones, the delay from each fault's onset to its alarm and to the first sample after it deciding the right
-    ``class@member`` (s), the detected runs whose diagnosis (:func:`diagnose`) names the right class and member,
-    and the four-class table (``none`` where no alarm was raised, else the method's per-run class)."""
+def score_detection(classifiers: dict[str, Any], detector_sets: dict[str, dict[str, Detector]],
+                    runs: Sequence[Run]) -> dict[str, dict[str, Any]]:
+    """Per set of detectors (calibrated, commissioned, ...) and method: false alarms on the healthy runs (label
+    ``none``), detections of the faulty ones, the delay from each fault's onset to its alarm and to the first
+    sample after it deciding the right ``class@member`` (s), the detected runs whose diagnosis (:func:`diagnose`)
+    names the right class and member, and the four-class table (``none`` where no alarm was raised, else the
+    method's per-run class). Each run's statistic, sites and class are computed once for every set."""
     from qbot_lab.diagnosis.scoring import score
     from qbot_lab.runs import fault_member
 
-    out = {}
     healthy = [run for run in runs if run.label == "none"]
-    for method, detector in detectors.items():
-        classifier = classifiers[method]
-        classes = list(classifier.classes_)
-        alarms, predicted, delays, to_correct, peaks, diagnosed = [], [], [], [], [], 0
-        for run in runs:
-            dt = float(run.t[1] - run.t[0])
-            values = statistic(classifier, run)
-            peaks.append(float(np.max(held(values, detector.hold))))
-            verdict = diagnose(classifier, detector, run)
-            alarm = verdict["alarm"]
-            alarms.append(alarm)
-            predicted.append("none" if alarm is None else verdict["class"])
-            if run.label == "none" or alarm is None:
-                continue
-            onset, member = float(run.meta["fault"].get("onset", 0.0)), fault_member(run.meta["fault"])
-            delays.append(alarm * dt - onset)
-            diagnosed += int(verdict["class"] == run.label and verdict["member"] == member)
-            decided, located = site_decisions(classifier, run)
-            right = np.flatnonzero((np.arange(run.samples) >= alarm) & (decided == classes.index(run.label))
-                                   & (located == member))
-            to_correct.append(float(right[0] * dt - onset) if right.size else None)
-        false = sum(a is not None for a, run in zip(alarms, runs) if run.label == "none")
-        hours = sum(float(run.t[-1] - run.t[0]) for run in healthy) / 3600.0
-        faulty = len(runs) - len(healthy)
-        reached = [d for d in to_correct if d is not None]
-        out[method] = {
-            "healthy_runs": len(healthy), "false_alarms": int(false),
-            "false_alarms_per_hour": false / hours if hours else None,
-            "fault_runs": faulty, "detected": len(delays),
-            "delay_s": _spread(delays), "to_correct_s": _spread(reached),
-            "correct_after_detection": diagnosed,
-            "four_class": score([run.label for run in runs], predicted, ["none", *classes]),
-            "threshold": detector.threshold,
-            "roc": _roc([run.label for run in runs], peaks, classes),
-        }
+    hours = sum(float(run.t[-1] - run.t[0]) for run in healthy) / 3600.0
+    labels = [run.label for run in runs]
+    evidence = {method: [_Evidence(classifiers[method], run) for run in runs]
+                for method in dict.fromkeys(m for detectors in detector_sets.values() for m in detectors)}
+    out: dict[str, dict[str, Any]] = {}
+    for name, detectors in detector_sets.items():
+        out[name] = {}
+        for method, detector in detectors.items():
+            classes = list(classifiers[method].classes_)
+            false, predicted, delays, to_correct, peaks, diagnosed = 0, [], [], [], [], 0
+            for run, facts in zip(runs, evidence[method]):
+                peaks.append(float(np.max(held(facts.values, detector.hold))))
+                verdict = facts.verdict(detector)
+                alarm = verdict["alarm"]
+                predicted.append("none" if alarm is None else verdict["class"])
+                if run.label == "none" or alarm is None:
+                    false += run.label == "none" and alarm is not None
+                    continue
+                dt = float(run.t[1] - run.t[0])
+                onset, member = float(run.meta["fault"].get("onset", 0.0)), fault_member(run.meta["fault"])
+                delays.append(alarm * dt - onset)
+                diagnosed += int(verdict["class"] == run.label and verdict["member"] == member)
+                decided, located = facts.sites
+                right = np.flatnonzero((np.arange(run.samples) >= alarm) & (decided == classes.index(run.label))
+                                       & (located == member))
+                if right.size:
+                    to_correct.append(float(right[0] * dt - onset))
+            out[name][method] = {
+                "healthy_runs": len(healthy), "false_alarms": int(false),
+                "false_alarms_per_hour": false / hours if hours else None,
+                "fault_runs": len(runs) - len(healthy), "detected": len(delays),
+                "delay_s": _spread(delays), "to_correct_s": _spread(to_correct),
+                "correct_after_detection": diagnosed,
+                "four_class": score(labels, predicted, ["none", *classes]),
+                "threshold": detector.threshold,
+                "roc": _roc(labels, peaks, classes),
+            }
     return out
 
 

@@ -1,10 +1,10 @@
 """A trained model folder (``qbot-lab train``): its format, its experts and novices loaded safely, and scoring.
 
 A model folder holds ``expert.json`` (both experts' taps, the D0 experiment's configuration and platform),
-``detection.json`` where a detector has been calibrated for it (``qbot-lab detect``),
-``novice_d0.{pt,json}``, ``round-NNN.{pt,json}`` per DAgger epoch, ``novice.{pt,json}`` (the final DAgger novice),
-``aggregate-NNN.json`` (which rollout samples each epoch added), ``log.json`` and ``dagger.png``. Checkpoints are
-``state_dict`` plus JSON, loaded with ``weights_only=True``."""
+``detection.json`` where a detector has been calibrated for it (``qbot-lab detect``), ``novice_d0.{pt,json}``,
+``round-NNN.{pt,json}`` per DAgger epoch, ``dagger.{pt,json}`` (the final DAgger novice; ``novice.{pt,json}`` in
+folders of earlier versions), ``aggregate-NNN.json`` (which rollout samples each epoch added), ``log.json`` and
+``dagger.png``. Checkpoints are ``state_dict`` plus JSON, loaded with ``weights_only=True``."""
 
 from __future__ import annotations
 
@@ -223,9 +223,8 @@ def evaluate_model(model: Model | Path, runs: Sequence[Run]) -> dict[str, Any]:
     if model.detectors:
         from qbot_lab.diagnosis.detection import score_detection
 
-        extra["detection"] = score_detection(model.classifiers, model.detectors, runs)
-        if model.commissioned:
-            extra["detection_commissioned"] = score_detection(model.classifiers, model.commissioned, runs)
+        sets = {"detection": model.detectors, "detection_commissioned": model.commissioned}
+        extra = score_detection(model.classifiers, {k: v for k, v in sets.items() if v}, runs)
         runs = [run for run in runs if run.label != "none"]  # the classification tables: the fault runs
         truth = [run.label for run in runs]
     methods, run_scores, timings = {}, {}, {}

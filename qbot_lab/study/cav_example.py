@@ -31,11 +31,8 @@ def _located_norms(classifier, run: Run) -> tuple[np.ndarray, np.ndarray, int]:
     """Per sample, the class norms at the robot located at that sample, (classes, N); the located robot (N,);
     and where each sample's window starts relative to it (0: k..k+w, the expert; -w: k-w..k, the novice)."""
     if isinstance(classifier, TransmissibilityExpert):
-        anomaly = classifier.anomaly(run)
-        targets = [d.target for d in classifier.detectors_]
-        per_target = np.stack([classifier.class_norms(run, t) for t in targets])  # (targets, classes, N)
-        located = np.argmax(np.where(np.isnan(anomaly), -np.inf, anomaly), axis=0)
-        return per_target[located, :, np.arange(run.samples)].T, np.array(targets)[located], 0
+        norms, robots, _ = classifier.located_norms(run)
+        return norms, robots, 0
     norms = classifier.class_norms(run, per_sample=True)
     return norms, np.full(run.samples, -1), -classifier.params.window
 

@@ -273,7 +273,7 @@ def reproduce(out: Path, scale: Scale | str = "quick", seed: int = 0, workers: i
                 folder = out / "data" / f"{kind}_{PROTOCOLS[name]}"
                 generate(folder, spec, make_executor("process", workers))
                 held_out += list(Dataset(folder))
-            result[name] = score_detection(model.classifiers, detectors, held_out)
+            result[name] = score_detection(model.classifiers, {name: detectors}, held_out)[name]
         write_bytes(out / "detection.json", json.dumps({"protocols": result}).encode())
 
     def report() -> None:

@@ -275,17 +275,23 @@ class TransmissibilityExpert:
         """Per class, the mean residual norm over the run at the located robot: the per-run decision's basis."""
         return np.nanmean(self.class_norms(run, self.locate(run), per_sample=False), axis=1)
 
-    def site_decisions(self, run: Run) -> tuple[np.ndarray, np.ndarray]:
-        """Per sample, the decided class (index into :attr:`classes_`, -1 where a norm is undefined) and the robot
-        it is located at, both on the window k .. k + w, the robot located per sample."""
+    def located_norms(self, run: Run) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Per sample, the class norms at the robot located on the window k .. k + w (classes, N), that robot
+        (N,), and whether any detector's norm is defined there (N,)."""
         anomaly = self.anomaly(run)
         targets = [d.target for d in self.detectors_]
         per_target = np.stack([self.class_norms(run, t) for t in targets])  # (targets, classes, N)
         at = np.argmax(np.where(np.isnan(anomaly), -np.inf, anomaly), axis=0)
-        norms = per_target[at, :, np.arange(run.samples)].T
-        defined = ~np.any(np.isnan(norms), axis=0) & ~np.all(np.isnan(anomaly), axis=0)
+        return (per_target[at, :, np.arange(run.samples)].T, np.asarray(targets)[at],
+                ~np.all(np.isnan(anomaly), axis=0))
+
+    def site_decisions(self, run: Run) -> tuple[np.ndarray, np.ndarray]:
+        """Per sample, the decided class (index into :attr:`classes_`, -1 where a norm is undefined) and the robot
+        it is located at, both on the window k .. k + w, the robot located per sample."""
+        norms, robots, located = self.located_norms(run)
+        defined = ~np.any(np.isnan(norms), axis=0) & located
         return (np.where(defined, np.argmin(np.where(np.isnan(norms), np.inf, norms), axis=0), -1),
-                np.where(defined, np.asarray(targets)[at], -1))
+                np.where(defined, robots, -1))
 
     def decisions(self, run: Run) -> np.ndarray:
         """Per-sample decisions (indices into :attr:`classes_`, -1 where a norm is undefined), located per run."""
