@@ -40,7 +40,7 @@ def file_digest(path: Path) -> str:
 
 def compose_platoon(
     robots: int, spacing: float, timestep: float, robot_xml: Path | None = None,
-    edit: Callable[[mujoco.MjSpec], None] | None = None, userdata: int = 0,
+    edit: Callable[[mujoco.MjSpec, int], None] | None = None, userdata: int = 0,
 ) -> mujoco.MjModel:
     """The platoon scene: ``robots`` copies of the robot on the arena floor, in a line along +x.
 
@@ -55,7 +55,8 @@ def compose_platoon(
     robot_xml : Path, optional
         A robot MJCF to use instead of the packaged QBot 2e (same joint and actuator names).
     edit : callable, optional
-        Called with each robot's spec before it is attached (the lab tier's changes to the robot).
+        ``edit(spec, index)``, called with each robot's spec and its index (0-based) before it is attached (the
+        lab tier's changes to the robot, the look of pictures).
     userdata : int
         Doubles of ``mjData.userdata`` per simulation (the compiled wheel loop's state).
     """
@@ -69,7 +70,7 @@ def compose_platoon(
     for index in range(robots):
         spec = first if index == 0 else load_spec(robot_path)  # a body can be attached from one spec only once
         if edit is not None:
-            edit(spec)
+            edit(spec, index)
         base = spec.body(ROOT_BODY)
         if base is None:
             raise AssetError(f"robot MJCF {robot_path} has no body named {ROOT_BODY!r}")

@@ -70,7 +70,7 @@ def _robot_edit(lab: LabConfig | None, frame_rate: float | None):
     if lab is None and frame_rate is None:
         return None
 
-    def edit(spec) -> None:
+    def edit(spec, index: int) -> None:  # every robot alike
         if lab is not None and lab.caster_friction:
             for name in CASTERS:
                 spec.geom(name).condim = 3

@@ -77,11 +77,9 @@ def platoon_model(run: Run):
     from qbot_lab.paths import asset_path
     from qbot_lab.sim.scene import ROOT_BODY, compose_platoon, load_spec
 
-    robots = iter(range(run.robots))
-
-    def dress(spec) -> None:  # called once per robot, in order
+    def dress(spec, index: int) -> None:
         look = load_spec(asset_path(LOOK_XML))
-        colour = robot_colour(next(robots)).lstrip("#")
+        colour = robot_colour(index).lstrip("#")
         for part in ("band", "marker"):
             look.geom(part).rgba = [int(colour[k : k + 2], 16) / 255 for k in (0, 2, 4)] + [1.0]
         spec.body(ROOT_BODY).add_frame().attach_body(look.body("look"), "look_", "")

@@ -17,8 +17,8 @@ from __future__ import annotations
 
 import json
 import time
-from contextlib import nullcontext
 from collections.abc import Callable, Sequence
+from contextlib import nullcontext
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -28,12 +28,12 @@ import numpy as np
 from qbot_lab.config import to_mapping
 from qbot_lab.data.platforms import platform_of
 from qbot_lab.diagnosis.expert.classifier import TransmissibilityExpert
+from qbot_lab.diagnosis.expert.fitting import fit_experts
 from qbot_lab.diagnosis.models import TrainingLog, read_expert_file, write_expert_file
 from qbot_lab.diagnosis.novice.causal import Novice, NoviceParams, operator_specs
-from qbot_lab.diagnosis.expert.fitting import fit_experts
+from qbot_lab.diagnosis.scoring import decide, score
 from qbot_lab.diagnosis.training.rollouts import (disagreement, expert_decisions, record_aggregate,
                                                   replay_aggregate, rollouts, training_samples)
-from qbot_lab.diagnosis.scoring import decide, score
 from qbot_lab.diagnosis.training.config import YAW_SIGNALS, BetaSchedule, Stopwatch, TrainingConfig, rollout_config
 from qbot_lab.errors import QbotLabError
 from qbot_lab.runs import Run, write_bytes
