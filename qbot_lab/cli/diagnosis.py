@@ -47,7 +47,7 @@ def register(commands) -> None:
                         help="samples the statistic must stay above its threshold before an alarm (default 5)")
     detect.add_argument("--seed", type=seed, default=0, help="seed of the calibration runs (default 0)")
     detect.add_argument("--commission", type=Path,
-                        help="a dataset of at most 10 healthy runs of the robots themselves (the lab tier): "
+                        help="a dataset of 10 healthy runs of the robots themselves (the lab tier): "
                              "calibrated again on them alone, reported as a row of its own")
     detect.set_defaults(handler=detect_command)
 
@@ -129,15 +129,13 @@ def detect_command(args: argparse.Namespace) -> None:
     commissioned = None
     if args.commission is not None:  # checked before the calibration runs are simulated
         lab, _ = load_datasets([args.commission])
-        if len(lab) > 10 or any(run.label != "none" for run in lab):
-            raise QbotLabError(f"--commission takes at most 10 healthy runs (class none); {args.commission} holds "
+        # at most 10 runs of the robots are allowed, and a calibration takes at least 10
+        if len(lab) != 10 or any(run.label != "none" for run in lab):
+            raise QbotLabError(f"--commission takes 10 healthy runs (class none); {args.commission} holds "
                                f"{len(lab)} runs of {', '.join(sorted({run.label for run in lab}))}")
     runs = healthy_runs(model.config, args.runs, args.seed)
     detectors = calibrate_methods(model.classifiers, runs, args.rate, args.hold)
     if args.commission is not None:
-        if len(lab) < 10:
-            raise QbotLabError(f"--commission needs 10 healthy runs to calibrate on, {args.commission} holds "
-                               f"{len(lab)}")
         commissioned = calibrate_methods(model.classifiers, lab, args.rate, args.hold)
     about = {"tier": "training", "runs": len(runs), "seed": args.seed, "rate_per_hour": args.rate,
              "hold": args.hold, "commission": str(args.commission) if commissioned else None}
