@@ -9,8 +9,8 @@ The threshold is calibrated on healthy runs of the training tier alone, to a fal
 operation: the largest held statistic of a healthy run follows an extreme-value law, a Gumbel fitted to those
 maxima (:func:`scipy.stats.gumbel_r.fit`) gives the level a run of ``T`` s exceeds with probability
 ``rate * T / 3600``, and that level is the threshold. A few hundred healthy runs cannot show a rate of one alarm in
-ten hours by counting; the fitted tail extrapolates it, and how many calibration runs lie above the threshold is
-kept beside it (Basseville and Nikiforov, *Detection of Abrupt Changes*, 1993, Ch. 2 frames the trade-off of
+ten hours by counting; the fitted tail extrapolates it, and the threshold is never below the largest maximum the
+calibration runs showed (Basseville and Nikiforov, *Detection of Abrupt Changes*, 1993, Ch. 2 frames the trade-off of
 false alarms against delay).
 
 The novices' statistic is causal (the window ``k - w .. k``); the offline expert's windows are noncausal, so its
