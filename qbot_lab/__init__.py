@@ -36,6 +36,8 @@ _EXPORTS = {
     "Dataset": "qbot_lab.data.dataset",
     "DatasetSpec": "qbot_lab.data.dataset",
     "generate": "qbot_lab.data.dataset",
+    "import_recordings": "qbot_lab.recordings.transfer",
+    "export_runs": "qbot_lab.recordings.transfer",
     "CAVConfig": "qbot_lab.cav.config",
     "TrainingConfig": "qbot_lab.diagnosis.training.config",
     "DaggerTrainer": "qbot_lab.diagnosis.training.dagger",

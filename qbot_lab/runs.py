@@ -15,11 +15,13 @@ import numpy as np
 
 from .errors import RunFileError
 
-__all__ = ["fault_member", "SCHEMA_VERSION", "Run", "run_bytes", "save_run", "load_run", "write_bytes", "atomic_write",
-           "check_writable"]
+__all__ = ["fault_member", "UNLABELLED", "SCHEMA_VERSION", "Run", "run_bytes", "save_run", "load_run", "write_bytes",
+           "atomic_write", "check_writable"]
 
 #: Version of the run-file layout; a file with another version is refused on load.
 SCHEMA_VERSION = 1
+#: The label of a run recorded without one (an imported recording; ``qbot-lab classify`` decides it).
+UNLABELLED = "unlabelled"
 
 
 @dataclass(frozen=True)
@@ -44,7 +46,7 @@ class Run:
         Sequence number (sample index) of the V2V message each follower holds at each sample; -1 before the
         first arrives.
     label : str
-        The fault class (``"none"`` for a healthy run).
+        The fault class (``"none"`` for a healthy run, :data:`UNLABELLED` for a recording nobody labelled).
     meta : dict
         Configuration, seed, drawn fault parameters, model digest and package versions.
     gyro : ndarray, shape (R, N), optional

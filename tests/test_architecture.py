@@ -11,8 +11,8 @@ import qbot_lab
 PACKAGE = Path(qbot_lab.__file__).resolve().parent
 
 #: Layers, lowest first: a module may import its own layer and those below, never one above.
-LAYERS = {"core": 0, "sim": 1, "cav": 1, "data": 2, "loop": 3, "diagnosis": 4, "study": 5, "viz": 6, "cli": 7,
-          "__main__": 8}
+LAYERS = {"core": 0, "sim": 1, "cav": 1, "data": 2, "recordings": 2, "loop": 3, "diagnosis": 4, "study": 5, "viz": 6,
+          "cli": 7, "__main__": 8}
 
 
 def _modules() -> dict[str, Path]:

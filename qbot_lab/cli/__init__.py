@@ -1,20 +1,20 @@
-"""The ``qbot-lab`` command line: one module per command group (:mod:`.runs`, :mod:`.data`, :mod:`.diagnosis`,
-:mod:`.study`, :mod:`.viz`, :mod:`.cav`); handlers parse and print, the library does the work. Bad input exits 2
-with one line."""
+"""The ``qbot-lab`` command line: one module per command group (:mod:`.runs`, :mod:`.data`, :mod:`.recordings`,
+:mod:`.diagnosis`, :mod:`.study`, :mod:`.viz`, :mod:`.cav`); handlers parse and print, the library does the work.
+Bad input exits 2 with one line."""
 
 from __future__ import annotations
 
 import argparse
 import sys
 
-from qbot_lab.cli import cav, data, diagnosis, runs, study, viz
+from qbot_lab.cli import cav, data, diagnosis, recordings, runs, study, viz
 from qbot_lab.cli.args import Parser
 from qbot_lab.errors import QbotLabError
 
 __all__ = ["main", "build_parser"]
 
 #: The command groups, in the order their commands are listed by ``qbot-lab --help``.
-GROUPS = (runs, data, diagnosis, study, viz, cav)
+GROUPS = (runs, data, recordings, diagnosis, study, viz, cav)
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -32,8 +32,6 @@ def register(commands) -> None:
 
 
 def dataset_command(args: argparse.Namespace) -> None:
-
-
     from qbot_lab.data.dataset import DatasetSpec
     from qbot_lab.data.executors import make_executor
     from qbot_lab.errors import ConfigError

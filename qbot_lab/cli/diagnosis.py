@@ -1,4 +1,4 @@
-"""``qbot-lab expert``, ``train``, ``evaluate`` and ``add-class``: the classifiers."""
+"""``qbot-lab expert``, ``train``, ``evaluate``, ``classify``, ``detect`` and ``add-class``: the classifiers."""
 
 from __future__ import annotations
 
@@ -35,6 +35,15 @@ def register(commands) -> None:
     evaluate.add_argument("--roc", type=Path, help="with a calibrated detector and healthy runs among the data: the "
                           "detection statistic's ROC per method and fault class, as a PNG here")
     evaluate.set_defaults(handler=evaluate_command)
+
+    classify = commands.add_parser("classify", help="decide unlabelled runs (an imported recording): class, member "
+                                   "and, with a calibrated detector, the alarm time")
+    classify.add_argument("--model", type=Path, required=True, help="model folder (qbot-lab train)")
+    classify.add_argument("--data", type=Path, nargs="+", required=True, help="dataset folder(s) (qbot-lab import)")
+    classify.add_argument("--method", default="dagger", help="which classifier decides (default dagger, the online "
+                          "novice; transmissibility_extended: the offline expert)")
+    classify.add_argument("--out", type=Path, help="write the decisions as JSON here")
+    classify.set_defaults(handler=classify_command)
 
     detect = commands.add_parser("detect", help="calibrate a model's fault detectors to a false-alarm rate on "
                                  "healthy runs of its training tier (detection.json)")
@@ -193,4 +202,33 @@ def evaluate_command(args: argparse.Namespace) -> None:
         print(f"wrote {roc}")
     if out is not None:
         write_bytes(out, json.dumps(results, indent=1, sort_keys=True).encode())
+        print(f"wrote {out}")
+
+
+def classify_command(args: argparse.Namespace) -> None:
+    import json
+
+    from qbot_lab.data.dataset import Dataset
+    from qbot_lab.diagnosis.models import check_compatible, load_model
+    from qbot_lab.runs import check_writable, write_bytes
+
+    out = check_writable(args.out) if args.out else None
+    model = load_model(args.model)
+    rows = []
+    for folder in args.data:
+        dataset = Dataset(folder)
+        check_compatible(model, dataset.config, folder)
+        for i, entry in enumerate(dataset.entries):
+            answer = model.classify(dataset.run(i), args.method)
+            rows.append({"data": str(folder), "file": entry["file"], "label": entry["label"], **answer})
+    print(f"{len(rows)} runs, model {args.model}, method {args.method}")
+    width = max(len(r["file"]) for r in rows)
+    print(f"{'run':<{width}}  {'decision':<14} {'alarm (s)':>9}  label")
+    for r in rows:
+        decision = r["class"] if r["member"] is None else f"{r['class']}@{r['member']}"
+        alarm = "-" if r["alarm_s"] is None else f"{r['alarm_s']:.1f}"
+        print(f"{r['file']:<{width}}  {decision:<14} {alarm:>9}  {r['label']}")
+    if out is not None:
+        data = {"kind": "qbot_lab.decisions", "model": str(args.model), "method": args.method, "runs": rows}
+        write_bytes(out, json.dumps(data, indent=1).encode())
         print(f"wrote {out}")

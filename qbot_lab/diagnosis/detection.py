@@ -170,10 +170,14 @@ class _Evidence:
         alarm = detector.alarm(self.values)
         if alarm is None:
             return {"alarm": None, "alarm_s": None, "class": "healthy", "member": None}
-        robots = self.sites[1][alarm:]
-        after = robots[robots > 0]
         return {"alarm": alarm, "alarm_s": float(self.run.t[alarm]), "class": self.decided,
-                "member": int(np.bincount(after).argmax()) if after.size else None}
+                "member": located_member(self.sites[1][alarm:])}
+
+
+def located_member(robots: np.ndarray) -> int | None:
+    """The member most of the per-sample locations ``robots`` (1-based; 0 or -1: none) place a fault at."""
+    located = robots[robots > 0]
+    return int(np.bincount(located).argmax()) if located.size else None
 
 
 def diagnose(classifier: Any, detector: Detector, run: Run) -> dict[str, Any]:

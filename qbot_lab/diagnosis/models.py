@@ -17,10 +17,10 @@ from qbot_lab.data.platforms import config_from_mapping
 from qbot_lab.diagnosis.expert.classifier import TransmissibilityExpert
 from qbot_lab.diagnosis.novice.causal import CheckpointError, Novice
 from qbot_lab.diagnosis.scoring import decide, score
-from qbot_lab.runs import Run, write_bytes
+from qbot_lab.runs import UNLABELLED, Run, write_bytes
 
-__all__ = ["Model", "load_model", "current_keys", "evaluate_model", "experiment_config", "read_expert_file",
-           "write_expert_file", "TrainingLog"]
+__all__ = ["Model", "load_model", "check_compatible", "current_keys", "evaluate_model", "experiment_config",
+           "read_expert_file", "write_expert_file", "TrainingLog"]
 
 #: Table 2 method keys and where each comes from in a model folder.
 METHODS = ("transmissibility", "transmissibility_extended", "novice_d0", "dagger")
@@ -158,6 +158,34 @@ class Model(Mapping):
         return {key: verdict[key] for key in ("alarm_s", "class", "member")}
 
 
+    def classify(self, run: Run, method: str = "dagger") -> dict[str, Any]:
+        """One run's answer, for runs nobody labelled: with a calibrated detector, :meth:`diagnose`'s (healthy
+        until the alarm); without, the class ``method`` decides for the run, located where most of its samples
+        place it (``alarm_s`` None)."""
+        if method in self.detectors:
+            return self.diagnose(run, method)
+        from qbot_lab.diagnosis.detection import located_member, site_decisions
+
+        classifier = self._method(method)
+        return {"alarm_s": None, "class": decide(classifier.run_scores(run), classifier.classes_),
+                "member": located_member(site_decisions(classifier, run)[1])}
+
+
+def check_compatible(model: Model, config: Any, what: Any) -> None:
+    """Raise unless runs of experiment configuration ``config`` (``what`` names them) suit ``model``: the same
+    platform, platoon size and sample time as its D0."""
+    mine, theirs = model.config, config
+    if type(mine) is not type(theirs):
+        raise CheckpointError(f"{what} holds runs of another platform than the model's")
+    if hasattr(mine, "sim") and mine.sim.sample_time != theirs.sim.sample_time:
+        raise CheckpointError(f"{what} is sampled every {theirs.sim.sample_time:g} s, the model every "
+                              f"{mine.sim.sample_time:g} s: import the recordings with sample_time = "
+                              f"{mine.sim.sample_time:g}")
+    if hasattr(mine, "platoon") and hasattr(mine.platoon, "robots") and mine.platoon.robots != theirs.platoon.robots:
+        raise CheckpointError(f"{what} holds platoons of {theirs.platoon.robots} robots, the model's of "
+                              f"{mine.platoon.robots}")
+
+
 def load_model(folder: Path) -> Model:
     """The model in a folder written by ``qbot-lab train`` (or :func:`qbot_lab.train`), checkpoints read with
     ``weights_only=True``."""
@@ -216,6 +244,9 @@ def evaluate_model(model: Model | Path, runs: Sequence[Run]) -> dict[str, Any]:
     classes = model.classes_
     truth = [run.label for run in runs]
     unknown = sorted(set(truth) - set(classes) - ({"none"} if model.detectors else set()))
+    if UNLABELLED in unknown:
+        raise CheckpointError(f"{truth.count(UNLABELLED)} of the runs are unlabelled: qbot-lab classify decides them "
+                              "(evaluate needs labels)")
     if unknown:
         hint = " (healthy runs need a calibrated detector: qbot-lab detect)" if unknown == ["none"] else ""
         raise CheckpointError(f"the runs hold class(es) {', '.join(unknown)} the model was not trained on{hint}")

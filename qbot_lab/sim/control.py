@@ -6,9 +6,12 @@ whose last entry order is (left, right).
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 
-from qbot_lab.sim.scene import RobotGeometry
+if TYPE_CHECKING:  # the encoders' constants are read by modules that do not load MuJoCo
+    from qbot_lab.sim.scene import RobotGeometry
 
 __all__ = [
     "COUNTS_PER_WHEEL_TURN",
