@@ -25,6 +25,7 @@ import numpy as np
 
 from qbot_lab.recordings.recording import (NS, Encoders, Messages, Recording, RecordingError, RobotRecording, Series,
                                            hardware_times)
+from qbot_lab.recordings.tables import at_steps
 
 __all__ = ["ROS1", "ROS2", "topics_for", "read_bag", "write_bag"]
 
@@ -318,8 +319,9 @@ def write_bag(recording: Recording, path: Path, version: str, storage: str = "mc
         streams.append((topics["core"], "core", enc.time_ns,
                         {"stamp": stamp_ms, "left": enc.left % 65536, "right": enc.right % 65536}))
         entry = {"name": robot.name, "core": topics["core"]}
-        if robot.gyro is not None:
-            streams.append((topics["imu"], "imu", robot.gyro.time_ns, {"gyro": robot.gyro.values}))
+        if robot.gyro is not None:  # published with every sensor packet, as the Kobuki does
+            gyro = at_steps(robot.gyro.values, robot.gyro.time_ns, enc.time_ns)
+            streams.append((topics["imu"], "imu", enc.time_ns, {"gyro": gyro}))
             entry["imu"] = topics["imu"]
         if robot.pose is not None:
             heading = robot.pose.values[:, 2]

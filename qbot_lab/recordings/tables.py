@@ -15,7 +15,7 @@ import numpy as np
 from qbot_lab.recordings.recording import (NS, Encoders, Messages, RecordingError, RobotRecording, Series,
                                            hardware_times)
 
-__all__ = ["COLUMNS", "REQUIRED", "robot_from_columns", "robot_to_columns"]
+__all__ = ["COLUMNS", "REQUIRED", "robot_from_columns", "robot_to_columns", "at_steps"]
 
 #: Every column a robot's table may hold, in the order the exporters write them.
 COLUMNS = ("time", "right", "left", "stamp", "gyro", "seq", "speed", "x", "y", "heading", "reference")
@@ -59,7 +59,7 @@ def robot_from_columns(name: str, columns: dict[str, np.ndarray], counter_modulu
     return RobotRecording(name=name, encoders=encoders, gyro=gyro, held=held, pose=pose), reference
 
 
-def _steps(values_at_samples: np.ndarray, sample_ns: np.ndarray, step_ns: np.ndarray) -> np.ndarray:
+def at_steps(values_at_samples: np.ndarray, sample_ns: np.ndarray, step_ns: np.ndarray) -> np.ndarray:
     """Values known at sample times, at every logger step (linear between samples, exact at them)."""
     out = np.interp((step_ns - sample_ns[0]).astype(float), (sample_ns - sample_ns[0]).astype(float),
                     values_at_samples)
@@ -78,7 +78,7 @@ def robot_to_columns(robot: RobotRecording, origin_ns: int, reference: Series | 
     columns = {"time": (steps - origin_ns) / NS, "right": enc.right.astype(np.float64),
                "left": enc.left.astype(np.float64), "stamp": (steps - steps[0]) / NS}
     if robot.gyro is not None:
-        columns["gyro"] = _steps(robot.gyro.values, robot.gyro.time_ns, steps)
+        columns["gyro"] = at_steps(robot.gyro.values, robot.gyro.time_ns, steps)
     if robot.held is not None:
         index = np.searchsorted(robot.held.time_ns, steps, side="right") - 1
         safe = np.maximum(index, 0)
@@ -87,8 +87,8 @@ def robot_to_columns(robot: RobotRecording, origin_ns: int, reference: Series | 
     if robot.pose is not None:
         heading = np.unwrap(robot.pose.values[:, 2])
         for k, column in enumerate(("x", "y")):
-            columns[column] = _steps(robot.pose.values[:, k], robot.pose.time_ns, steps)
-        columns["heading"] = np.angle(np.exp(1j * _steps(heading, robot.pose.time_ns, steps)))
+            columns[column] = at_steps(robot.pose.values[:, k], robot.pose.time_ns, steps)
+        columns["heading"] = np.angle(np.exp(1j * at_steps(heading, robot.pose.time_ns, steps)))
     if reference is not None:  # the value sent last by each step (a sample-and-hold signal)
         index = np.maximum(np.searchsorted(reference.time_ns, steps, side="right") - 1, 0)
         columns["reference"] = np.asarray(reference.values, dtype=np.float64)[index]
