@@ -298,3 +298,13 @@ def test_imported_runs_are_classified_as_the_originals(tmp_path, capsys):
     generate(tmp_path / "fast", DatasetSpec(short, classes=("motor",), per_class=1, seed=1))
     assert main(["classify", "--model", str(tmp_path / "model"), "--data", str(tmp_path / "fast")]) == 2
     assert "sampled every 0.05 s, the model every 0.1 s" in capsys.readouterr().err
+
+
+def test_mat_v4_logs_are_read_as_v5_are(runs, exported, tmp_path):
+    from scipy.io import loadmat, savemat
+
+    folder = _copy(exported, "quarc-mat", tmp_path)
+    for path in (folder / "runs" / "run").glob("*.mat"):
+        savemat(path, {"data": loadmat(path)["data"]}, format="4")
+    import_recordings(folder / "recordings.toml", tmp_path / "d")
+    assert_same(runs[1], next(iter(Dataset(tmp_path / "d"))))
