@@ -16,7 +16,7 @@ import numpy as np
 from .errors import RunFileError
 
 __all__ = ["fault_member", "UNLABELLED", "SCHEMA_VERSION", "Run", "run_bytes", "save_run", "load_run", "write_bytes",
-           "atomic_write", "check_writable"]
+           "atomic_write", "check_writable", "current_umask"]
 
 #: Version of the run-file layout; a file with another version is refused on load.
 SCHEMA_VERSION = 1
@@ -122,7 +122,8 @@ def check_writable(path: Path) -> Path:
     return path
 
 
-def _umask() -> int:
+def current_umask() -> int:
+    """The process's file-mode creation mask (read without changing it for longer than the call)."""
     mask = os.umask(0o022)
     os.umask(mask)
     return mask
@@ -136,7 +137,7 @@ def atomic_write(path: Path, write) -> None:
     path = Path(path)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
     try:
-        os.fchmod(fd, 0o666 & ~_umask())  # mkstemp makes 0600; a result file gets the usual permissions
+        os.fchmod(fd, 0o666 & ~current_umask())  # mkstemp makes 0600; a result file gets the usual permissions
         with os.fdopen(fd, "wb") as handle:
             write(handle)
             handle.flush()

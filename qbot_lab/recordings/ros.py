@@ -70,7 +70,11 @@ def topics_for(robot: str, version: str) -> dict[str, str]:
 @functools.cache
 def _typestore(version: str):
     """The ROS version's standard types and the two registered here (made once: its codecs are generated)."""
-    from rosbags.typesys import Stores, get_types_from_msg, get_typestore
+    try:
+        import mcap  # noqa: F401  (the MCAP index reader's)
+        from rosbags.typesys import Stores, get_types_from_msg, get_typestore
+    except ModuleNotFoundError as exc:
+        raise RecordingError(f"ROS bags need the {exc.name} library: pip install 'qbot_lab[ros]'") from None
 
     store = get_typestore(Stores.ROS1_NOETIC if version == ROS1 else Stores.ROS2_HUMBLE)
     header = "Header" if version == ROS1 else "std_msgs/Header"

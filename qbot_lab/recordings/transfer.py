@@ -18,7 +18,7 @@ from typing import Any
 
 from qbot_lab.recordings.manifest import ImportManifest, manifest_text, read_manifest
 from qbot_lab.recordings.recording import NS, Kinematics, Recording, RecordingError, from_run, to_run
-from qbot_lab.runs import Run, run_bytes
+from qbot_lab.runs import Run, current_umask, run_bytes
 
 __all__ = ["EXPORT_FORMATS", "read_recording", "import_recordings", "export_runs", "EPOCH_NS"]
 
@@ -73,17 +73,11 @@ def _publish(out: Path, fill: Callable[[Path], None]) -> None:
     temporary = Path(tempfile.mkdtemp(prefix=f".{out.name}.", dir=out.parent))
     try:
         fill(temporary)
-        os.chmod(temporary, 0o777 & ~_umask())
+        os.chmod(temporary, 0o777 & ~current_umask())  # mkdtemp makes 0700
         os.rename(temporary, out)
     except BaseException:
         shutil.rmtree(temporary, ignore_errors=True)
         raise
-
-
-def _umask() -> int:
-    mask = os.umask(0o022)
-    os.umask(mask)
-    return mask
 
 
 def import_recordings(manifest_path: Path, out: Path, progress: Callable[[int, int], None] | None = None
