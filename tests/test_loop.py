@@ -200,11 +200,15 @@ def test_the_closed_loop_command_writes_its_results(model, tmp_path):
     assert main(["closed-loop", "--model", str(model), "--per-class", "2", "--no-video", "--out", str(out)]) == 0
     result = json.loads((out / "closed_loop.json").read_text())
     assert set(result["drivers"]) == {"none", "oracle", "novice_d0", "dagger"}
-    for driver in result["drivers"].values():
+    assert result["classes"][-1] == "none"  # healthy platoons too: every mitigation there is a false one
+    for name, driver in result["drivers"].items():
         assert set(driver) == set(result["classes"])
         for scores in driver.values():
-            assert set(scores) == {"spacing_rms", "closest", "collisions", "correct_decisions"}
+            assert set(scores) == {"spacing_rms", "closest", "collisions", "correct_decisions", "mitigated"}
             assert 0.0 <= scores["correct_decisions"] <= 1.0 and scores["spacing_rms"] > 0
+            assert 0 <= scores["mitigated"] <= 2
+        if name in ("none", "oracle"):
+            assert driver["none"]["mitigated"] == 0 and driver["none"]["correct_decisions"] == 1.0
     assert (out / "spacing.png").stat().st_size > 0
     # the same folder asked otherwise is refused before anything runs
     assert main(["closed-loop", "--model", str(model), "--per-class", "3", "--no-video", "--out", str(out)]) == 2

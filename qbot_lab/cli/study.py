@@ -73,8 +73,8 @@ def register(commands) -> None:
     sweep.set_defaults(handler=sweep_command)
     repro.set_defaults(handler=reproduce_command)
 
-    loop = commands.add_parser("closed-loop", help="each class under four drivers (none, oracle, novice_d0, "
-                                                   "dagger) with mitigation acting on their decisions")
+    loop = commands.add_parser("closed-loop", help="each class and healthy runs under four drivers (none, oracle, "
+                                                   "novice_d0, dagger) with mitigation acting on their decisions")
     loop.add_argument("--model", type=Path, required=True, help="trained model folder (qbot-lab train)")
     loop.add_argument("--per-class", type=positive_count, default=40, help="held-out runs per class (default 40)")
     loop.add_argument("--seed", type=seed, default=0, help="seed of the held-out runs (default 0)")

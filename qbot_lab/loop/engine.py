@@ -13,7 +13,9 @@ Scores per class and driver, over runs, followers and samples:
 - ``closest``: the smallest bumper-to-bumper gap in m (centre distance minus two base radii);
 - ``collisions``: runs in which any two neighbours touched (a bumper gap at or below 0);
 - ``correct_decisions``: the share of samples, from the first full residual window on, at which the held
-  decision is the run's true class (``none`` never decides a fault; ``oracle`` is right by construction).
+  decision is the run's true class (``none`` never decides a fault; ``oracle`` is right by construction);
+- ``mitigated``: runs in which the driver ordered a mitigation at any sample (on healthy runs, each one a
+  platoon slowed or widened for nothing).
 """
 
 from __future__ import annotations
@@ -83,10 +85,11 @@ def spacing_errors(batch: LoopRuns) -> tuple[np.ndarray, np.ndarray]:
 
 
 def loop_scores(batch: LoopRuns, window: int) -> dict[str, float]:
-    """The four scores of one class under one driver (see the module's docstring)."""
+    """The five scores of one class under one driver (see the module's docstring)."""
     error, bumper = spacing_errors(batch)
     truth = batch.runs[0].label
     held = np.array([[d.label == truth for d in row] for row in batch.decisions])  # (samples, runs)
+    acted = np.array([[d.label != "none" for d in row] for row in batch.decisions])
     return {"spacing_rms": float(np.sqrt(np.mean(error**2))), "closest": float(bumper.min()),
             "collisions": int(np.sum(bumper.min(axis=(1, 2)) <= 0.0)),
-            "correct_decisions": float(held[window:].mean())}
+            "correct_decisions": float(held[window:].mean()), "mitigated": int(acted.any(axis=0).sum())}

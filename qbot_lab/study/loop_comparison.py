@@ -1,6 +1,7 @@
-"""``qbot-lab closed-loop``: every class of a trained model run under four drivers (``none``, ``oracle``, the D0
-novice, the DAgger novice), the policies acting on their held decisions, scored as in
-:mod:`qbot_lab.loop.engine`; the results as ``closed_loop.json`` and a figure of spacing error over time."""
+"""``qbot-lab closed-loop``: every class of a trained model, and healthy runs, under four drivers (``none``,
+``oracle``, the D0 novice, the DAgger novice), the policies acting on their held decisions, scored as in
+:mod:`qbot_lab.loop.engine` (on healthy runs every mitigation ordered is a false one: a novice with a calibrated
+detector acts only on alarms); the results as ``closed_loop.json`` and a figure of spacing error over time."""
 
 from __future__ import annotations
 
@@ -43,7 +44,8 @@ def make_driver(name: str, model: Path, sample_time: float, hold: float, robots:
 
 def closed_loop(model: Path, out: Path, per_class: int = 40, seed: int = 0, hold: float = 2.0, latch: bool = True,
                 threads: int = 2, progress: Callable[[str], None] | None = None) -> dict:
-    """Every class of ``model`` under each of :data:`DRIVERS`, ``per_class`` held-out runs each; writes
+    """Every class of ``model`` and healthy runs under each of :data:`DRIVERS`, ``per_class`` held-out runs each;
+    writes
     ``closed_loop.json`` and ``spacing.png`` into ``out``. Each (driver, class) result is kept in
     ``out/parts`` as it finishes, so an interrupted call resumes; ``out/asked.json`` holds the settings, and a
     folder asked otherwise is refused."""
@@ -54,7 +56,7 @@ def closed_loop(model: Path, out: Path, per_class: int = 40, seed: int = 0, hold
     out, model = Path(out), Path(model)
     config = experiment_config(model)
     novice = Novice.load(model, "dagger")
-    classes, window = list(novice.classes_), novice.params.window
+    classes, window = list(novice.classes_) + ["none"], novice.params.window  # the healthy runs last
     settings = {"per_class": per_class, "seed": seed, "hold_s": hold, "latch": latch}
     asked = {**settings, "model": str(model.resolve())}
     if claim_folder(out, "asked.json", asked, "closed-loop study", QbotLabError,
@@ -80,7 +82,8 @@ def closed_loop(model: Path, out: Path, per_class: int = 40, seed: int = 0, hold
             curves.setdefault(label, {})[name] = saved["rms_over_time"]
             s = saved["scores"]
             say(f"{name:>9} / {label:<6} spacing rms {s['spacing_rms']:.3f} m, closest {s['closest']:.2f} m, "
-                f"collisions {s['collisions']}, correct {100 * s['correct_decisions']:.0f} %")
+                f"collisions {s['collisions']}, correct {100 * s['correct_decisions']:.0f} %, "
+                f"mitigated {s['mitigated']}/{per_class} runs")
     write_bytes(out / "closed_loop.json", json.dumps(results, indent=1).encode())
     plot_spacing(curves, config.sim.sample_time, out / "spacing.png")
     return results
@@ -95,7 +98,7 @@ def plot_spacing(curves: dict, sample_time: float, path: Path) -> None:
     for ax, (label, drivers) in zip(axes[0], curves.items()):
         for name, rms in drivers.items():
             ax.plot(np.arange(len(rms)) * sample_time, rms, lw=1.0, label=name)
-        ax.set(title=f"class {label}", xlabel="time (s)")
+        ax.set(title="healthy" if label == "none" else f"class {label}", xlabel="time (s)")
     axes[0, 0].set_ylabel("spacing error, RMS (m)")
     axes[0, -1].legend(fontsize=7)
     fig.tight_layout()
