@@ -126,7 +126,11 @@ def test_detection_is_added_to_a_finished_reproduction(replica):
         assert block["healthy_runs"] == 50 and block["fault_runs"] == 30
         assert block["four_class"]["classes"] == ["none", "motor", "fdi", "delay"]
         assert 0.0 <= block["roc"]["fdi"]["auc"] <= 1.0
-    assert "### Detection" in (out / "table2.md").read_text()
+        four = again["protocols"][name]["baselines_four_class"]  # the baselines learnt none from healthy runs
+        assert set(four) == set(BASELINES) and all(b["total"] == 80 for b in four.values())
+        assert all(b["per_class"]["none"]["total"] == 50 for b in four.values())
+    table = (out / "table2.md").read_text()
+    assert "### Detection" in table and "| Q-SVM |" in table.split("### Detection")[1]
     assert (out / "figures" / "detection_roc.png").is_file() and (out / "model" / "detection.json").is_file()
 
 

@@ -121,3 +121,32 @@ def test_retrain_trains_a_model_and_the_baselines_at_each_value(trained, tmp_pat
     value_train = {r.meta["seed"] for r in Dataset(tmp_path / "r" / "train" / "000")}
     held_out = {r.meta["seed"] for r in Dataset(tmp_path / "r" / entry["dataset"])}
     assert not value_train & held_out
+
+
+def test_with_calibrated_detectors_a_sweep_reports_how_detectable_each_class_is(trained, tmp_path):
+    import shutil
+
+    from qbot_lab.diagnosis.detection import calibrate_methods, healthy_runs
+    from qbot_lab.diagnosis.models import load_model, write_detection
+    from qbot_lab.study.sweep import describe_sweep
+
+    root, runs = trained
+    model = tmp_path / "model"
+    shutil.copytree(root / "model", model)
+    loaded = load_model(model)
+    write_detection(model, calibrate_methods(loaded.classifiers, healthy_runs(loaded.config, 10, seed=3)),
+                    {"tier": "design", "runs": 10})
+    result = sweep(tmp_path / "s", model, runs, "fault.amplitude", VALUES, 2, 5, lambda: make_executor("process", 2))
+    block = result["detection"]["dagger"]
+    assert set(block["probability"]) == {"motor", "fdi", "delay"}
+    assert all(len(p) == 2 and all(0.0 <= x <= 1.0 for x in p) for p in block["probability"].values())
+    assert set(block["reaches"]["motor"]) == {"50", "95"} and "95 % at" in describe_sweep(result)
+
+
+def test_the_value_a_detection_probability_reaches_is_interpolated():
+    from qbot_lab.study.sweep import reaching
+
+    assert reaching([0.1, 0.2, 0.5], [0.0, 0.4, 0.8], 0.5) == pytest.approx(0.2 + 0.3 * 0.1 / 0.4)
+    assert reaching([0.1, 0.2], [0.6, 1.0], 0.5) == 0.1
+    assert reaching([0.1, 0.2], [0.1, 0.2], 0.5) is None
+    assert reaching([[1.0, 3.0], [3.0, 6.0]], [0.2, 0.9], 0.5) == "3-6"

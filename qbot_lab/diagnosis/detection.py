@@ -190,10 +190,11 @@ def diagnose(classifier: Any, detector: Detector, run: Run) -> dict[str, Any]:
 def score_detection(classifiers: dict[str, Any], detector_sets: dict[str, dict[str, Detector]],
                     runs: Sequence[Run]) -> dict[str, dict[str, Any]]:
     """Per set of detectors (calibrated, commissioned, ...) and method: false alarms on the healthy runs (label
-    ``none``), detections of the faulty ones, the delay from each fault's onset to its alarm and to the first
-    sample after it deciding the right ``class@member`` (s), the detected runs whose diagnosis (:func:`diagnose`)
-    names the right class and member, and the four-class table (``none`` where no alarm was raised, else the
-    method's per-run class). Each run's statistic, sites and class are computed once for every set."""
+    ``none``), detections of the faulty ones (per class too: [detected, runs]), the delay from each fault's onset
+    to its alarm and to the first sample after it deciding the right ``class@member`` (s), the detected runs whose
+    diagnosis (:func:`diagnose`) names the right class and member, and the four-class table (``none`` where no
+    alarm was raised, else the method's per-run class). Each run's statistic, sites and class are computed once
+    for every set."""
     from qbot_lab.diagnosis.scoring import score
     from qbot_lab.runs import fault_member
 
@@ -208,6 +209,7 @@ def score_detection(classifiers: dict[str, Any], detector_sets: dict[str, dict[s
         for method, detector in detectors.items():
             classes = list(classifiers[method].classes_)
             false, predicted, delays, to_correct, peaks, diagnosed = 0, [], [], [], [], 0
+            by_class = {c: [0, labels.count(c)] for c in classes if c in labels}
             for run, facts in zip(runs, evidence[method]):
                 peaks.append(float(np.max(held(facts.values, detector.hold))))
                 verdict = facts.verdict(detector)
@@ -219,6 +221,7 @@ def score_detection(classifiers: dict[str, Any], detector_sets: dict[str, dict[s
                 dt = float(run.t[1] - run.t[0])
                 onset, member = float(run.meta["fault"].get("onset", 0.0)), fault_member(run.meta["fault"])
                 delays.append(alarm * dt - onset)
+                by_class[run.label][0] += 1
                 diagnosed += int(verdict["class"] == run.label and verdict["member"] == member)
                 decided, located = facts.sites
                 right = np.flatnonzero((np.arange(run.samples) >= alarm) & (decided == classes.index(run.label))
@@ -228,7 +231,7 @@ def score_detection(classifiers: dict[str, Any], detector_sets: dict[str, dict[s
             out[name][method] = {
                 "healthy_runs": len(healthy), "false_alarms": int(false),
                 "false_alarms_per_hour": false / hours if hours else None,
-                "fault_runs": len(runs) - len(healthy), "detected": len(delays),
+                "fault_runs": len(runs) - len(healthy), "detected": len(delays), "detected_by_class": by_class,
                 "delay_s": _spread(delays), "to_correct_s": _spread(to_correct),
                 "correct_after_detection": diagnosed,
                 "four_class": score(labels, predicted, ["none", *classes]),

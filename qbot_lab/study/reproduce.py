@@ -259,11 +259,18 @@ def reproduce(out: Path, scale: Scale | str = "quick", seed: int = 0, workers: i
         from qbot_lab.diagnosis.detection import calibrate_methods, healthy_runs, score_detection
         from qbot_lab.diagnosis.models import load_model, write_detection
 
+        from qbot_lab.diagnosis.baselines import fit_baselines, score_baselines
+
         model = load_model(out / "model")
         calibration = healthy_runs(config, max(10, scale.test_per_class * 5 // 2), seed, threads=workers)
         detectors = calibrate_methods(model.classifiers, calibration)
         write_detection(out / "model", detectors, {"tier": "design", "runs": len(calibration), "seed": seed})
-        result = {}
+        # the baselines learn "none" as a fourth class from as many healthy training-tier runs as D0 has of a class
+        healthy_d0 = out / "data" / "healthy_train"
+        generate(healthy_d0, DatasetSpec(config, classes=("none",), per_class=scale.train_per_class,
+                                         seed=seeds["detection"] + 2), make_executor("process", workers))
+        fitted = fit_baselines([*runs("train"), *Dataset(healthy_d0)], seed)
+        result, baselines = {}, {}
         for name, tier in (("paper", lab), ("same", config)):
             held_out = []
             for kind, spec in (("healthy", DatasetSpec(tier, classes=("none",), seed=seeds["detection"],
@@ -274,7 +281,8 @@ def reproduce(out: Path, scale: Scale | str = "quick", seed: int = 0, workers: i
                 generate(folder, spec, make_executor("process", workers))
                 held_out += list(Dataset(folder))
             result[name] = score_detection(model.classifiers, {name: detectors}, held_out)[name]
-        write_bytes(out / "detection.json", json.dumps({"protocols": result}).encode())
+            baselines[name] = score_baselines(fitted, held_out, ["none", *model.classes_])["methods"]
+        write_bytes(out / "detection.json", json.dumps({"protocols": result, "baselines": baselines}).encode())
 
     def report() -> None:
         _report(out, seeds, asked, stages.done)
@@ -341,7 +349,7 @@ def _report(out: Path, seeds: dict[str, int], asked: dict[str, Any],
     )
     from qbot_lab.diagnosis.detection import format_detection, plot_roc
     from qbot_lab.study.switching import plot_switching
-    from qbot_lab.study.table2 import format_dagger_lab, format_table2, markdown_table2
+    from qbot_lab.study.table2 import format_dagger_lab, format_table2, markdown_four_class, markdown_table2
 
     protocols = json.loads((out / "evaluation.json").read_text(encoding="utf-8"))["protocols"]
     for p in protocols.values():  # a folder of an earlier version keys the DAgger novice otherwise
@@ -372,7 +380,9 @@ def _report(out: Path, seeds: dict[str, int], asked: dict[str, Any],
     if lab_rollouts:
         shutil.copyfile(out / "model_lab" / "dagger.png", figures / "dagger_lab_rollouts.png")
     detection = out / "detection.json"
-    detection = json.loads(detection.read_text(encoding="utf-8"))["protocols"] if detection.exists() else None
+    detection = json.loads(detection.read_text(encoding="utf-8")) if detection.exists() else None
+    four_class = detection.get("baselines", {}) if detection is not None else {}  # (folders of earlier versions)
+    detection = detection["protocols"] if detection is not None else None
     if detection is not None:
         plot_roc(detection[protocol], figures / "detection_roc.png")
     ladder = out / "ladder" / "ladder.json"
@@ -392,7 +402,12 @@ def _report(out: Path, seeds: dict[str, int], asked: dict[str, Any],
         if detection is not None:
             sections += [f"### Detection: healthy runs and faults that begin in {DETECTION_ONSET[0]:g}-"
                          f"{DETECTION_ONSET[1]:g} s (detectors calibrated on healthy design-tier runs)",
-                         format_detection(detection[name], markdown=True)]
+                         format_detection(detection[name], markdown=True),
+                         "Four classes (healthy + the paper's three, the same runs): the detecting methods answer "
+                         "`none` until their first alarm; the baselines learnt `none` from healthy training-tier "
+                         "runs beside D0 (as many as D0 has of a class)",
+                         markdown_four_class({**{m: b["four_class"] for m, b in detection[name].items()},
+                                              **four_class.get(name, {})})]
     write_bytes(out / "table2.md", ("\n\n".join(sections) + "\n").encode())
 
     def dagger_log(entries: list) -> list:
@@ -427,6 +442,8 @@ def _report(out: Path, seeds: dict[str, int], asked: dict[str, Any],
             results["protocols"][name]["detection"] = {
                 method: {**b, "roc": {c: None if r is None else {"auc": r["auc"]} for c, r in b["roc"].items()}}
                 for method, b in block.items()}
+            if name in four_class:
+                results["protocols"][name]["baselines_four_class"] = _summary(four_class[name])
     write_bytes(out / "results.json", json.dumps(results, indent=1).encode())
 
 

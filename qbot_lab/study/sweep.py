@@ -6,8 +6,11 @@ eight baselines. Two questions can be asked, and ``sweep.json`` says which: ``fi
 baselines trained once, on ``train``: how far does what was learned carry?) or ``retrain`` (a model and the
 baselines trained afresh at each value: how hard is the problem itself?). The folder::
 
-    DIR/sweep.json      axis, values, question, per method accuracy and per-class accuracy per value, runs, times
-    DIR/sweep.png       accuracy against the value, one line per method (the paper's operator dashed)
+    DIR/sweep.json      axis, values, question, per method accuracy and per-class accuracy per value, runs, times;
+                        with a model's calibrated detectors, each class's detection probability per value and
+                        the values at which it reaches 50 % and 95 % (``detection``)
+    DIR/sweep.png       accuracy against the value, one line per method (the paper's operator dashed); with
+                        detectors, a second panel of the DAgger novice's detection probability per class
     DIR/data/NNN/       each value's held-out runs (and, with retrain, DIR/train/NNN and DIR/models/NNN)
 
 ``sweep.json`` is rewritten after each value; run again, the same command keeps the finished values.
@@ -30,7 +33,7 @@ from qbot_lab.runs import write_bytes
 from qbot_lab.study.axes import Value, get_axis, value_label
 
 __all__ = ["SweepError", "sweep", "plot_sweep", "dataset_seed", "describe_sweep", "describe_ladder", "LADDER",
-           "ladder"]
+           "ladder", "reaching"]
 
 #: The standard ladder: four axes, five values each (the design tier's setting among them where it has one).
 LADDER = {
@@ -116,9 +119,10 @@ def sweep(out: Path, model: Path, train_runs: Sequence, axis: str, values: Seque
                 fixed_baselines = _fit(train_runs, seed)
             model_i, fit_s = Path(model), 0.0
             baselines, base_s = fixed_baselines[0], 0.0
-        scored = _score(model_i, baselines, runs, classes)
+        scored, detection = _score(model_i, baselines, runs, classes)
         state["runs"].append({"value": _plain(value), "label": label, "dataset": f"data/{i:03d}",
                               "runs": len(runs), "dataset_seed": spec.seed, "scores": scored,
+                              "detection": detection,
                               "train_s": fit_s, "baseline_fit_s": base_s,
                               "wall_s": time.perf_counter() - start})
         _save(out, state, classes)
@@ -176,12 +180,28 @@ def _fit(runs, seed: int) -> tuple[dict, float]:
     return fitted, time.perf_counter() - start
 
 
-def _score(model: Path, baselines: dict, runs, classes) -> dict[str, Any]:
+def _score(model: Path, baselines: dict, runs, classes) -> tuple[dict[str, Any], dict[str, Any]]:
+    """Every method's scores, and, where the model has calibrated detectors, each detecting method's detections
+    (per class) and delays."""
     from qbot_lab.diagnosis.baselines import score_baselines
     from qbot_lab.diagnosis.models import evaluate_model
 
-    ours = evaluate_model(model, runs)["methods"]
-    return {**ours, **score_baselines(baselines, runs, classes)["methods"]}
+    evaluated = evaluate_model(model, runs)
+    detection = {method: {k: block[k] for k in ("detected", "fault_runs", "detected_by_class", "delay_s")}
+                 for method, block in evaluated.get("detection", {}).items()}
+    return {**evaluated["methods"], **score_baselines(baselines, runs, classes)["methods"]}, detection
+
+
+def reaching(values: Sequence, probabilities: Sequence[float], level: float) -> float | str | None:
+    """The axis value at which a detection probability first reaches ``level`` (values in the order swept):
+    interpolated linearly between two numeric values, the first value's label for ranges, None if never."""
+    for i, p in enumerate(probabilities):
+        if p >= level:
+            if i == 0 or isinstance(values[i], list) or isinstance(values[i - 1], list):
+                return values[i] if not isinstance(values[i], list) else _labels([values[i]])[0]
+            low, high, p_low = float(values[i - 1]), float(values[i]), probabilities[i - 1]
+            return low + (high - low) * (level - p_low) / (p - p_low)
+    return None
 
 
 def _load(out: Path, asked: dict[str, Any]) -> dict[str, Any]:
@@ -202,9 +222,22 @@ def _save(out: Path, state: dict[str, Any], classes: Sequence[str]) -> dict[str,
                      "per_class": [{c: r["scores"][key]["per_class"][c]["correct"]
                                     / max(r["scores"][key]["per_class"][c]["total"], 1) for c in classes}
                                    for r in runs]} for key in keys}
+    values = asked["values"][: len(runs)]
     result = {"schema_version": 1, "kind": "qbot_lab.sweep", "axis": asked["axis"], "meaning": asked["meaning"],
-              "values": asked["values"][: len(runs)], "question": asked["question"], "classes": list(classes),
+              "values": values, "question": asked["question"], "classes": list(classes),
               "complete": len(runs) == len(asked["values"]), "methods": methods, "runs": runs, "asked": asked}
+    detecting = list(runs[0].get("detection") or {}) if runs else []
+    if detecting:  # the model has calibrated detectors: how detectable each class is along the axis
+        result["detection"] = {}
+        for method in detecting:
+            per_class = {c: [r["detection"][method]["detected_by_class"][c][0]
+                             / max(r["detection"][method]["detected_by_class"][c][1], 1) for r in runs]
+                         for c in classes}
+            result["detection"][method] = {
+                "probability": per_class,
+                "delay_median_s": [r["detection"][method]["delay_s"]["median"] for r in runs],
+                "reaches": {c: {"50": reaching(values, p, 0.5), "95": reaching(values, p, 0.95)}
+                            for c, p in per_class.items()}}
     write_bytes(out / _FILE, json.dumps(result, indent=1).encode())
     return result
 
@@ -220,7 +253,9 @@ def plot_sweep(result: dict[str, Any], path: Path) -> None:
     values = result["values"]
     ranges = any(isinstance(v, list) for v in values)
     x = np.arange(len(values)) if ranges else np.array(values, dtype=float)
-    fig, ax = plt.subplots(figsize=(8, 4.5))
+    detection = result.get("detection", {}).get("dagger")
+    fig, axes = plt.subplots(1, 2 if detection else 1, figsize=(13 if detection else 8, 4.5), squeeze=False)
+    ax = axes[0, 0]
     ours = ("transmissibility_extended", "novice_d0", "dagger")
     colours = plt.get_cmap("tab20").colors
     for i, (key, method) in enumerate(result["methods"].items()):
@@ -238,6 +273,17 @@ def plot_sweep(result: dict[str, Any], path: Path) -> None:
            ylabel="held-out runs correct (%)", ylim=(0, 103),
            title=f"accuracy along {result['axis']} ({result['question']} models)")
     ax.legend(fontsize=7, ncol=3, loc="lower left")
+    if detection:
+        right = axes[0, 1]
+        for label, probability in detection["probability"].items():
+            right.plot(x, [100 * p for p in probability], marker="o", label=label)
+        right.axhline(50, color="0.6", lw=0.8, ls=":")
+        right.axhline(95, color="0.6", lw=0.8, ls=":")
+        if ranges:
+            right.set_xticks(x, _labels(values))
+        right.set(xlabel=result["axis"], ylabel="fault runs detected (%)", ylim=(0, 103),
+                  title="DAgger novice: detection at the calibrated false-alarm rate")
+        right.legend(fontsize=7)
     fig.tight_layout()
     save_png(fig, path)
 
@@ -250,7 +296,18 @@ def describe_sweep(result: dict[str, Any]) -> str:
 
     rows = [[NAMES.get(k, k).split(" (")[0], *(f"{100 * a:.1f} %" for a in m["accuracy"])]
             for k, m in current_keys(result["methods"]).items()]
-    return format_table([result["axis"], *_labels(result["values"])], rows, rule=True)
+    table = format_table([result["axis"], *_labels(result["values"])], rows, rule=True)
+    if "detection" not in result:
+        return table
+
+    def at(value):
+        return "never" if value is None else value if isinstance(value, str) else f"{value:.3g}"
+
+    rows = [[f"{NAMES.get(m, m).split(' (')[0]}: {c}", *(f"{100 * p:.0f} %" for p in probability),
+             at(block["reaches"][c]["50"]), at(block["reaches"][c]["95"])]
+            for m, block in result["detection"].items() for c, probability in block["probability"].items()]
+    detected = format_table(["detected", *_labels(result["values"]), "50 % at", "95 % at"], rows, rule=True)
+    return f"{table}\n\n{detected}"
 
 
 def describe_ladder(ladder: dict[str, Any]) -> list[str]:

@@ -7,7 +7,7 @@ from typing import Any
 from qbot_lab.diagnosis.models import current_keys
 from qbot_lab.diagnosis.scoring import format_table, per_class_cells
 
-__all__ = ["ROWS", "NAMES", "PAPER", "format_table2", "markdown_table2", "format_dagger_lab"]
+__all__ = ["ROWS", "NAMES", "PAPER", "format_table2", "markdown_table2", "markdown_four_class", "format_dagger_lab"]
 
 #: Table 2 method keys, in the order we print them, and their names in the paper (or ours, for rows it lacks).
 NAMES = {
@@ -69,3 +69,12 @@ def format_dagger_lab(methods: dict[str, dict[str, Any]], markdown: bool = False
     classes = next(iter(methods.values()))["classes"]
     rows = [[names[key], *per_class_cells(m, classes)] for key, m in methods.items()]
     return format_table(["method", *classes, "successes", "accuracy"], rows, markdown=markdown)
+
+
+def markdown_four_class(methods: dict[str, dict[str, Any]]) -> str:
+    """Scores over healthy runs and the faults (``none`` first) as Markdown: method, per-class k/n, successes,
+    accuracy, in Table 2's row order."""
+    classes = next(iter(methods.values()))["classes"]
+    rows = [[NAMES[key], *per_class_cells(methods[key], classes)] for key in ROWS if key in methods]
+    return format_table(["method", *classes, "successes", "accuracy"], rows, rule=False, markdown=True)
+
