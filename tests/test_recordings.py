@@ -308,3 +308,19 @@ def test_mat_v4_logs_are_read_as_v5_are(runs, exported, tmp_path):
         savemat(path, {"data": loadmat(path)["data"]}, format="4")
     import_recordings(folder / "recordings.toml", tmp_path / "d")
     assert_same(runs[1], next(iter(Dataset(tmp_path / "d"))))
+
+
+def test_the_ros1_index_path_gives_what_rosbags_reads(runs, tmp_path):
+    from rosbags.rosbag1 import Reader
+
+    from qbot_lab.recordings.ros import _ros1_indexed
+
+    export_runs([("r", runs[2])], tmp_path / "out", "ros1")
+    with Reader(tmp_path / "out" / "runs" / "r.bag") as reader:
+        indexed = _ros1_indexed(reader, reader.connections)
+        assert indexed is not None
+        for connection in reader.connections:
+            expected = [(t, bytes(raw)) for _, t, raw in reader.messages(connections=[connection])]
+            times, data, starts, lengths = indexed[connection.topic]
+            got = [(int(t), bytes(data[s: s + n])) for t, s, n in zip(times, starts, lengths)]
+            assert got == expected, connection.topic

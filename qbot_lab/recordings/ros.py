@@ -166,8 +166,8 @@ def _storage_file(path: Path) -> Path:
 
 def _raw_messages(path: Path, version: str, topics: list[str]) -> tuple[dict[str, str], dict[str, tuple]]:
     """The bag's topics (topic -> message type), and for each of ``topics`` present: (receive times in ns,
-    payload bytes as uint8, payload starts, payload lengths). Indexed MCAP files are located by their index
-    (:mod:`.mcap_index`), any other bag read through ``rosbags``."""
+    payload bytes as uint8, payload starts, payload lengths). Indexed MCAP files and ROS 1 bags are located by
+    their index (:mod:`.mcap_index`, :func:`_ros1_indexed`), any other bag read through ``rosbags``."""
     if path.suffix == ".mcap":
         from qbot_lab.recordings.mcap_index import indexed_messages
 
@@ -181,6 +181,10 @@ def _raw_messages(path: Path, version: str, topics: list[str]) -> tuple[dict[str
         from rosbags.rosbag2 import Reader
     with Reader(path) as reader:
         present = {c.topic: c for c in reader.connections}
+        if version == ROS1:
+            indexed = _ros1_indexed(reader, [present[t] for t in topics if t in present])
+            if indexed is not None:
+                return {t: c.msgtype for t, c in present.items()}, indexed
         raws: dict[str, list] = {t: [] for t in topics if t in present}
         times: dict[str, list] = {t: [] for t in raws}
         for connection, stamp, raw in reader.messages(connections=[present[t] for t in raws]):
@@ -193,6 +197,47 @@ def _raw_messages(path: Path, version: str, topics: list[str]) -> tuple[dict[str
         out[topic] = (np.asarray(times[topic], dtype=np.int64), np.frombuffer(b"".join(messages), np.uint8),
                       starts, lengths)
     return {t: c.msgtype for t, c in present.items()}, out
+
+
+def _ros1_indexed(reader, connections) -> dict[str, tuple] | None:
+    """The messages of ``connections`` of an open ROS 1 bag located by its index (each message's chunk and offset,
+    which ``rosbags`` has read), every chunk decompressed once and the records' lengths gathered with numpy (ROS 1
+    bag format 2.0: a message data record is its header's length, the header, the data's length, the data).
+    None where a record is not laid out as the first one (then ``rosbags`` reads them one by one)."""
+    try:
+        chunks, buffers, base = {}, [], 0
+        located = {}
+        for connection in connections:
+            entries = reader.indexes[connection.id]
+            times = np.fromiter((e.time for e in entries), np.int64, len(entries))
+            positions = [e.chunk_pos for e in entries]
+            for position in dict.fromkeys(positions):
+                if position not in chunks:
+                    chunk = reader.chunks[position]
+                    reader.bio.seek(chunk.datapos)
+                    data = chunk.decompressor(reader.bio.read(chunk.datasize))
+                    chunks[position] = base
+                    buffers.append(data)
+                    base += len(data)
+            offsets = np.fromiter((e.offset for e in entries), np.int64, len(entries))
+            located[connection.topic] = (times, np.fromiter((chunks[p] for p in positions), np.int64, len(entries))
+                                         + offsets)
+    except (AttributeError, KeyError, TypeError):  # another rosbags version: read record by record
+        return None
+    data = np.frombuffer(b"".join(buffers), dtype=np.uint8)
+    out = {}
+    for topic, (times, at) in located.items():
+        if not at.size:
+            out[topic] = (times, data, at, at)
+            continue
+        header = _gather(data, at, "<u4").astype(np.int64)
+        first = bytes(data[at[0] + 4: at[0] + 4 + header[0]])
+        op = first.find(b"op=\x02")  # the field's 4-byte length precedes "op="
+        if op < 4 or np.any(header != header[0]) or np.any(data[at + 4 + op + 3] != 0x02):
+            return None
+        lengths = _gather(data, at + 4 + header, "<u4").astype(np.int64)
+        out[topic] = (times, data, at + 8 + header, lengths)
+    return out
 
 
 def read_bag(path: Path, version: str, robots: list[dict[str, Any]], reference: str | None,
