@@ -266,8 +266,11 @@ def plot_sweep(result: dict[str, Any], path: Path) -> None:
         else:
             style = {"lw": 1.0, "marker": "s", "ms": 4, "color": colours[(2 * i + 1) % 20]}
         ax.plot(x, [100 * a for a in method["accuracy"]], label=NAMES.get(key, key).split(" (")[0], **style)
+    logarithmic = not ranges and x.min() > 0 and x.max() >= 20 * x.min()  # values spread over decades
     if ranges:
         ax.set_xticks(x, _labels(values))
+    if logarithmic:
+        ax.set_xscale("log")
     named = not result["meaning"].startswith("the configuration key")
     ax.set(xlabel=f"{result['axis']}: {result['meaning']}" if named else result["axis"],
            ylabel="held-out runs correct (%)", ylim=(0, 103),
@@ -281,6 +284,8 @@ def plot_sweep(result: dict[str, Any], path: Path) -> None:
         right.axhline(95, color="0.6", lw=0.8, ls=":")
         if ranges:
             right.set_xticks(x, _labels(values))
+        if logarithmic:
+            right.set_xscale("log")
         right.set(xlabel=result["axis"], ylabel="fault runs detected (%)", ylim=(0, 103),
                   title="DAgger novice: detection at the calibrated false-alarm rate")
         right.legend(fontsize=7)
