@@ -17,7 +17,7 @@ from typing import Any
 from .errors import ConfigError
 
 __all__ = ["check_bool", "check_finite", "check_positive", "check_non_negative", "check_range", "check_choices",
-           "is_multiple", "merge", "from_mapping", "to_mapping", "read_toml"]
+           "onset_pair", "is_multiple", "merge", "from_mapping", "to_mapping", "read_toml"]
 
 
 def _is_number(value: object) -> bool:
@@ -87,11 +87,22 @@ def merge(base: dict, update: Mapping) -> dict:
     return out
 
 
+def onset_pair(onset: Any) -> tuple[float, float]:
+    """``fault.onset`` (one number of seconds, or a ``[low, high]`` range) as a checked (low, high) pair:
+    finite, at least 0, not reversed."""
+    pair = (onset, onset) if not isinstance(onset, (list, tuple)) else tuple(onset)
+    if len(pair) != 2 or any(isinstance(v, bool) or not isinstance(v, (int, float)) for v in pair):
+        raise ConfigError(f"fault.onset must be a number of seconds or a [low, high] pair, got {onset!r}")
+    check_range("fault.onset", tuple(float(v) for v in pair))
+    return float(pair[0]), float(pair[1])
+
+
 def to_mapping(config: Any) -> dict:
     """The configuration as plain nested dicts of JSON- and TOML-ready values (tuples become lists).
 
     A section that is not a dataclass writes itself with its own ``to_mapping()`` method (the fault sections,
-    whose tables come from the registered fault classes).
+    whose tables come from the registered fault classes). A field whose metadata says ``omit_default`` is left out
+    while it holds its default (a setting added later, so that the configurations written before read the same).
     """
     return json.loads(json.dumps(_plain(config)))
 
@@ -100,7 +111,8 @@ def _plain(value: Any) -> Any:
     if hasattr(value, "to_mapping") and not dataclasses.is_dataclass(value):
         return value.to_mapping()
     if dataclasses.is_dataclass(value) and not isinstance(value, type):
-        return {f.name: _plain(getattr(value, f.name)) for f in dataclasses.fields(value)}
+        return {f.name: _plain(getattr(value, f.name)) for f in dataclasses.fields(value)
+                if not (f.metadata.get("omit_default") and getattr(value, f.name) == f.default)}
     if isinstance(value, (list, tuple)):
         return [_plain(v) for v in value]
     return value

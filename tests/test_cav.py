@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from qbot_lab.cav.config import CAVConfig
+from qbot_lab.config import to_mapping
 from qbot_lab.cav.platoon import Platoon
 from qbot_lab.cav.simulate import simulate
 from qbot_lab.cav.vehicles import paper_coefficients, transfer_function, vehicle
@@ -243,3 +244,24 @@ def test_training_refuses_networks_that_read_further_back_than_d0_runs_last(tmp_
     with pytest.raises(QbotLabError, match="read 600 samples back"):
         train(d0, config, tmp_path / "m", TrainingConfig(history=100, older=50, older_step=10))
     assert not (tmp_path / "m" / "expert.json").exists()
+
+
+@pytest.mark.parametrize("name", ["motor", "fdi", "delay"])
+def test_a_cav_fault_changes_nothing_before_its_onset(name):
+    config = CAVConfig().replace(sim={"duration": 30.0})
+    healthy = simulate(config, [7])[0]
+    faulty = simulate(config.replace(fault={"name": name, "onset": 12.0}), [7])[0]
+    before = healthy.t < 12.0
+    assert np.array_equal(faulty.v[:, before], healthy.v[:, before])
+    assert not np.array_equal(faulty.v[:, ~before], healthy.v[:, ~before])
+    assert faulty.meta["fault"]["onset"] == 12.0 and faulty.meta["fault"]["start"] == 12.0
+    drawn = simulate(config.replace(fault={"name": name, "onset": [10.0, 20.0]}), [7, 8])
+    assert all(10.0 <= run.meta["fault"]["onset"] <= 20.0 for run in drawn)
+    assert "onset" not in to_mapping(config)["fault"]  # runs without onsets are written as before
+
+
+@pytest.mark.parametrize("onset, message", [(30.0, "not before the run's end"), (-1.0, "fault.onset"),
+                                            (float("nan"), "fault.onset"), ([5.0, 2.0], "fault.onset")])
+def test_bad_cav_onsets_are_refused(onset, message):
+    with pytest.raises(ConfigError, match=message):
+        CAVConfig().replace(sim={"duration": 30.0}, fault={"name": "fdi", "onset": onset})

@@ -12,7 +12,8 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
-from qbot_lab.config import check_choices, check_positive, check_range, from_mapping, is_multiple, merge, to_mapping
+from qbot_lab.config import (check_choices, check_positive, check_range, from_mapping, is_multiple, merge, onset_pair,
+                             to_mapping)
 from qbot_lab.errors import ConfigError
 
 __all__ = ["CAVConfig"]
@@ -68,10 +69,13 @@ class CAVFaultConfig:
     ``delay_senders``: vehicles whose V2V message to their follower may be corrupted (4.2) or delayed (4.3), one
     drawn per run. ``fdi_amplitude`` in m/s, ``delay`` in s, ``frequency`` (Hz) of the fault signals.
     ``switching``: ``switching_sequence`` classes for ``switching_segment`` s each (Section 7: 50 s).
+    ``onset``: when the fault begins (s), one value or a ``[low, high]`` range drawn per run (default 0: from the
+    start, as in the paper); before it the run is healthy.
     """
 
     name: str = "none"
     frequency: tuple[float, float] = (0.02, 1.0)
+    onset: tuple[float, float] | float = field(default=(0.0, 0.0), metadata={"omit_default": True})
     motor_vehicle: int = 2
     motor_loss: float = 0.8
     motor_amplitude: float = 0.5
@@ -86,6 +90,9 @@ class CAVFaultConfig:
         from qbot_lab.cav.faults import fault_names, get_fault
 
         get_fault(self.name)  # a registered class (cav/faults/), or one line naming the known ones
+        object.__setattr__(self, "onset", onset_pair(self.onset))
+        if self.onset != (0.0, 0.0) and self.name == "switching":
+            raise ConfigError("fault.onset: switching runs string their own segments from t = 0")
         check_range("fault.frequency", self.frequency, strict=True)
         check_range("fault.delay", self.delay, strict=True)
         for name in ("motor_loss", "motor_amplitude", "fdi_amplitude", "switching_segment"):
@@ -98,6 +105,12 @@ class CAVFaultConfig:
         bad = [c for c in self.switching_sequence if c not in segments]
         if bad or not self.switching_sequence:
             raise ConfigError(f"fault.switching_sequence must list {', '.join(segments)}; got {bad or '[]'}")
+
+
+    @property
+    def draws_onset(self) -> bool:
+        """Whether each run draws its onset (a range; one fixed value is not drawn, so runs keep their bits)."""
+        return self.onset[0] != self.onset[1]
 
 
 @dataclass(frozen=True)
@@ -118,6 +131,9 @@ class CAVConfig:
             if max(getattr(fault, name)) >= n:
                 raise ConfigError(f"fault.{name} names vehicle {max(getattr(fault, name))}, which has no follower "
                                   f"in a platoon of {n}")
+        if fault.onset[1] >= self.sim.duration:
+            raise ConfigError(f"fault.onset reaches {fault.onset[1]} s, not before the run's end "
+                              f"({self.sim.duration} s)")
         longest = fault.switching_segment if fault.name == "switching" else self.sim.duration
         if fault.delay[1] >= longest:
             raise ConfigError(f"fault.delay reaches {fault.delay[1]} s, not shorter than {longest} s")

@@ -43,8 +43,12 @@ class CAVFault:
         raise NotImplementedError
 
     def segments(self, config: Any, rng: np.random.Generator) -> list[dict]:
-        """A run's segments: one over the whole run (the switching class strings several together)."""
-        return [draw_fault(config, self.name, rng, config.sim.duration)]
+        """A run's segments: one from the fault's onset (``fault.onset``, drawn first where it is a range) to the
+        run's end, the onset recorded where it is not 0 (the switching class strings several together)."""
+        low, high = config.fault.onset
+        onset = float(rng.uniform(low, high)) if config.fault.draws_onset else low
+        segment = draw_fault(config, self.name, rng, config.sim.duration - onset, start=onset)
+        return [{**segment, "onset": onset} if onset and self.name != "none" else segment]
 
     def act(self, segment: dict, t: np.ndarray, inputs: FaultInputs, r: int, platoon: Any) -> None:
         raise NotImplementedError

@@ -17,7 +17,7 @@ from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
 
-from qbot_lab.config import check_range, from_mapping, to_mapping
+from qbot_lab.config import check_range, from_mapping, onset_pair, to_mapping
 from qbot_lab.errors import ConfigError
 from qbot_lab.signals import band_limited_noise
 
@@ -255,7 +255,7 @@ class FaultConfig:
         if name not in _REGISTRY:
             raise ConfigError(f"unknown fault {name!r}; known: {', '.join(_REGISTRY)}")
         check_range("fault.frequency", frequency, strict=True)
-        onset = _onset_pair(onset)
+        onset = onset_pair(onset)
         tables = _tables()
         unknown = sorted(set(sections) - set(tables))
         if unknown:
@@ -315,15 +315,6 @@ class FaultConfig:
         head = from_mapping(head, _Head, prefix)
         sections = {k: from_mapping(v, tables[k], f"{prefix}{k}.") for k, v in values.items() if k in tables}
         return cls(head.name, head.frequency, head.onset, **sections)
-
-
-def _onset_pair(onset: Any) -> tuple[float, float]:
-    """``fault.onset`` as a checked (low, high) pair in s: finite, at least 0, not reversed."""
-    pair = (onset, onset) if not isinstance(onset, (list, tuple)) else tuple(onset)
-    if any(isinstance(v, bool) or not isinstance(v, (int, float)) for v in pair):
-        raise ConfigError(f"fault.onset must be a number of seconds or a [low, high] pair, got {onset!r}")
-    check_range("fault.onset", tuple(float(v) for v in pair))
-    return float(pair[0]), float(pair[1])
 
 
 def _tables() -> dict[str, type]:
