@@ -138,8 +138,8 @@ def test_the_index_reader_gives_what_rosbags_reads(runs, tmp_path):
     with Reader(file) as reader:
         for connection in reader.connections:
             expected = [(t, bytes(raw)) for _, t, raw in reader.messages(connections=[connection])]
-            times, starts, lengths = indexed.of(connection.topic)
-            got = [(int(t), bytes(indexed.data[s: s + n])) for t, s, n in zip(times, starts, lengths)]
+            times, data, starts, lengths = indexed.of(connection.topic)
+            got = [(int(t), bytes(data[s: s + n])) for t, s, n in zip(times, starts, lengths)]
             assert got == expected, connection.topic
 
 

@@ -25,11 +25,11 @@ Example (ROS 2 bags of three Kobuki-based robots)::
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from qbot_lab.config import check_finite, check_positive
 from qbot_lab.recordings.recording import Kinematics, RecordingError
 from qbot_lab.recordings.tables import COLUMNS
 from qbot_lab.runs import UNLABELLED
@@ -68,10 +68,9 @@ class ImportManifest:
     runs: list[dict[str, Any]]
 
 
-def _number(value: Any, what: str, positive: bool = True) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) or \
-            (positive and value <= 0):
-        raise RecordingError(f"{what} must be a {'positive ' if positive else ''}number, got {value!r}")
+def _number(value: Any, what: str, check=check_positive) -> float:
+    """``value`` as a float, after ``check`` (one of :mod:`qbot_lab.config`'s) refused anything else."""
+    check(what, value)
     return float(value)
 
 
@@ -129,7 +128,7 @@ def read_manifest(path: Path) -> ImportManifest:
             if key in robot:
                 _number(robot[key], f"{label}: {key}")
         if "clock_offset" in robot:
-            _number(robot["clock_offset"], f"{label}: clock_offset", positive=False)
+            _number(robot["clock_offset"], f"{label}: clock_offset", check_finite)
         for key in ("core", "imu", "v2v", "odom", "file", "variable"):
             if key in robot and (not isinstance(robot[key], str) or not robot[key]):
                 raise RecordingError(f"{label}: {key} must be a non-empty string")
@@ -163,7 +162,7 @@ def read_manifest(path: Path) -> ImportManifest:
                                          f"(the manifest lists {', '.join(names)}), got {value!r}")
                 fault[key] = value
         if "onset" in run:
-            fault["onset"] = _number(run["onset"], f"{label}: onset", positive=False)
+            fault["onset"] = _number(run["onset"], f"{label}: onset", check_finite)
         name = run.get("name") or Path(run["path"]).stem or f"run-{i:05d}"
         if not isinstance(name, str) or "/" in name or name in seen:
             raise RecordingError(f"{label}: run names must be distinct file names, got {name!r}")

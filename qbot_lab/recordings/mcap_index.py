@@ -27,9 +27,11 @@ class IndexedMessages:
     def __init__(self, topics: dict[str, str], data: np.ndarray, per_topic: dict[str, tuple]):
         self.topics, self.data, self._per_topic = topics, data, per_topic
 
-    def of(self, topic: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(log times in ns, payload starts, payload lengths) of ``topic``'s messages, in log-time order."""
-        return self._per_topic.get(topic, (np.zeros(0, np.int64),) * 3)
+    def of(self, topic: str) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """(log times in ns, ``data``, payload starts, payload lengths) of ``topic``'s messages, in log-time
+        order."""
+        times, starts, lengths = self._per_topic.get(topic, (np.zeros(0, np.int64),) * 3)
+        return times, self.data, starts, lengths
 
 
 def _decompress(records: bytes, compression: str, size: int) -> bytes:

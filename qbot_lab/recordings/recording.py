@@ -15,12 +15,13 @@ from typing import Any
 
 import numpy as np
 
+from qbot_lab.config import check_positive
 from qbot_lab.errors import QbotLabError
 from qbot_lab.runs import UNLABELLED, Run, fault_member
 from qbot_lab.sim.control import COUNTS_PER_WHEEL_TURN
 
 __all__ = ["NS", "RecordingError", "Kinematics", "Encoders", "Series", "Messages", "RobotRecording",
-           "Recording", "hardware_times", "check_increasing", "to_run", "from_run"]
+           "Recording", "hardware_times", "check_increasing", "values_at", "held_at", "to_run", "from_run"]
 
 #: Nanoseconds per second.
 NS = 1_000_000_000
@@ -44,9 +45,7 @@ class Kinematics:
 
     def __post_init__(self) -> None:
         for name in ("wheel_radius", "track", "counts_per_turn", "max_wheel_speed"):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, (int, float)) or not np.isfinite(value) or value <= 0:
-                raise RecordingError(f"kinematics: {name} must be a positive number, got {value!r}")
+            check_positive(f"kinematics.{name}", getattr(self, name))
 
     @property
     def rad_per_count(self) -> float:
@@ -168,7 +167,7 @@ def _unwrap(raw: np.ndarray, time_ns: np.ndarray, modulus: int | None, kinematic
     return raw[0] + np.concatenate([[0], np.cumsum(step)])
 
 
-def _at(grid: np.ndarray, time_ns: np.ndarray, values: np.ndarray) -> np.ndarray:
+def values_at(grid: np.ndarray, time_ns: np.ndarray, values: np.ndarray) -> np.ndarray:
     """``values`` (n, ...) linearly interpolated at the ``grid`` times, exactly the recorded value where a grid
     time is a recorded time (times relative to the first, so nanosecond clocks keep their precision)."""
     base = time_ns[0]
@@ -182,15 +181,15 @@ def _at(grid: np.ndarray, time_ns: np.ndarray, values: np.ndarray) -> np.ndarray
     return out.reshape((len(grid),) + values.shape[1:])
 
 
-def _held(messages: Messages, grid: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def held_at(messages: Messages, grid: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """The sequence number and speed of the newest message arrived by each grid time (-1 and 0 before the
     first)."""
+    if not len(messages.time_ns):
+        return np.full(len(grid), -1.0), np.zeros(len(grid))
     index = np.searchsorted(messages.time_ns, grid, side="right") - 1
-    valid = index >= 0
-    safe = np.maximum(index, 0)
-    seq = np.where(valid, np.asarray(messages.seq, dtype=np.int64)[safe], -1) if len(messages.seq) else \
-        np.full(len(grid), -1)
-    speed = np.where(valid, np.asarray(messages.speed)[safe], 0.0) if len(messages.speed) else np.zeros(len(grid))
+    valid, safe = index >= 0, np.maximum(index, 0)
+    seq = np.where(valid, np.asarray(messages.seq, dtype=np.int64)[safe], -1)
+    speed = np.where(valid, np.asarray(messages.speed)[safe], 0.0)
     return seq.astype(np.float64), speed.astype(np.float64)
 
 
@@ -238,7 +237,7 @@ def to_run(recording: Recording, kinematics: Kinematics, sample_time: float, spa
         label = f"{what}, {robot.name}'s encoders"
         counts = np.stack([_unwrap(enc.left, enc.time_ns, enc.modulus, kinematics, f"{label} (left)"),
                            _unwrap(enc.right, enc.time_ns, enc.modulus, kinematics, f"{label} (right)")], axis=1)
-        at = _at(grid, enc.time_ns, counts)
+        at = values_at(grid, enc.time_ns, counts)
         # the testbed's measurement (qbot_lab.sim.kernels.sample_measurement), operation for operation
         left = ((at[1:, 0] - at[:-1, 0]) * to_rad) / sample_time
         right = ((at[1:, 1] - at[:-1, 1]) * to_rad) / sample_time
@@ -250,19 +249,19 @@ def to_run(recording: Recording, kinematics: Kinematics, sample_time: float, spa
     v2v = all(r.held is not None for r in robots[1:])
     for i, robot in enumerate(robots):
         if robot.held is not None:
-            seq, v_des[i] = _held(robot.held, grid)
+            seq, v_des[i] = held_at(robot.held, grid)
             if i:
                 msg_seq[i - 1] = seq
         elif i:  # no V2V log: an ideal link (each sample's message held from the next sample on)
             msg_seq[i - 1] = np.arange(samples) - 1.0
             v_des[i, 1:] = v[i - 1, :-1]
     reference = recording.reference
-    v_ref = _held(Messages(reference.time_ns, np.arange(len(reference.time_ns)), reference.values), grid)[1] \
+    v_ref = held_at(Messages(reference.time_ns, np.arange(len(reference.time_ns)), reference.values), grid)[1] \
         if reference is not None else v_des[0].copy()
-    gyro = np.stack([_at(grid, r.gyro.time_ns, r.gyro.values) for r in robots]) \
+    gyro = np.stack([values_at(grid, r.gyro.time_ns, r.gyro.values) for r in robots]) \
         if all(r.gyro is not None and len(r.gyro.time_ns) for r in robots) else None
     if all(r.pose is not None and len(r.pose.time_ns) for r in robots):
-        pose = np.stack([_at(grid, r.pose.time_ns, r.pose.values) for r in robots])
+        pose = np.stack([values_at(grid, r.pose.time_ns, r.pose.values) for r in robots])
         odometry = "recorded"
     else:
         pose, odometry = _dead_reckoning(v, yaw_rate, sample_time, spacing), "dead reckoning from the encoders"
@@ -312,6 +311,7 @@ def from_run(run: Run, kinematics: Kinematics, rate: float | None = None, modulu
     times = start_ns + period * np.arange(-1, run.samples, dtype=np.int64)
     fine = start_ns + (period // per_sample) * np.arange(-per_sample, run.samples * per_sample - per_sample + 1)
     sample_grid = start_ns + period * np.arange(run.samples, dtype=np.int64)
+    names = [str(name) for name in run.meta.get("robots", [f"qbot{j + 1}" for j in range(run.robots)])]
     robots = []
     for i in range(run.robots):
         fine_counts = np.floor(np.stack([np.interp(fine - times[0], times - times[0], counts[i, :, s])
@@ -326,9 +326,8 @@ def from_run(run: Run, kinematics: Kinematics, rate: float | None = None, modulu
             change = (seq >= 0) & ((seq != np.concatenate([[-2], seq[:-1]]))
                                    | (run.v_des[i] != np.concatenate([[np.nan], run.v_des[i, :-1]])))
             held = Messages(sample_grid[change], seq[change], run.v_des[i][change])
-        robots.append(RobotRecording(name=str(run.meta.get("robots", [f"qbot{j + 1}" for j in
-                                                                    range(run.robots)])[i]),
-                                     encoders=encoders, gyro=gyro, held=held, pose=Series(sample_grid, run.pose[i])))
+        robots.append(RobotRecording(name=names[i], encoders=encoders, gyro=gyro, held=held,
+                                     pose=Series(sample_grid, run.pose[i])))
     fault = dict(run.meta.get("fault", {"name": run.label}))
     source = {"simulated": {"seed": run.meta.get("seed")}}
     return Recording(robots=tuple(robots), label=run.label, fault=fault, source=source,

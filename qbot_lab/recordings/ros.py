@@ -24,8 +24,7 @@ from typing import Any
 import numpy as np
 
 from qbot_lab.recordings.recording import (NS, Encoders, Messages, Recording, RecordingError, RobotRecording, Series,
-                                           hardware_times)
-from qbot_lab.recordings.tables import at_steps
+                                           hardware_times, values_at)
 
 __all__ = ["ROS1", "ROS2", "topics_for", "read_bag", "write_bag"]
 
@@ -173,8 +172,7 @@ def _raw_messages(path: Path, version: str, topics: list[str]) -> tuple[dict[str
 
         indexed = indexed_messages(path)
         if indexed is not None:
-            return indexed.topics, {t: (*indexed.of(t)[:1], indexed.data, *indexed.of(t)[1:]) for t in topics
-                                    if t in indexed.topics}
+            return indexed.topics, {t: indexed.of(t) for t in topics if t in indexed.topics}
     if version == ROS1:
         from rosbags.rosbag1 import Reader
     else:
@@ -369,7 +367,7 @@ def write_bag(recording: Recording, path: Path, version: str, storage: str = "mc
                         {"stamp": stamp_ms, "left": enc.left % 65536, "right": enc.right % 65536}))
         entry = {"name": robot.name, "core": topics["core"]}
         if robot.gyro is not None:  # published with every sensor packet, as the Kobuki does
-            gyro = at_steps(robot.gyro.values, robot.gyro.time_ns, enc.time_ns)
+            gyro = values_at(enc.time_ns, robot.gyro.time_ns, robot.gyro.values)
             streams.append((topics["imu"], "imu", enc.time_ns, {"gyro": gyro}))
             entry["imu"] = topics["imu"]
         if robot.pose is not None:

@@ -13,9 +13,9 @@ from __future__ import annotations
 import numpy as np
 
 from qbot_lab.recordings.recording import (NS, Encoders, Messages, RecordingError, RobotRecording, Series,
-                                           hardware_times)
+                                           hardware_times, held_at, values_at)
 
-__all__ = ["COLUMNS", "REQUIRED", "robot_from_columns", "robot_to_columns", "at_steps"]
+__all__ = ["COLUMNS", "REQUIRED", "robot_from_columns", "robot_to_columns"]
 
 #: Every column a robot's table may hold, in the order the exporters write them.
 COLUMNS = ("time", "right", "left", "stamp", "gyro", "seq", "speed", "x", "y", "heading", "reference")
@@ -59,16 +59,6 @@ def robot_from_columns(name: str, columns: dict[str, np.ndarray], counter_modulu
     return RobotRecording(name=name, encoders=encoders, gyro=gyro, held=held, pose=pose), reference
 
 
-def at_steps(values_at_samples: np.ndarray, sample_ns: np.ndarray, step_ns: np.ndarray) -> np.ndarray:
-    """Values known at sample times, at every logger step (linear between samples, exact at them)."""
-    out = np.interp((step_ns - sample_ns[0]).astype(float), (sample_ns - sample_ns[0]).astype(float),
-                    values_at_samples)
-    index = np.minimum(np.searchsorted(sample_ns, step_ns), len(sample_ns) - 1)
-    hit = sample_ns[index] == step_ns
-    out[hit] = values_at_samples[index[hit]]
-    return out
-
-
 def robot_to_columns(robot: RobotRecording, origin_ns: int, reference: Series | None = None) -> dict[str, np.ndarray]:
     """The robot's streams (and ``reference``, for the leader's log) as columns at its encoder readings (times in
     s from ``origin_ns``; the hardware stamp in s from the first reading), the other streams held or interpolated
@@ -78,17 +68,14 @@ def robot_to_columns(robot: RobotRecording, origin_ns: int, reference: Series | 
     columns = {"time": (steps - origin_ns) / NS, "right": enc.right.astype(np.float64),
                "left": enc.left.astype(np.float64), "stamp": (steps - steps[0]) / NS}
     if robot.gyro is not None:
-        columns["gyro"] = at_steps(robot.gyro.values, robot.gyro.time_ns, steps)
+        columns["gyro"] = values_at(steps, robot.gyro.time_ns, robot.gyro.values)
     if robot.held is not None:
-        index = np.searchsorted(robot.held.time_ns, steps, side="right") - 1
-        safe = np.maximum(index, 0)
-        columns["seq"] = np.where(index >= 0, robot.held.seq[safe] if len(robot.held.seq) else -1, -1).astype(float)
-        columns["speed"] = np.where(index >= 0, robot.held.speed[safe] if len(robot.held.speed) else 0.0, 0.0)
+        columns["seq"], columns["speed"] = held_at(robot.held, steps)
     if robot.pose is not None:
         heading = np.unwrap(robot.pose.values[:, 2])
         for k, column in enumerate(("x", "y")):
-            columns[column] = at_steps(robot.pose.values[:, k], robot.pose.time_ns, steps)
-        columns["heading"] = np.angle(np.exp(1j * at_steps(heading, robot.pose.time_ns, steps)))
+            columns[column] = values_at(steps, robot.pose.time_ns, robot.pose.values[:, k])
+        columns["heading"] = np.angle(np.exp(1j * values_at(steps, robot.pose.time_ns, heading)))
     if reference is not None:  # the value sent last by each step (a sample-and-hold signal)
         index = np.maximum(np.searchsorted(reference.time_ns, steps, side="right") - 1, 0)
         columns["reference"] = np.asarray(reference.values, dtype=np.float64)[index]

@@ -7,6 +7,7 @@ touched.
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import json
 import os
@@ -43,20 +44,19 @@ def read_recording(manifest: ImportManifest, run: dict[str, Any]) -> tuple[Recor
         from qbot_lab.recordings.ros import read_bag
 
         recording, count = read_bag(path, fmt, manifest.robots, manifest.reference, manifest.clock)
-    elif fmt in ("quarc-mat", "quarc-csv"):
-        from qbot_lab.recordings.quarc import read_quarc
-
-        if not Path(path).is_dir():
-            raise RecordingError(f"run {path} is not a folder of QUARC logs")
-        recording = read_quarc(path, fmt, manifest.robots)
-        count = sum(len(r.encoders.time_ns) for r in recording.robots)
     else:
-        from qbot_lab.recordings.plain_csv import read_csv
+        if fmt in ("quarc-mat", "quarc-csv"):
+            from qbot_lab.recordings.quarc import read_quarc
 
-        recording = read_csv(path, manifest.robots)
+            if not Path(path).is_dir():
+                raise RecordingError(f"run {path} is not a folder of QUARC logs")
+            recording = read_quarc(path, fmt, manifest.robots)
+        else:
+            from qbot_lab.recordings.plain_csv import read_csv
+
+            recording = read_csv(path, manifest.robots)
         count = sum(len(r.encoders.time_ns) for r in recording.robots)
-    return Recording(robots=recording.robots, label=run["label"], fault=run["fault"],
-                     source=recording.source, reference=recording.reference), count
+    return dataclasses.replace(recording, label=run["label"], fault=run["fault"]), count
 
 
 def _check_target(out: Path) -> Path:
