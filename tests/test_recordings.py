@@ -210,6 +210,8 @@ def test_a_missing_topic_and_a_robot_missing_from_the_manifest_are_refused(expor
              "holds robot qbot3's topics")
     _refused(_manifest(folder, "ros2", _three("ros2"), '[[runs]]\npath = "runs/run"\nlabel = "fdi"\nlink = 3\n'),
              tmp_path / "d", capsys, "link must be 1..2")
+    _refused(_manifest(folder, "ros2", _three("ros2"), '[[runs]]\npath = "runs/run"\nlabel = "fdi"\nonset = -2.0\n'),
+             tmp_path / "d", capsys, "onset must not be negative")
 
 
 def _edit_csv(exported: Path, tmp_path: Path, edit) -> Path:

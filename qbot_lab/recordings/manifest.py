@@ -29,7 +29,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from qbot_lab.config import check_finite, check_positive
+from qbot_lab.config import check_finite, check_non_negative, check_positive
 from qbot_lab.recordings.recording import Kinematics, RecordingError
 from qbot_lab.recordings.tables import COLUMNS
 from qbot_lab.runs import UNLABELLED
@@ -162,7 +162,7 @@ def read_manifest(path: Path) -> ImportManifest:
                                          f"(the manifest lists {', '.join(names)}), got {value!r}")
                 fault[key] = value
         if "onset" in run:
-            fault["onset"] = _number(run["onset"], f"{label}: onset", check_finite)
+            fault["onset"] = _number(run["onset"], f"{label}: onset", check_non_negative)
         name = run.get("name") or Path(run["path"]).stem or f"run-{i:05d}"
         if not isinstance(name, str) or "/" in name or name in seen:
             raise RecordingError(f"{label}: run names must be distinct file names, got {name!r}")
