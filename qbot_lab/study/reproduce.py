@@ -379,10 +379,10 @@ def _report(out: Path, seeds: dict[str, int], asked: dict[str, Any],
     shutil.copyfile(out / "model" / "dagger.png", figures / "dagger.png")
     if lab_rollouts:
         shutil.copyfile(out / "model_lab" / "dagger.png", figures / "dagger_lab_rollouts.png")
-    detection = out / "detection.json"
-    detection = json.loads(detection.read_text(encoding="utf-8")) if detection.exists() else None
-    four_class = detection.get("baselines", {}) if detection is not None else {}  # (folders of earlier versions)
-    detection = detection["protocols"] if detection is not None else None
+    saved = out / "detection.json"
+    saved = json.loads(saved.read_text(encoding="utf-8")) if saved.exists() else {}
+    detection = saved.get("protocols")
+    four_class = saved.get("baselines", {})  # (none in folders of earlier versions)
     if detection is not None:
         plot_roc(detection[protocol], figures / "detection_roc.png")
     ladder = out / "ladder" / "ladder.json"
