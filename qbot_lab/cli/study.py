@@ -1,5 +1,5 @@
-"""``qbot-lab switching``, ``qbot-lab reproduce`` and ``qbot-lab sweep``: the paper's experiments and where each
-method breaks."""
+"""``qbot-lab switching``, ``reproduce``, ``sweep``, ``closed-loop`` and ``open-set``: the paper's experiments,
+where each method breaks, and what it makes of faults it never saw."""
 
 from __future__ import annotations
 
@@ -87,6 +87,51 @@ def register(commands) -> None:
     loop.add_argument("--out", type=Path, required=True,
                       help="folder for closed_loop.json, spacing.png and example.mp4 (resumed if unfinished)")
     loop.set_defaults(handler=closed_loop_command)
+
+    from qbot_lab.study.open_set import ZOO
+
+    opened = commands.add_parser("open-set", help="faults nobody trained for: a model's unknown answer against "
+                                                  "every class of the fault zoo on the lab tier")
+    opened.add_argument("--model", type=Path, required=True, help="trained model folder (qbot-lab train)")
+    opened.add_argument("--train", type=Path,
+                        help="the model's D0 dataset: the eight baselines' open-set variants beside its methods")
+    opened.add_argument("--zoo", default=",".join(ZOO),
+                        help=f"comma-separated zoo classes to score (default: all, {','.join(ZOO)})")
+    opened.add_argument("--alpha", type=float, default=0.02,
+                        help="share of known runs the unknown answer may take (default 0.02)")
+    opened.add_argument("--per-class", type=positive_count, default=40,
+                        help="lab-tier runs per known and per zoo class (default 40)")
+    opened.add_argument("--calibration-per-class", type=positive_count, default=100,
+                        help="held-out training-tier runs per known class the unknown answer is calibrated on "
+                             "(default 100)")
+    opened.add_argument("--lab-scale", type=float, default=1.0,
+                        help="the scoring tier: the lab preset's departures times this (0: the training tier)")
+    opened.add_argument("--seed", type=seed, default=0, help="seed of the runs (default 0)")
+    opened.add_argument("--workers", type=int, default=os.cpu_count() or 1, help="parallel workers (default: all)")
+    opened.add_argument("--out", type=Path, required=True,
+                        help="folder for open_set.json, open_set.md, open_set.png and the runs (resumed)")
+    opened.set_defaults(handler=open_set_command)
+
+
+def open_set_command(args: argparse.Namespace) -> None:
+    from qbot_lab.cli.args import load_datasets
+    from qbot_lab.config import check_non_negative
+    from qbot_lab.diagnosis.open_set import check_alpha
+    from qbot_lab.errors import ConfigError
+    from qbot_lab.study.open_set import format_open_set, open_set
+
+    check_alpha(args.alpha)
+    check_non_negative("--lab-scale", args.lab_scale)
+    if args.workers < 1:
+        raise ConfigError(f"--workers must be at least 1, got {args.workers}")
+    train = load_datasets([args.train])[0] if args.train else ()
+    start = time.perf_counter()
+    with stage_bars() as progress:
+        result = open_set(args.model, args.out, [name for name in args.zoo.split(",") if name], args.per_class,
+                          args.calibration_per_class, args.alpha, args.seed, args.workers, train, args.lab_scale,
+                          progress=progress)
+    print(format_open_set(result))
+    print(f"{time.perf_counter() - start:.0f} s; wrote {args.out}/open_set.json, open_set.md, open_set.png")
 
 
 def closed_loop_command(args: argparse.Namespace) -> None:

@@ -83,9 +83,9 @@ class Healthy(Policy):
 @dataclass
 class DistrustLink(Policy):
     """False data on a link: its receiver stops trusting the payload and follows its predecessor from range
-    (every follower, if the receiver is unknown)."""
+    (every follower, if the receiver is unknown). The fault zoo's message attacks get the same answer."""
 
-    fault: ClassVar[str] = "fdi"
+    fault: str = "fdi"
 
     def order(self, decision, plan, run):
         follower = _receiver(decision, plan)
@@ -134,5 +134,24 @@ class DosStale(DiscardStale):
     fault = "dos"
 
 
-for _policy in (Healthy(), DistrustLink(), DiscardStale(), SlowAndWiden(), DosStale()):
+@dataclass
+class RangeOnly(Policy):
+    """A fault the classifier knows not (``unknown``): every follower follows its predecessor from range, whatever
+    the links say (the conservative law: no message is trusted, no robot singled out)."""
+
+    fault: ClassVar[str] = "unknown"
+
+    def order(self, decision, plan, run):
+        plan.follow_range[run, 1:] = True
+
+
+class TorqueSlowAndWiden(SlowAndWiden):
+    """A weakened motor: as for a noisy one, the robot is told, gaps widen, the leader slows."""
+
+    fault = "torque"
+
+
+for _policy in (Healthy(), DistrustLink(), DiscardStale(), SlowAndWiden(), DosStale(), RangeOnly(),
+                TorqueSlowAndWiden(), *(DistrustLink(attack) for attack in ("bias", "scaling", "stale", "random_speed", "stop",
+                                                                "replay"))):
     register_policy(_policy)

@@ -135,7 +135,8 @@ class Experiment:
             for r, realization in zip(rngs, realizations):
                 onset = draw_onset(r["fault"], cfg)
                 from_onset(realization.effects, self.grid, onset)
-                realization.params["onset"] = onset
+                # a zoo attack that begins later than the onset records its own start
+                realization.params["onset"] = max(onset, realization.params.get("onset", 0.0))
         self.fault_params = [f.params for f in realizations]
         effects = [f.effects for f in realizations]
         ticks = cfg.ticks_per_sample
@@ -143,6 +144,8 @@ class Experiment:
         # the motor faults' wheel commands (None when no run of the batch has any)
         self._wheel_offset = wheel.reshape((self.samples - 1, ticks) + wheel.shape[1:]) if wheel.any() else None
         self._payload_offset = np.stack([e.payload_offset for e in effects])
+        self._payload_gain, self._payload_source, self._motor_gain = _departures(effects, self.samples)
+        self._motor_applied = None
         wifi = [r["wifi"] for r in rngs]
         self.channel = Channel(cfg.channel, [r["channel"] for r in rngs], self.times,
                                np.stack([e.link_delay for e in effects]), np.stack([e.link_drop for e in effects]),
@@ -202,6 +205,9 @@ class Experiment:
         omega = 0.0 if omega_des is None else np.broadcast_to(np.asarray(omega_des, dtype=float), self._received.shape)
         self._log["v_des"][:, :, k] = v[0] if v.ndim == 3 else v
         offset = None if self._wheel_offset is None else self._wheel_offset[k]
+        if self._motor_gain is not None and not np.array_equal(self._motor_gain[..., k], self._motor_applied):
+            self._motor_applied = self._motor_gain[..., k]
+            self.testbed.scale_motors(self._motor_applied)
         measurement = self.testbed.advance(v, omega, offset)
         self._k += 1
         return self._observe(measurement)
@@ -241,8 +247,13 @@ class Experiment:
                 self._follower = RangeFollower(self.config.range, self.config.sim.sample_time, true)
             self._log["depth"][:, :, k] = depth
             self._depth, self._v = depth, m.v
-        # V2V: robots 1 .. R-1 send their measured speed (plus any injected data) at every sample.
-        payload = m.v[:, :-1] + self._payload_offset[:, :, k]
+        # V2V: robots 1 .. R-1 send their measured speed (as a fault falsifies it) at every sample.
+        sent = m.v[:, :-1]
+        if self._payload_source is not None:  # a stale or replayed speed of the sender's
+            sent = np.take_along_axis(self._log["v"][:, :-1], self._payload_source[:, :, k, None], axis=2)[..., 0]
+        if self._payload_gain is not None:
+            sent = sent * self._payload_gain[:, :, k]
+        payload = sent + self._payload_offset[:, :, k]
         reference = self.v_ref[:, k, None]
         if self._reference_link:  # and the computer sends qbot1 its reference, over its own link
             payload = np.concatenate([reference, payload], axis=-1)
@@ -294,6 +305,19 @@ class Experiment:
 
 
 _TOLERANCES = ("mass", "wheel_radius", "motor_constant")
+
+
+def _departures(effects: list, samples: int) -> tuple[np.ndarray | None, ...]:
+    """The runs' payload gains and sources (runs, links, K) and motor gains (runs, robots, 2, K), each None where
+    no run of the batch departs from 1 or from its own sample (so that a batch without them skips their work)."""
+    gain = np.stack([e.payload_gain for e in effects])
+    source = np.stack([e.payload_source for e in effects])
+    motor = np.stack([e.motor_gain for e in effects])
+    own = np.arange(samples)
+    if np.any(source > own):
+        raise ValueError("a fault's message carries a speed its sender has not measured yet")
+    return (gain if np.any(gain != 1.0) else None, source if np.any(source != own) else None,
+            motor if np.any(motor != 1.0) else None)
 
 
 def _draw_tolerances(rng: np.random.Generator, config: ExperimentConfig) -> dict[str, np.ndarray]:

@@ -188,6 +188,14 @@ class Testbed:
                 fields["geom_aabb"][:, geoms, 3:] *= wheel_radius[:, i, side, None, None]
             fields["actuator_gainprm"][:, self._actuators[i], 1] *= motor_constant[:, i]
         self.batch.set_const()
+        self._gainprm = fields["actuator_gainprm"]
+        self._motor_constants = self._gainprm[:, self._actuators, 1].copy()  # (runs, robots, 2)
+
+    def scale_motors(self, gain: np.ndarray) -> None:
+        """From now on, each wheel's motor constant is its toleranced value times ``gain`` (runs, robots, 2): a
+        weakened motor (a torque loss) has less torque per ampere and less back-EMF. Call after
+        :meth:`set_tolerances`, which restores the gains of 1."""
+        self._gainprm[:, self._actuators, 1] = self._motor_constants * gain
 
     def _check_supply(self) -> None:
         """Refuse a lab dead band at or above the lowest supply a run can have (the battery's low end, or the

@@ -2,8 +2,8 @@
 
 A fault class turns a run's random stream into a :class:`FaultRealization`: the drawn parameters (written into
 the run's metadata) and the fault's :class:`FaultEffects` on the run's time grids, which the experiment applies:
-added wheel commands (motor faults), added message payloads (FDI), extra message delays (delay) and dropped
-messages (loss). A class owns its settings: a frozen dataclass ``Settings`` read from the TOML table
+added wheel commands (motor faults), scaled motor constants (a torque loss), falsified message payloads (FDI and
+the message attacks), extra message delays (delay) and dropped messages (loss). A class owns its settings: a frozen dataclass ``Settings`` read from the TOML table
 ``[fault.<name>]`` and checked against the rest of the configuration by :meth:`Fault.check`. Registering the
 class (:func:`register`) is all it takes to make it a choice of ``--fault``, a TOML table and a dataset class.
 """
@@ -24,9 +24,9 @@ from qbot_lab.signals import band_limited_noise
 if TYPE_CHECKING:
     from qbot_lab.sim.config import ExperimentConfig
 
-__all__ = ["TimeGrid", "FaultEffects", "FaultRealization", "Fault", "FaultConfig", "register", "unregister",
-           "fault_names", "get_fault", "link_name", "check_robots", "check_links", "noise_at", "draw_frequency",
-           "noise", "draw_onset", "from_onset"]
+__all__ = ["TimeGrid", "FaultEffects", "FaultRealization", "Fault", "LinkAttack", "FaultConfig", "register",
+           "unregister", "fault_names", "get_fault", "link_name", "check_robots", "check_links", "noise_at",
+           "draw_frequency", "noise", "draw_onset", "from_onset", "first_sample"]
 
 _REGISTRY: dict[str, type[Fault]] = {}
 
@@ -72,6 +72,14 @@ class FaultEffects:
         Added to each wheel's speed command (left, right) at each controller tick, in m/s.
     payload_offset : ndarray, shape (links, K)
         Added to the speed carried by the message each link sends at each sample, in m/s.
+    payload_gain : ndarray, shape (links, K)
+        Multiplies the sender's speed that message carries (1: as measured; 0: the offset alone).
+    payload_source : ndarray of int, shape (links, K)
+        The sample whose measured speed of the sender that message carries (its own sample, or an earlier one:
+        a stale or replayed value). A message carries ``gain * v_sender[source] + offset``.
+    motor_gain : ndarray, shape (robots, 2, K)
+        Multiplies each wheel's (left, right) motor constant from each sample on (1: intact; below 1: a torque
+        loss).
     link_delay : ndarray, shape (links, K)
         Extra delay of the message each link sends at each sample, in s.
     link_drop : ndarray of bool, shape (links, K)
@@ -82,6 +90,9 @@ class FaultEffects:
     payload_offset: np.ndarray
     link_delay: np.ndarray
     link_drop: np.ndarray
+    payload_gain: np.ndarray
+    payload_source: np.ndarray
+    motor_gain: np.ndarray
 
     #: Effects on the controller-tick grid (time on their first axis); the others are per message (last axis).
     ON_TICKS: ClassVar[tuple[str, ...]] = ("wheel_offset",)
@@ -95,6 +106,9 @@ class FaultEffects:
             payload_offset=np.zeros((links, samples)),
             link_delay=np.zeros((links, samples)),
             link_drop=np.zeros((links, samples), dtype=bool),
+            payload_gain=np.ones((links, samples)),
+            payload_source=np.tile(np.arange(samples), (links, 1)),
+            motor_gain=np.ones((grid.robots, 2, samples)),
         )
 
     def splice(self, other: FaultEffects, ticks: np.ndarray, sent: np.ndarray) -> None:
@@ -123,12 +137,16 @@ class Fault:
     ``holds_messages``: the fault holds V2V messages back in time (an expert's lag-aware operator is for it).
     ``drops_messages``: the fault loses V2V messages, so receivers hold old ones (an expert's operator on held
     speeds is for it, :mod:`qbot_lab.diagnosis.operators.holds`).
+    ``table_at_defaults``: a configuration writes the class' table even at its defaults; a class added after
+    datasets were written (the fault zoo) says False, so that their configurations, digests and runs read as
+    before.
     """
 
     name: ClassVar[str]
     Settings: ClassVar[type | None] = None
     holds_messages: ClassVar[bool] = False
     drops_messages: ClassVar[bool] = False
+    table_at_defaults: ClassVar[bool] = True
 
     def realize(self, rng: np.random.Generator, config: ExperimentConfig, grid: TimeGrid) -> FaultRealization:
         """Draw this run's fault (location, frequency, amplitude, delay, signal) from ``rng``."""
@@ -137,6 +155,44 @@ class Fault:
     def check(self, config: ExperimentConfig, span: float) -> None:
         """Refuse settings that do not fit the rest of ``config``; the fault acts for ``span`` s (the run, or a
         switching segment). Raise :class:`~qbot_lab.errors.ConfigError`."""
+
+
+class LinkAttack(Fault):
+    """A message attack of the fault zoo on one V2V link, drawn per run from its settings' ``links``: implement
+    :meth:`falsify`. Settings with a ``start`` range (s) are the attacks that need a past to work on (stale,
+    replay, stop): the attack begins at a time drawn from it, which the run records as its ``onset``."""
+
+    table_at_defaults = False
+
+    def realize(self, rng, config, grid):
+        settings = getattr(config.fault, self.name)
+        link = int(rng.choice(settings.links))
+        effects = FaultEffects.none(grid)
+        params: dict[str, Any] = {"location": link_name(link), "link": link}
+        start = getattr(settings, "start", None)
+        if start is not None:
+            params["onset"] = float(rng.uniform(*start))
+        params.update(self.falsify(rng, config, grid, effects, link - 1, params.get("onset", 0.0)))
+        return FaultRealization(params=params, effects=effects)
+
+    def falsify(self, rng: np.random.Generator, config: ExperimentConfig, grid: TimeGrid, effects: FaultEffects,
+                link: int, start: float) -> dict[str, Any]:
+        """Write the attack on link index ``link`` (0-based) from ``start`` (s) into ``effects``; return the drawn
+        parameters for the metadata."""
+        raise NotImplementedError
+
+    def check(self, config, span):
+        settings = getattr(config.fault, self.name)
+        check_links(f"fault.{self.name}.links", settings.links, config)
+        start = getattr(settings, "start", None)
+        if start is not None and start[1] >= span:
+            raise ConfigError(f"fault.{self.name}.start reaches {start[1]} s, not before the end of the {span} s "
+                              f"it acts for (the run, or a switching segment)")
+
+
+def first_sample(grid: TimeGrid, time: float) -> int:
+    """Index of the first sample at or after ``time`` (s)."""
+    return int(np.searchsorted(grid.samples, time - 1e-9))
 
 
 def register(cls: type[Fault]) -> type[Fault]:
@@ -224,11 +280,7 @@ def from_onset(effects: FaultEffects, grid: TimeGrid, onset: float) -> FaultEffe
     """``effects`` with nothing before ``onset`` (s): the wheel commands of earlier ticks and the messages sent
     earlier are left as they are without the fault."""
     if onset > 0.0:
-        before_tick, before_sample = grid.ticks < onset - 1e-9, grid.samples < onset - 1e-9
-        effects.wheel_offset[before_tick] = 0.0
-        effects.payload_offset[:, before_sample] = 0.0
-        effects.link_delay[:, before_sample] = 0.0
-        effects.link_drop[:, before_sample] = False
+        effects.splice(FaultEffects.none(grid), grid.ticks < onset - 1e-9, grid.samples < onset - 1e-9)
     return effects
 
 
@@ -295,9 +347,17 @@ class FaultConfig:
     def to_mapping(self) -> dict:
         """JSON- and TOML-ready values: ``name``, ``frequency``, ``onset`` (only where it is not 0, so that the
         configurations of runs faulty from the start read as before onsets existed), then one table per fault
-        class with settings."""
+        class with settings (a zoo class' only where it departs from its defaults)."""
         return {key: (list(value) if key in ("frequency", "onset") else value if key == "name" else to_mapping(value))
-                for key, value in self._values.items() if key != "onset" or value != (0.0, 0.0)}
+                for key, value in self._values.items() if self._written(key, value)}
+
+    @staticmethod
+    def _written(key: str, value: Any) -> bool:
+        """Whether :meth:`to_mapping` writes ``key``: not a zero onset, nor a zoo class' table at its defaults."""
+        if key == "onset":
+            return value != (0.0, 0.0)
+        kind = _REGISTRY.get(key)
+        return kind is None or kind.table_at_defaults or value != kind.Settings()
 
     @classmethod
     def from_mapping(cls, values: Mapping[str, Any], prefix: str = "fault.") -> FaultConfig:

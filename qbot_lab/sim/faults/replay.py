@@ -1,0 +1,57 @@
+"""Data replay (VeReMi extension / F2MD "data replay"): from its start on, a link plays back a stretch of its
+sender's earlier messages, over and over."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from qbot_lab.config import check_choices, check_range
+from qbot_lab.errors import ConfigError
+from qbot_lab.sim.faults.base import LinkAttack, first_sample, register
+
+
+@dataclass(frozen=True)
+class ReplayFaultConfig:
+    """Data replay on one V2V link.
+
+    Parameters
+    ----------
+    length : tuple of float
+        Range in s of the recorded stretch's length, drawn uniformly per run.
+    start : tuple of float
+        Range in s of the time the playback begins, drawn uniformly per run (the run's onset); the stretch is
+        recorded before it, beginning at a time drawn uniformly from those that end by then.
+    links : tuple of int
+        Links that may carry it, one drawn per run.
+    """
+
+    length: tuple[float, float] = (5.0, 10.0)
+    start: tuple[float, float] = (15.0, 30.0)
+    links: tuple[int, ...] = (1, 2)
+
+    def __post_init__(self) -> None:
+        check_range("fault.replay.length", self.length, strict=True)
+        check_range("fault.replay.start", self.start)
+        check_choices("fault.replay.links", self.links)
+        if self.start[0] < self.length[1]:
+            raise ConfigError(f"fault.replay.start ({self.start[0]} s) must leave room for the longest stretch "
+                              f"(fault.replay.length up to {self.length[1]} s) before it")
+
+
+@register
+class ReplayFault(LinkAttack):
+    """From ``start`` on, one link's messages carry the sender's speeds of a recorded stretch, played in a loop."""
+
+    name = "replay"
+    Settings = ReplayFaultConfig
+
+    def falsify(self, rng, config, grid, effects, link, start):
+        period = config.sim.sample_time
+        playback = first_sample(grid, start)
+        length = max(1, int(round(float(rng.uniform(*config.fault.replay.length)) / period)))
+        recorded = int(rng.integers(0, playback - length + 1))
+        later = np.arange(len(grid.samples) - playback)
+        effects.payload_source[link, playback:] = recorded + later % length
+        return {"recorded": [recorded * period, (recorded + length) * period]}
