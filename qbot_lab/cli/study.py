@@ -104,6 +104,9 @@ def register(commands) -> None:
     opened.add_argument("--calibration-per-class", type=positive_count, default=100,
                         help="held-out training-tier runs per known class the unknown answer is calibrated on "
                              "(default 100)")
+    opened.add_argument("--commission-per-class", type=int, default=0,
+                        help="scoring-tier runs per known class a lab records to recalibrate the answer on its own "
+                             "robots (their labels are not read): a second row (default 0: none)")
     opened.add_argument("--lab-scale", type=float, default=1.0,
                         help="the scoring tier: the lab preset's departures times this (0: the training tier)")
     opened.add_argument("--seed", type=seed, default=0, help="seed of the runs (default 0)")
@@ -129,7 +132,7 @@ def open_set_command(args: argparse.Namespace) -> None:
     with stage_bars() as progress:
         result = open_set(args.model, args.out, [name for name in args.zoo.split(",") if name], args.per_class,
                           args.calibration_per_class, args.alpha, args.seed, args.workers, train, args.lab_scale,
-                          progress=progress)
+                          args.commission_per_class, progress=progress)
     print(format_open_set(result))
     print(f"{time.perf_counter() - start:.0f} s; wrote {args.out}/open_set.json, open_set.md, open_set.png")
 

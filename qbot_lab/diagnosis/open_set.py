@@ -1,23 +1,26 @@
 """Faults nobody trained for: a classifier answers ``unknown`` where its run fits none of the classes it knows.
 
-Each run gets a nonconformity score for the class the classifier decides: how much of the run's departure from
-the healthy platoon that class leaves unexplained. For the transmissibility methods (the expert and its
-novices) it is the decided class' residual norm relative to the located robot's healthy norm, both means over
-the run: a known fault breaks the healthy relation (a large healthy norm) and fits its own hypothesis (a small
-class norm), a fault of another kind breaks the healthy relation and fits no hypothesis (a ratio near 1), and a
-noisier tier raises both norms alike. For a baseline it is 1 minus its top class probability (its decision
-function's top value, for the SVMs, which have no probabilities).
+For the transmissibility methods (the expert and its novices) a run's *residual pattern* is the log of every
+class' mean residual norm at the located robot and of every robot's healthy norm relative to its healthy level:
+a known fault fits its own hypothesis, breaks the healthy relation where it enters and leaves the rest as the
+calibration runs of that class left them; a fault of another kind leaves another pattern (a stopped sender breaks
+the FDI hypothesis further than injected noise does, a weakened motor turns its robot without the noise a motor
+fault's yaw has). Per decided class, a Gaussian fitted to the patterns of held-out runs of the known classes
+gives the run's nonconformity, its Mahalanobis distance; for a baseline it is 1 minus its top
+class probability (its decision function's top value, for the SVMs, which have no probabilities).
 
-The scores are turned into conformal p-values (Mondrian: one calibration set per decided class; crepes'
-:class:`~crepes.ConformalClassifier`) on held-out labelled runs of the training tier; a run whose p-value is at
-most ``alpha`` is ``unknown``. On runs like the calibration runs a known run is then answered ``unknown`` with
-probability at most ``alpha`` (Vovk, Gammerman and Shafer, *Algorithmic Learning in a Random World*, 2005).
+Nonconformity scores become conformal p-values against the same runs' cross-validated scores (Mondrian: one
+calibration set per decided class; crepes' :class:`~crepes.ConformalClassifier`); a run whose p-value is at most
+``alpha`` is ``unknown``. On runs like the calibration runs a known run is then answered ``unknown`` with
+probability close to ``alpha`` (at most 2 ``alpha`` for cross-conformal scores; Vovk, Gammerman and Shafer,
+*Algorithmic Learning in a Random World*, 2005). The runs are those of the training tier, or a lab's own runs of
+the known classes (commissioning): on another tier than its calibration runs' the guarantee is gone.
 """
 
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -25,7 +28,8 @@ import numpy as np
 from qbot_lab.errors import QbotLabError
 from qbot_lab.runs import Run
 
-__all__ = ["UNKNOWN", "DEFAULT_ALPHA", "check_alpha", "nonconformity", "Rejector", "calibrate_rejector"]
+__all__ = ["UNKNOWN", "DEFAULT_ALPHA", "check_alpha", "patterns", "Rejector", "calibrate_rejector",
+           "fit_rejector"]
 
 #: The answer for a run that fits none of the known classes.
 UNKNOWN = "unknown"
@@ -40,84 +44,151 @@ def check_alpha(alpha: float) -> float:
     return float(alpha)
 
 
-def nonconformity(classifier: Any, runs: Sequence[Run]) -> tuple[list[str], np.ndarray]:
-    """Per run, the class ``classifier`` decides and its nonconformity score (module docstring), shape (runs,)."""
+def patterns(classifier: Any, runs: Sequence[Run]) -> tuple[list[str], np.ndarray]:
+    """Per run, the class ``classifier`` decides and its evidence: the residual pattern (module docstring) of a
+    transmissibility method, (runs, classes + robots); a baseline's class probabilities (decision function, for
+    the SVMs), (runs, classes)."""
     from qbot_lab.diagnosis.expert.classifier import TransmissibilityExpert
     from qbot_lab.diagnosis.novice.causal import Novice
 
     if isinstance(classifier, (TransmissibilityExpert, Novice)):
-        decided, scores = zip(*(_unexplained(classifier, run) for run in runs)) if runs else ((), ())
-        return list(decided), np.asarray(scores, dtype=float)
+        found = [_pattern(classifier, run) for run in runs]
+        return [label for label, _ in found], np.array([row for _, row in found]).reshape(len(runs), -1)
     from qbot_lab.diagnosis.baselines import run_features
 
     x = np.stack([run_features(run) for run in runs])
     top = classifier.predict_proba(x) if hasattr(classifier, "predict_proba") else classifier.decision_function(x)
-    return [str(label) for label in classifier.predict(x)], 1.0 - np.max(top, axis=1)
+    return [str(label) for label in classifier.predict(x)], np.asarray(top, dtype=float)
 
 
-def _unexplained(classifier: Any, run: Run) -> tuple[str, float]:
-    """The decided class and its mean norm over the located robot's mean healthy norm."""
+def _pattern(classifier: Any, run: Run) -> tuple[str, np.ndarray]:
+    """The decided class and the log residual pattern of one run."""
     from qbot_lab.diagnosis.expert.classifier import TransmissibilityExpert
 
     if isinstance(classifier, TransmissibilityExpert):
-        target = classifier.locate(run)
-        scores = np.nanmean(classifier.class_norms(run, target, per_sample=False), axis=1)
-        detector = next(d for d in classifier.detectors_ if d.target == target)
-        healthy = float(np.nanmean(detector.norm(run, classifier.window)))
+        scores = classifier.run_scores(run)
+        healthy = np.nanmean(classifier.anomaly(run), axis=1)
     else:
         norms = classifier.group_norms(run)
-        scores = classifier._run_scores(run, norms)
+        scores = classifier.run_scores(run, norms)
         window = classifier.params.window
-        relative = [norms[d][window:].mean() / level for d, level in zip(classifier.detectors,
-                                                                          classifier.detector_levels_)]
-        healthy = float(norms[classifier.detectors[int(np.argmax(relative))]][window:].mean())
-    best = int(np.argmin(scores))
-    return classifier.classes_[best], float(scores[best]) / max(healthy, 1e-12)
+        healthy = np.array([norms[d][window:].mean() / level
+                            for d, level in zip(classifier.detectors, classifier.detector_levels_)])
+    # a class closed on this run (a gated hypothesis) has an infinite norm: held at a large finite one
+    row = np.log(np.clip(np.r_[scores, healthy], 1e-12, 1e6))
+    return classifier.classes_[int(np.argmin(scores))], row
+
+
+def _transmissibility(classifier: Any) -> bool:
+    from qbot_lab.diagnosis.expert.classifier import TransmissibilityExpert
+    from qbot_lab.diagnosis.novice.causal import Novice
+
+    return isinstance(classifier, (TransmissibilityExpert, Novice))
 
 
 @dataclass(frozen=True)
 class Rejector:
-    """Conformal rejection of unknown faults: per decided class, the calibration runs' scores, and ``alpha``."""
+    """Conformal rejection of unknown faults: per decided class, the Gaussian of its residual patterns (``means``
+    and ``precisions``; none for a baseline), the calibration runs' nonconformity ``scores``, and ``alpha``."""
 
     scores: dict[str, list[float]]
     alpha: float
+    means: dict[str, list[float]] = field(default_factory=dict)
+    precisions: dict[str, list[list[float]]] = field(default_factory=dict)
 
-    def p_values(self, decided: Sequence[str], scores: np.ndarray) -> np.ndarray:
-        """Per run, the conformal p-value of its score among the calibration runs decided as the same class
-        (0 for a class no calibration run was decided as)."""
+    def nonconformity(self, decided: Sequence[str], evidence: np.ndarray) -> np.ndarray:
+        """Per run, how badly its evidence fits its decided class: the Mahalanobis distance of its pattern to the
+        class' Gaussian (infinite for a class without one), or 1 minus a baseline's top probability."""
+        evidence = np.asarray(evidence, dtype=float)
+        if not self.means:
+            return 1.0 - evidence.max(axis=1) if len(evidence) else np.zeros(0)
+        out = np.full(len(decided), np.inf)
+        for i, label in enumerate(decided):
+            if label in self.means:
+                gap = evidence[i] - np.asarray(self.means[label])
+                out[i] = float(np.sqrt(gap @ np.asarray(self.precisions[label]) @ gap))
+        return out
+
+    def p_values(self, decided: Sequence[str], evidence: np.ndarray) -> np.ndarray:
+        """Per run, the conformal p-value of its nonconformity among the calibration runs decided as the same
+        class (0 for a class no calibration run was decided as)."""
         from crepes import ConformalClassifier
 
+        scores = self.nonconformity(decided, evidence)
         p = np.zeros(len(decided))
         for label, calibration in self.scores.items():
-            mine = np.array([d == label for d in decided])
+            mine = np.array([d == label for d in decided], dtype=bool)
             if mine.any():
                 conformal = ConformalClassifier().fit(np.asarray(calibration))
-                p[mine] = conformal.predict_p(np.asarray(scores)[mine, None], smoothing=False)[:, 0]
+                p[mine] = conformal.predict_p(scores[mine, None], smoothing=False)[:, 0]
         return p
 
-    def answers(self, decided: Sequence[str], scores: np.ndarray) -> list[str]:
+    def answers(self, decided: Sequence[str], evidence: np.ndarray) -> list[str]:
         """Each run's decided class, or ``unknown`` where its p-value is at most ``alpha``."""
-        p = self.p_values(decided, scores)
+        p = self.p_values(decided, evidence)
         return [UNKNOWN if value <= self.alpha else label for label, value in zip(decided, p)]
 
     def to_json(self) -> dict[str, Any]:
-        return {"alpha": self.alpha, "scores": self.scores}
+        return {"alpha": self.alpha, "scores": self.scores, "means": self.means, "precisions": self.precisions}
 
     @classmethod
     def from_json(cls, data: dict[str, Any]) -> Rejector:
         try:
-            return cls({str(k): [float(x) for x in v] for k, v in data["scores"].items()}, check_alpha(data["alpha"]))
+            return cls({str(k): [float(x) for x in v] for k, v in data["scores"].items()}, check_alpha(data["alpha"]),
+                       {str(k): [float(x) for x in v] for k, v in data.get("means", {}).items()},
+                       {str(k): [[float(x) for x in row] for row in v] for k, v in data.get("precisions", {}).items()})
         except (KeyError, TypeError, ValueError, AttributeError) as exc:
             raise QbotLabError(f"not a saved rejector: {exc}") from None
 
 
-def calibrate_rejector(classifier: Any, runs: Sequence[Run], alpha: float = DEFAULT_ALPHA) -> Rejector:
-    """The rejector of ``classifier`` from held-out labelled runs of its known classes (the training tier's)."""
-    check_alpha(alpha)
-    if not runs:
-        raise QbotLabError("calibrating the unknown answer needs held-out runs of the known classes")
-    decided, scores = nonconformity(classifier, runs)
+def _by_class(decided: Sequence[str], scores: np.ndarray) -> dict[str, list[float]]:
     by_class: dict[str, list[float]] = {}
     for label, score in zip(decided, scores):
         by_class.setdefault(label, []).append(float(score))
-    return Rejector({label: sorted(values) for label, values in by_class.items()}, alpha)
+    return {label: sorted(values) for label, values in by_class.items()}
+
+
+def calibrate_rejector(classifier: Any, runs: Sequence[Run], alpha: float = DEFAULT_ALPHA, folds: int = 5,
+                       ridge: float = 1e-2) -> Rejector:
+    """The rejector of ``classifier`` from held-out runs of its known classes (their labels are not read).
+
+    A transmissibility method's Gaussians are fitted to every run's pattern per decided class (``ridge`` added
+    to each covariance's diagonal); the calibration scores are cross-conformal: each run's distance to the
+    Gaussians fitted without its fold (``folds`` of them), so that every run calibrates and none is scored by a
+    fit it took part in (Vovk, "Cross-conformal predictors", 2015). A baseline's scores are its runs' own.
+    """
+    check_alpha(alpha)
+    if len(runs) < folds:
+        raise QbotLabError(f"calibrating the unknown answer needs at least {folds} held-out runs of the known "
+                           f"classes, got {len(runs)}")
+    decided, evidence = patterns(classifier, runs)
+    return fit_rejector(decided, evidence, alpha, gaussian=_transmissibility(classifier), folds=folds, ridge=ridge)
+
+
+def fit_rejector(decided: Sequence[str], evidence: np.ndarray, alpha: float = DEFAULT_ALPHA, gaussian: bool = True,
+                 folds: int = 5, ridge: float = 1e-2) -> Rejector:
+    """:func:`calibrate_rejector` from the runs' decided classes and evidence (:func:`patterns`); ``gaussian``
+    False for a baseline's probabilities."""
+    check_alpha(alpha)
+    evidence = np.asarray(evidence, dtype=float)
+    if not gaussian:
+        return Rejector(_by_class(decided, Rejector({}, alpha).nonconformity(decided, evidence)), alpha)
+    fold = np.arange(len(decided)) % folds
+    scores = np.full(len(decided), np.inf)
+    for k in range(folds):
+        held, rest = np.flatnonzero(fold == k), np.flatnonzero(fold != k)
+        fitted = _gaussians([decided[i] for i in rest], evidence[rest], alpha, ridge)
+        scores[held] = fitted.nonconformity([decided[i] for i in held], evidence[held])
+    whole = _gaussians(decided, evidence, alpha, ridge)
+    return Rejector(_by_class(decided, scores), alpha, whole.means, whole.precisions)
+
+
+def _gaussians(decided: Sequence[str], evidence: np.ndarray, alpha: float, ridge: float) -> Rejector:
+    """A rejector holding the per-class Gaussians of ``evidence`` (no calibration scores yet)."""
+    means, precisions = {}, {}
+    for label in dict.fromkeys(decided):
+        rows = evidence[[i for i, d in enumerate(decided) if d == label]]
+        covariance = np.cov(rows.T) if len(rows) > 1 else np.zeros((rows.shape[1],) * 2)
+        means[label] = rows.mean(axis=0).tolist()
+        precisions[label] = np.linalg.inv(covariance + ridge * np.eye(rows.shape[1])).tolist()
+    return Rejector({}, alpha, means, precisions)

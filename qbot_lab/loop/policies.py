@@ -151,7 +151,9 @@ class TorqueSlowAndWiden(SlowAndWiden):
     fault = "torque"
 
 
+#: The fault zoo's message attacks, each answered as false data is.
+_ATTACKS = ("bias", "scaling", "stale", "random_speed", "stop", "replay")
+
 for _policy in (Healthy(), DistrustLink(), DiscardStale(), SlowAndWiden(), DosStale(), RangeOnly(),
-                TorqueSlowAndWiden(), *(DistrustLink(attack) for attack in ("bias", "scaling", "stale", "random_speed", "stop",
-                                                                "replay"))):
+                TorqueSlowAndWiden(), *(DistrustLink(attack) for attack in _ATTACKS)):
     register_policy(_policy)

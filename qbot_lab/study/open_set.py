@@ -16,7 +16,7 @@ from typing import Any
 
 import numpy as np
 
-from qbot_lab.diagnosis.open_set import UNKNOWN, calibrate_rejector, nonconformity
+from qbot_lab.diagnosis.open_set import UNKNOWN, calibrate_rejector, patterns
 from qbot_lab.errors import QbotLabError
 from qbot_lab.figures import pyplot, save_png
 from qbot_lab.runs import Run
@@ -29,12 +29,13 @@ ZOO = ("bias", "scaling", "stale", "random_speed", "stop", "replay", "torque")
 
 def open_set(model: Path, out: Path, zoo: Sequence[str] = ZOO, per_class: int = 40, calibration_per_class: int = 100,
              alpha: float = 0.02, seed: int = 0, workers: int = 1, train: Sequence[Run] = (), tier: float = 1.0,
-             progress=None) -> dict[str, Any]:
+             commission_per_class: int = 0, progress=None) -> dict[str, Any]:
     """The open-set evaluation of the model in folder ``model``: calibration runs of its training tier
     (``calibration_per_class`` per known class), ``per_class`` runs of each known and each ``zoo`` class on the
     lab tier at ``lab.scale`` ``tier`` (0: the training tier), and with ``train`` (the model's D0) the eight
-    baselines beside its methods. The datasets go to ``out/data`` (resumed if there); ``open_set.json``,
-    ``open_set.md`` and ``open_set.png`` to ``out``."""
+    baselines beside its methods; with ``commission_per_class``, as many more scoring-tier runs per known class
+    calibrate the answer a second time (the commissioned row; their labels are not read). The datasets go to
+    ``out/data`` (resumed if there); ``open_set.json``, ``open_set.md`` and ``open_set.png`` to ``out``."""
     from qbot_lab.data.dataset import Dataset, DatasetSpec, generate
     from qbot_lab.data.executors import make_executor
     from qbot_lab.diagnosis.baselines import fit_baselines
@@ -53,13 +54,16 @@ def open_set(model: Path, out: Path, zoo: Sequence[str] = ZOO, per_class: int = 
                            else "name at least one zoo class")
     if set(zoo) & set(known):
         raise QbotLabError(f"{sorted(set(zoo) & set(known))[0]!r} is one of the model's classes, not unknown to it")
-    if per_class < 1 or calibration_per_class < 1:
-        raise QbotLabError("--per-class and --calibration-per-class must be at least 1")
+    if per_class < 1 or calibration_per_class < 2 or commission_per_class < 0:
+        raise QbotLabError("--per-class must be at least 1, --calibration-per-class at least 2, "
+                           "--commission-per-class at least 0")
     scored = lab_tier(trained.config, tier)
     specs = {"calibration": DatasetSpec(trained.config, classes=known, per_class=calibration_per_class,
                                         seed=seed + 11),
              "known": DatasetSpec(scored, classes=known, per_class=per_class, seed=seed + 12),
              "zoo": DatasetSpec(scored, classes=tuple(zoo), per_class=per_class, seed=seed + 13)}
+    if commission_per_class:
+        specs["commission"] = DatasetSpec(scored, classes=known, per_class=commission_per_class, seed=seed + 14)
     for spec in specs.values():  # every setting refused before any run is simulated
         for label in spec.classes:
             spec.config_for(label)
@@ -72,7 +76,8 @@ def open_set(model: Path, out: Path, zoo: Sequence[str] = ZOO, per_class: int = 
     if train:
         classifiers.update(fit_baselines(train, seed))
     zoo_runs = {name: [run for run in runs["zoo"] if run.label == name] for name in zoo}
-    result = score_open_set(classifiers, runs["calibration"], runs["known"], zoo_runs, alpha)
+    result = score_open_set(classifiers, runs["calibration"], runs["known"], zoo_runs, alpha,
+                            runs.get("commission", ()))
     result.update(known_classes=list(known), tier={"lab_scale": tier}, per_class=per_class, seed=seed)
     write_bytes(out / "open_set.json", json.dumps(result, indent=1).encode())
     write_bytes(out / "open_set.md", (format_open_set(result, markdown=True) + "\n").encode())
@@ -81,76 +86,97 @@ def open_set(model: Path, out: Path, zoo: Sequence[str] = ZOO, per_class: int = 
 
 
 def score_open_set(classifiers: dict[str, Any], calibration: Sequence[Run], known: Sequence[Run],
-                   zoo: dict[str, Sequence[Run]], alpha: float) -> dict[str, Any]:
+                   zoo: dict[str, Sequence[Run]], alpha: float, commission: Sequence[Run] = ()) -> dict[str, Any]:
     """Every classifier (method key -> classifier, the baselines' fitted pipelines too) calibrated on
-    ``calibration`` and scored on the ``known`` runs and each zoo class' runs (module docstring)."""
-    from sklearn.metrics import roc_auc_score
-
-    methods = {}
+    ``calibration`` (the ``training`` row) and, with ``commission`` runs of the known classes on the scoring tier,
+    calibrated on those instead (the ``commissioned`` row), scored on the ``known`` runs and each zoo class' runs."""
+    rows: dict[str, dict[str, Any]] = {"training": {}, **({"commissioned": {}} if commission else {})}
     truth = [run.label for run in known]
     for key, classifier in classifiers.items():
         rejector = calibrate_rejector(classifier, calibration, alpha)
-        decided, scores = nonconformity(classifier, known)
-        answers = rejector.answers(decided, scores)
-        classes = sorted(set(truth))
-        block: dict[str, Any] = {"known": {
-            "runs": len(known),
-            "closed_accuracy": float(np.mean([d == t for d, t in zip(decided, truth)])),
-            "accuracy": float(np.mean([a == t for a, t in zip(answers, truth)])),
-            "coverage": float(np.mean([a != UNKNOWN for a in answers])),
-            "coverage_by_class": {c: float(np.mean([a != UNKNOWN for a, t in zip(answers, truth) if t == c]))
-                                  for c in classes},
-        }, "zoo": {}}
-        for name, runs in zoo.items():
-            zoo_decided, zoo_scores = nonconformity(classifier, runs)
-            zoo_answers = rejector.answers(zoo_decided, zoo_scores)
-            labels = np.r_[np.zeros(len(scores)), np.ones(len(zoo_scores))]
-            block["zoo"][name] = {
-                "runs": len(runs),
-                "unknown": float(np.mean([a == UNKNOWN for a in zoo_answers])),
-                "named": {c: float(np.mean([a == c for a in zoo_answers])) for c in classes},
-                "auroc": float(roc_auc_score(labels, np.r_[scores, zoo_scores])),
-            }
-        methods[key] = block
-    return {"alpha": alpha, "calibration_runs": len(calibration), "methods": methods}
+        rejectors = {"training": rejector}
+        if commission:
+            rejectors["commissioned"] = calibrate_rejector(classifier, commission, alpha)
+        evidence = {"known": patterns(classifier, known), **{name: patterns(classifier, runs)
+                                                            for name, runs in zoo.items()}}
+        for row, chosen in rejectors.items():
+            rows[row][key] = _score(chosen, evidence, truth)
+    return {"alpha": alpha, "calibration_runs": len(calibration), "commission_runs": len(commission),
+            "rows": rows}
+
+
+def _score(rejector, evidence: dict[str, tuple[list[str], np.ndarray]], truth: list[str]) -> dict[str, Any]:
+    """One method under one rejector: the known runs' accuracy and coverage, each zoo class' answers and the
+    AUROC of its p-values against the known runs'."""
+    from sklearn.metrics import roc_auc_score
+
+    decided, known = evidence["known"]
+    answers = rejector.answers(decided, known)
+    known_p = rejector.p_values(decided, known)
+    classes = sorted(set(truth))
+    block: dict[str, Any] = {"known": {
+        "runs": len(truth),
+        "closed_accuracy": float(np.mean([d == t for d, t in zip(decided, truth)])),
+        "accuracy": float(np.mean([a == t for a, t in zip(answers, truth)])),
+        "coverage": float(np.mean([a != UNKNOWN for a in answers])),
+        "coverage_by_class": {c: float(np.mean([a != UNKNOWN for a, t in zip(answers, truth) if t == c]))
+                              for c in classes},
+    }, "zoo": {}}
+    for name, (zoo_decided, zoo_evidence) in evidence.items():
+        if name == "known":
+            continue
+        zoo_answers = rejector.answers(zoo_decided, zoo_evidence)
+        p = rejector.p_values(zoo_decided, zoo_evidence)
+        block["zoo"][name] = {
+            "runs": len(zoo_answers),
+            "unknown": float(np.mean([a == UNKNOWN for a in zoo_answers])),
+            "named": {c: float(np.mean([a == c for a in zoo_answers])) for c in classes},
+            "auroc": float(roc_auc_score(np.r_[np.zeros(len(known_p)), np.ones(len(p))], -np.r_[known_p, p])),
+        }
+    return block
 
 
 def format_open_set(result: dict[str, Any], markdown: bool = False) -> str:
-    """Two tables: the known classes (closed accuracy, accuracy with rejection, coverage) per method, and per zoo
-    class and method the share answered unknown with the AUROC."""
+    """Per row (training-tier calibration, commissioned): the known classes (closed accuracy, accuracy with
+    rejection, coverage) per method, and per zoo class and method the share answered unknown with the AUROC."""
     from qbot_lab.diagnosis.scoring import format_table
 
-    methods = result["methods"]
-    known = [[key, f"{m['known']['closed_accuracy']:.1%}", f"{m['known']['accuracy']:.1%}",
-              f"{m['known']['coverage']:.1%}"] for key, m in methods.items()]
-    zoo = list(next(iter(methods.values()))["zoo"])
-    rows = [[name, *(f"{m['zoo'][name]['unknown']:.0%} ({m['zoo'][name]['auroc']:.2f})" for m in methods.values())]
-            for name in zoo]
-    head = f"alpha {result['alpha']:g}, calibrated on {result['calibration_runs']} held-out training-tier runs"
-    return "\n\n".join([head,
-                        format_table(["method", "closed-set accuracy", "accuracy, unknown on", "coverage"], known,
-                                     markdown=markdown),
-                        format_table(["zoo class", *(f"{k}: unknown (AUROC)" for k in methods)], rows,
-                                     markdown=markdown)])
+    parts = [f"alpha {result['alpha']:g}; calibrated on {result['calibration_runs']} held-out training-tier runs"
+             + (f", commissioned on {result['commission_runs']} scoring-tier runs" if result["commission_runs"]
+                else "")]
+    for row, methods in result["rows"].items():
+        known = [[key, f"{m['known']['closed_accuracy']:.1%}", f"{m['known']['accuracy']:.1%}",
+                  f"{m['known']['coverage']:.1%}"] for key, m in methods.items()]
+        zoo = list(next(iter(methods.values()))["zoo"])
+        table = [[key, *(f"{m['zoo'][name]['unknown']:.0%} ({m['zoo'][name]['auroc']:.2f})" for name in zoo)]
+                 for key, m in methods.items()]
+        parts += [f"{row} calibration: known classes",
+                  format_table(["method", "closed-set accuracy", "accuracy, unknown on", "coverage"], known,
+                               markdown=markdown),
+                  f"{row} calibration: zoo runs answered unknown (AUROC)",
+                  format_table(["method", *zoo], table, markdown=markdown)]
+    return "\n\n".join(parts)
 
 
 def plot_open_set(result: dict[str, Any], path: Path) -> None:
-    """One bar group per zoo class: each method's share of its runs answered unknown, AUROC written above."""
+    """Per row, one bar group per zoo class: each method's share of its runs answered unknown, AUROC above."""
     plt = pyplot()
-    methods = result["methods"]
-    zoo = list(next(iter(methods.values()))["zoo"])
-    fig, ax = plt.subplots(figsize=(max(6.0, 1.2 * len(zoo) * max(1, len(methods)) / 3), 3.6))
-    width = 0.8 / len(methods)
-    for i, (key, m) in enumerate(methods.items()):
-        x = np.arange(len(zoo)) + (i - (len(methods) - 1) / 2) * width
-        shares = [100 * m["zoo"][name]["unknown"] for name in zoo]
-        ax.bar(x, shares, width, label=key)
-        for xi, share, name in zip(x, shares, zoo):
-            ax.text(xi, share + 1, f"{m['zoo'][name]['auroc']:.2f}", ha="center", va="bottom", fontsize=6,
-                    rotation=90)
-    ax.set_xticks(np.arange(len(zoo)), zoo)
-    ax.set_ylim(0, 118)
-    ax.set_ylabel("answered unknown (%)")
-    ax.set_title(f"Open set, alpha {result['alpha']:g} (AUROC above the bars)")
-    ax.legend(fontsize=7, ncol=2, loc="upper left")
+    rows = result["rows"]
+    first = next(iter(rows.values()))
+    zoo = list(next(iter(first.values()))["zoo"])
+    fig, axes = plt.subplots(len(rows), 1, figsize=(max(7.0, 1.4 * len(zoo)), 3.4 * len(rows)), squeeze=False)
+    for ax, (row, methods) in zip(axes[:, 0], rows.items()):
+        width = 0.8 / len(methods)
+        for i, (key, m) in enumerate(methods.items()):
+            x = np.arange(len(zoo)) + (i - (len(methods) - 1) / 2) * width
+            shares = [100 * m["zoo"][name]["unknown"] for name in zoo]
+            ax.bar(x, shares, width, label=f"{key} (coverage {m['known']['coverage']:.0%})")
+            for xi, share, name in zip(x, shares, zoo):
+                ax.text(xi, share + 1, f"{m['zoo'][name]['auroc']:.2f}", ha="center", va="bottom", fontsize=5,
+                        rotation=90)
+        ax.set_xticks(np.arange(len(zoo)), zoo)
+        ax.set_ylim(0, 125)
+        ax.set_ylabel("answered unknown (%)")
+        ax.set_title(f"{row} calibration, alpha {result['alpha']:g} (AUROC above the bars)", fontsize=9)
+        ax.legend(fontsize=6, ncol=3, loc="upper left")
     save_png(fig, path)

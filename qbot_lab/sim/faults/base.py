@@ -3,9 +3,10 @@
 A fault class turns a run's random stream into a :class:`FaultRealization`: the drawn parameters (written into
 the run's metadata) and the fault's :class:`FaultEffects` on the run's time grids, which the experiment applies:
 added wheel commands (motor faults), scaled motor constants (a torque loss), falsified message payloads (FDI and
-the message attacks), extra message delays (delay) and dropped messages (loss). A class owns its settings: a frozen dataclass ``Settings`` read from the TOML table
-``[fault.<name>]`` and checked against the rest of the configuration by :meth:`Fault.check`. Registering the
-class (:func:`register`) is all it takes to make it a choice of ``--fault``, a TOML table and a dataset class.
+the message attacks), extra message delays (delay) and dropped messages (loss). A class owns its settings: a
+frozen dataclass ``Settings`` read from the TOML table ``[fault.<name>]`` and checked against the rest of the
+configuration by :meth:`Fault.check`. Registering the class (:func:`register`) is all it takes to make it a choice
+of ``--fault``, a TOML table and a dataset class.
 """
 
 from __future__ import annotations

@@ -1,0 +1,90 @@
+"""Faults nobody trained for: the conformal unknown answer holds its rate on runs like its calibration runs, and
+``qbot-lab open-set`` scores a model against zoo classes, refusing bad settings with one line."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from qbot_lab.cli import main
+from qbot_lab.data.dataset import Dataset, DatasetSpec, generate
+from qbot_lab.data.executors import InlineExecutor
+from qbot_lab.diagnosis.open_set import UNKNOWN, Rejector, check_alpha, fit_rejector
+from qbot_lab.diagnosis.training.config import TrainingConfig
+from qbot_lab.diagnosis.training.dagger import train
+from qbot_lab.errors import QbotLabError
+from qbot_lab.sim.config import ExperimentConfig
+
+TINY = TrainingConfig(history=40, hidden=(16, 16), d0_epochs=1, dagger_epochs=1, rollouts=3, retrain_epochs=1,
+                      validation_per_class=1, stride=5)
+
+
+def test_the_rejection_holds_its_rate_and_rejects_other_patterns():
+    rng = np.random.default_rng(7)
+    centres = {"motor": np.array([0.0, 2.0, 1.0]), "fdi": np.array([2.0, 0.0, 1.0])}
+    decided = ["motor", "fdi"] * 300
+    patterns = np.array([centres[d] + rng.normal(0, 0.3, 3) for d in decided])
+    rejector = fit_rejector(decided, patterns, alpha=0.05)
+    for label, centre in centres.items():
+        fresh = centre + rng.normal(0, 0.3, (4000, 3))
+        rejected = np.mean([a == UNKNOWN for a in rejector.answers([label] * 4000, fresh)])
+        assert 0.03 <= rejected <= 0.05 + 3 * np.sqrt(0.05 * 0.95 / 4000), f"{label}: {rejected:.3f} at alpha 0.05"
+    # decided motor, but a pattern of its own: neither the motor runs' nor the fdi runs'
+    other = np.array([0.0, 2.0, 2.5]) + rng.normal(0, 0.3, (1000, 3))
+    assert np.mean([a == UNKNOWN for a in rejector.answers(["motor"] * 1000, other)]) > 0.9
+    # each class is judged by its own runs: the fdi pattern is far out for motor
+    assert rejector.answers(["motor", "fdi"], np.array([centres["fdi"]] * 2)) == [UNKNOWN, "fdi"]
+    assert rejector.answers(["delay"], np.array([centres["motor"]])) == [UNKNOWN]  # no run was decided as it
+    assert Rejector.from_json(json.loads(json.dumps(rejector.to_json()))) == rejector
+    probabilities = fit_rejector(["a", "b"] * 50, rng.dirichlet([5, 1], 100), alpha=0.1, gaussian=False)
+    assert probabilities.answers(["a"], np.array([[0.34, 0.33]])) == [UNKNOWN]
+
+
+@pytest.mark.parametrize("alpha", [0.0, 1.0, -0.1, float("nan"), True, "0.1"])
+def test_bad_alphas_are_refused(alpha):
+    with pytest.raises(QbotLabError, match="alpha"):
+        check_alpha(alpha)
+
+
+@pytest.fixture(scope="module")
+def trained(tmp_path_factory):
+    root = tmp_path_factory.mktemp("open_set")
+    config = ExperimentConfig().replace(sim={"duration": 20.0})
+    generate(root / "d0", DatasetSpec(config, per_class=6, seed=5), InlineExecutor())
+    train(list(Dataset(root / "d0")), config, root / "model", TINY)
+    return root
+
+
+def test_open_set_scores_every_method_against_the_zoo(trained, capsys):
+    out = trained / "open"
+    argv = ["open-set", "--model", str(trained / "model"), "--zoo", "random_speed,torque", "--per-class", "3",
+            "--calibration-per-class", "4", "--alpha", "0.2", "--workers", "1", "--out", str(out)]
+    assert main(argv) == 0
+    result = json.loads((out / "open_set.json").read_text())
+    assert (out / "open_set.png").stat().st_size > 0 and "zoo class" in (out / "open_set.md").read_text()
+    assert set(result["methods"]) == {"transmissibility_extended", "novice_d0", "dagger"}
+    for block in result["methods"].values():
+        assert block["known"]["runs"] == 9 and 0.0 <= block["known"]["coverage"] <= 1.0
+        for name in ("random_speed", "torque"):
+            zoo = block["zoo"][name]
+            assert zoo["runs"] == 3 and zoo["unknown"] + sum(zoo["named"].values()) == pytest.approx(1.0)
+    # a random speed on a link fits no known class' relation: the expert scores it above every known run
+    assert result["methods"]["transmissibility_extended"]["zoo"]["random_speed"]["auroc"] == 1.0
+    assert "unknown (AUROC)" in capsys.readouterr().out
+    before = (out / "open_set.json").read_bytes()
+    assert main(argv) == 0 and (out / "open_set.json").read_bytes() == before  # the runs are kept, same answer
+
+
+@pytest.mark.parametrize("extra, message", [
+    (["--alpha", "1.5"], "alpha must lie in (0, 1)"),
+    (["--zoo", "gremlins"], "unknown zoo class 'gremlins'"),
+    (["--zoo", "fdi"], "one of the model's classes"),
+    (["--zoo", "stop"], "fault.stop.start"),  # the model's 20-s runs end before the stop's default start
+])
+def test_bad_open_set_settings_are_one_line_and_exit_2(trained, tmp_path, capsys, extra, message):
+    out = tmp_path / "open"
+    assert main(["open-set", "--model", str(trained / "model"), "--per-class", "1", "--out", str(out), *extra]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and message in err[0] and not out.exists()
