@@ -11,7 +11,8 @@ import pytest
 from qbot_lab.cli import main
 from qbot_lab.data.dataset import Dataset, DatasetSpec, generate
 from qbot_lab.data.executors import InlineExecutor
-from qbot_lab.diagnosis.open_set import UNKNOWN, Rejector, check_alpha, fit_rejector
+from qbot_lab.diagnosis.models import load_model
+from qbot_lab.diagnosis.open_set import UNKNOWN, Rejector, check_alpha, fit_rejector, patterns
 from qbot_lab.diagnosis.training.config import TrainingConfig
 from qbot_lab.diagnosis.training.dagger import train
 from qbot_lab.errors import QbotLabError
@@ -63,15 +64,20 @@ def test_open_set_scores_every_method_against_the_zoo(trained, capsys):
             "--calibration-per-class", "4", "--alpha", "0.2", "--workers", "1", "--out", str(out)]
     assert main(argv) == 0
     result = json.loads((out / "open_set.json").read_text())
-    assert (out / "open_set.png").stat().st_size > 0 and "zoo class" in (out / "open_set.md").read_text()
-    assert set(result["methods"]) == {"transmissibility_extended", "novice_d0", "dagger"}
-    for block in result["methods"].values():
+    assert (out / "open_set.png").stat().st_size > 0 and "answered unknown (AUROC)" in (out / "open_set.md").read_text()
+    assert set(result["rows"]) == {"training"}
+    assert set(result["rows"]["training"]) == {"transmissibility_extended", "novice_d0", "dagger"}
+    for block in result["rows"]["training"].values():
         assert block["known"]["runs"] == 9 and 0.0 <= block["known"]["coverage"] <= 1.0
         for name in ("random_speed", "torque"):
             zoo = block["zoo"][name]
             assert zoo["runs"] == 3 and zoo["unknown"] + sum(zoo["named"].values()) == pytest.approx(1.0)
-    # a random speed on a link fits no known class' relation: the expert scores it above every known run
-    assert result["methods"]["transmissibility_extended"]["zoo"]["random_speed"]["auroc"] == 1.0
+    # a random speed on a link fits no known class' relation: its best class norm exceeds every known run's
+    expert = load_model(trained / "model")["transmissibility_extended"]
+    zoo = [run for run in Dataset(out / "data" / "zoo") if run.label == "random_speed"]
+    best = {name: patterns(expert, runs)[1][:, :3].min(axis=1) for name, runs in
+            (("known", list(Dataset(out / "data" / "known"))), ("random_speed", zoo))}
+    assert best["random_speed"].min() > best["known"].max(), best
     assert "unknown (AUROC)" in capsys.readouterr().out
     before = (out / "open_set.json").read_bytes()
     assert main(argv) == 0 and (out / "open_set.json").read_bytes() == before  # the runs are kept, same answer
@@ -82,6 +88,7 @@ def test_open_set_scores_every_method_against_the_zoo(trained, capsys):
     (["--zoo", "gremlins"], "unknown zoo class 'gremlins'"),
     (["--zoo", "fdi"], "one of the model's classes"),
     (["--zoo", "stop"], "fault.stop.start"),  # the model's 20-s runs end before the stop's default start
+    (["--alpha", "0.2", "--calibration-per-class", "3"], "too few for alpha 0.2"),
 ])
 def test_bad_open_set_settings_are_one_line_and_exit_2(trained, tmp_path, capsys, extra, message):
     out = tmp_path / "open"

@@ -43,6 +43,9 @@ def register(commands) -> None:
                        help="calibrate the model's fault detectors on healthy design-tier runs and score them under "
                             "both protocols on healthy runs and faults that begin in 10-30 s; may be added to a "
                             "finished reproduction")
+    repro.add_argument("--open-set", action="store_true",
+                       help="score the model's unknown answer against every class of the fault zoo under both "
+                            "protocols (qbot-lab open-set); may be added to a finished reproduction")
     repro.add_argument("--lab-rollouts", action=argparse.BooleanOptionalAction, default=None,
                        help="train the second model, whose DAgger rollouts come from the lab tier (this project's "
                             "addition, not the paper's; it doubles DAgger's rollouts); default: yes at the quick "
@@ -170,7 +173,8 @@ def reproduce_command(args: argparse.Namespace) -> None:
     with stage_bars() as progress:
         results = reproduce(args.out, scale(args.scale), args.seed, args.workers,
                             say=lambda text: print(text, flush=True), progress=progress, protocol=args.protocol,
-                            ladder=args.ladder, lab_rollouts=args.lab_rollouts, detection=args.detection)
+                            ladder=args.ladder, lab_rollouts=args.lab_rollouts, detection=args.detection,
+                            open_set=args.open_set)
     for name in sorted(results["protocols"], key=lambda n: n != args.protocol):
         entry = results["protocols"][name]
         tier = {"lab": "lab-tier", "test": "design-tier"}[entry["held_out"]]

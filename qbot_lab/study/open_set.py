@@ -21,7 +21,7 @@ from qbot_lab.errors import QbotLabError
 from qbot_lab.figures import pyplot, save_png
 from qbot_lab.runs import Run
 
-__all__ = ["open_set", "score_open_set", "format_open_set", "plot_open_set", "ZOO"]
+__all__ = ["open_set", "score_open_set", "format_open_set", "plot_open_set", "smallest_calibration", "ZOO"]
 
 #: The fault zoo's classes, scored in this order unless told otherwise.
 ZOO = ("bias", "scaling", "stale", "random_speed", "stop", "replay", "torque")
@@ -54,9 +54,14 @@ def open_set(model: Path, out: Path, zoo: Sequence[str] = ZOO, per_class: int = 
                            else "name at least one zoo class")
     if set(zoo) & set(known):
         raise QbotLabError(f"{sorted(set(zoo) & set(known))[0]!r} is one of the model's classes, not unknown to it")
-    if per_class < 1 or calibration_per_class < 2 or commission_per_class < 0:
-        raise QbotLabError("--per-class must be at least 1, --calibration-per-class at least 2, "
-                           "--commission-per-class at least 0")
+    if per_class < 1 or commission_per_class < 0:
+        raise QbotLabError("--per-class must be at least 1 and --commission-per-class at least 0")
+    needed = smallest_calibration(alpha)
+    for flag, value in (("--calibration-per-class", calibration_per_class), ("--commission-per-class",
+                                                                             commission_per_class or needed)):
+        if value < needed:
+            raise QbotLabError(f"{flag} {value} is too few for alpha {alpha:g}: a p-value reaches alpha only among "
+                               f"{needed} or more runs of a class")
     scored = lab_tier(trained.config, tier)
     specs = {"calibration": DatasetSpec(trained.config, classes=known, per_class=calibration_per_class,
                                         seed=seed + 11),
@@ -85,6 +90,12 @@ def open_set(model: Path, out: Path, zoo: Sequence[str] = ZOO, per_class: int = 
     return result
 
 
+def smallest_calibration(alpha: float) -> int:
+    """The fewest calibration runs of a class among which a conformal p-value, 1 / (n + 1) at its smallest, can be
+    at most ``alpha``."""
+    return max(1, int(np.ceil(1.0 / alpha - 1.0 - 1e-9)))
+
+
 def score_open_set(classifiers: dict[str, Any], calibration: Sequence[Run], known: Sequence[Run],
                    zoo: dict[str, Sequence[Run]], alpha: float, commission: Sequence[Run] = ()) -> dict[str, Any]:
     """Every classifier (method key -> classifier, the baselines' fitted pipelines too) calibrated on
@@ -97,7 +108,7 @@ def score_open_set(classifiers: dict[str, Any], calibration: Sequence[Run], know
         rejectors = {"training": rejector}
         if commission:
             rejectors["commissioned"] = calibrate_rejector(classifier, commission, alpha)
-        evidence = {"known": patterns(classifier, known), **{name: patterns(classifier, runs)
+        evidence = {"known": patterns(classifier, known), **{name: (*patterns(classifier, runs), _seeds(runs))
                                                             for name, runs in zoo.items()}}
         for row, chosen in rejectors.items():
             rows[row][key] = _score(chosen, evidence, truth)
@@ -105,9 +116,14 @@ def score_open_set(classifiers: dict[str, Any], calibration: Sequence[Run], know
             "rows": rows}
 
 
-def _score(rejector, evidence: dict[str, tuple[list[str], np.ndarray]], truth: list[str]) -> dict[str, Any]:
-    """One method under one rejector: the known runs' accuracy and coverage, each zoo class' answers and the
-    AUROC of its p-values against the known runs'."""
+def _seeds(runs: Sequence[Run]) -> list[int]:
+    return [int(run.meta["seed"]) for run in runs]
+
+
+def _score(rejector, evidence: dict[str, tuple], truth: list[str]) -> dict[str, Any]:
+    """One method under one rejector: the known runs' accuracy and coverage, each zoo class' answers, the seeds of
+    its runs answered unknown (``flagged``: the runs a lab would label and add) and the AUROC of its p-values
+    against the known runs'."""
     from sklearn.metrics import roc_auc_score
 
     decided, known = evidence["known"]
@@ -122,15 +138,17 @@ def _score(rejector, evidence: dict[str, tuple[list[str], np.ndarray]], truth: l
         "coverage_by_class": {c: float(np.mean([a != UNKNOWN for a, t in zip(answers, truth) if t == c]))
                               for c in classes},
     }, "zoo": {}}
-    for name, (zoo_decided, zoo_evidence) in evidence.items():
+    for name, found in evidence.items():
         if name == "known":
             continue
+        zoo_decided, zoo_evidence, seeds = found
         zoo_answers = rejector.answers(zoo_decided, zoo_evidence)
         p = rejector.p_values(zoo_decided, zoo_evidence)
         block["zoo"][name] = {
             "runs": len(zoo_answers),
             "unknown": float(np.mean([a == UNKNOWN for a in zoo_answers])),
             "named": {c: float(np.mean([a == c for a in zoo_answers])) for c in classes},
+            "flagged": [seed for seed, a in zip(seeds, zoo_answers) if a == UNKNOWN],
             "auroc": float(roc_auc_score(np.r_[np.zeros(len(known_p)), np.ones(len(p))], -np.r_[known_p, p])),
         }
     return block

@@ -54,13 +54,18 @@ from qbot_lab.sim.config import ExperimentConfig, lab_tier
 
 __all__ = ["Scale", "scale", "SCALES", "STAGES", "PROTOCOLS", "reproduce", "ReproductionError"]
 
-#: The stages in order (``ladder`` and ``detection`` only when asked for).
+#: The stages in order (``ladder``, ``detection`` and ``open_set`` only when asked for).
 STAGES = ("train_data", "test_data", "lab_data", "model", "model_lab", "evaluation", "switching", "ladder",
-          "detection", "report")
+          "detection", "open_set", "report")
 #: With ``detection``: when the held-out faults begin (s), drawn per run, and how many healthy runs a protocol's
 #: held-out set has beside them, per held-out fault run of a class.
 DETECTION_ONSET = (10.0, 30.0)
 DETECTION_HEALTHY = 5
+#: With ``open_set``: lab-tier runs per known class the paper protocol's unknown answer is commissioned on (at
+#: 40 held-out runs per class; in proportion to them at other scales).
+OPEN_SET_COMMISSION = 50
+#: With ``open_set``: the share of known runs its unknown answer may take.
+OPEN_SET_ALPHA = 0.02
 SCALES = ("quick", "paper")
 #: Where each protocol's held-out runs come from (the dataset folder under ``DIR/data``).
 PROTOCOLS = {"paper": "lab", "same": "test"}
@@ -154,12 +159,16 @@ def _versions() -> dict[str, str]:
 def reproduce(out: Path, scale: Scale | str = "quick", seed: int = 0, workers: int = 1,
               say: Callable[[str], None] | None = None,
               progress: Callable[[str, int, int], None] | None = None, protocol: str = "paper",
-              ladder: bool = False, lab_rollouts: bool | None = None, detection: bool = False) -> dict[str, Any]:
+              ladder: bool = False, lab_rollouts: bool | None = None, detection: bool = False,
+              open_set: bool = False) -> dict[str, Any]:
     """Run (or finish) the reproduction of ``scale`` with ``seed`` in folder ``out``; returns ``results.json``'s
     content, whose top-level table is ``protocol``'s (``paper``: scored on the lab tier; ``same``: on the design
     tier). ``detection`` calibrates the design model's detectors on healthy design-tier runs and scores them under
     both protocols on healthy runs and on faults that begin in :data:`DETECTION_ONSET` (``detection.json``, a
-    section of ``table2.md``), also in a finished reproduction. ``ladder`` adds the standard difficulty ladder
+    section of ``table2.md``), also in a finished reproduction. ``open_set`` scores the design model's unknown
+    answer against every class of the fault zoo under both protocols (:func:`qbot_lab.study.open_set.open_set`;
+    under the paper's, also commissioned on :data:`OPEN_SET_COMMISSION` lab-tier runs per known class), also in
+    a finished reproduction. ``ladder`` adds the standard difficulty ladder
     (:data:`qbot_lab.study.sweep.LADDER`) with the fixed
     model, also to a finished reproduction. ``lab_rollouts``: train the lab-rollout model (``model_lab``; None: as
     ``scale.lab_rollouts``); without it none is trained, one trained earlier in ``out`` is kept and reported, and
@@ -284,6 +293,19 @@ def reproduce(out: Path, scale: Scale | str = "quick", seed: int = 0, workers: i
             baselines[name] = score_baselines(fitted, held_out, ["none", *model.classes_])["methods"]
         write_bytes(out / "detection.json", json.dumps({"protocols": result, "baselines": baselines}).encode())
 
+    def open_set_stage() -> None:
+        from qbot_lab.study import open_set as study
+
+        per_class, fewest = scale.test_per_class, study.smallest_calibration(OPEN_SET_ALPHA)
+        # the calibration and commissioning sizes follow the held-out sets' (quick: 100 and 50 runs per class)
+        commission = max(fewest, OPEN_SET_COMMISSION * per_class // 40)
+        for name, tier, commissioned in (("same", 0.0, 0), ("paper", 1.0, commission)):
+            study.open_set(out / "model", out / "open_set" / name, zoo=study.ZOO, per_class=per_class,
+                           calibration_per_class=max(fewest, per_class * 5 // 2), alpha=OPEN_SET_ALPHA, seed=seed,
+                           workers=workers, train=runs("train"), tier=tier, commission_per_class=commissioned,
+                           progress=(lambda stage, done, total, name=name: progress(f"open set {name}: {stage}", done,
+                                                                                    total)) if progress else None)
+
     def report() -> None:
         _report(out, seeds, asked, stages.done)
 
@@ -292,7 +314,8 @@ def reproduce(out: Path, scale: Scale | str = "quick", seed: int = 0, workers: i
         models = [(tuple(tiers), models_side_by_side)]
     work = [("train_data", dataset("train")), ("test_data", dataset("test")), ("lab_data", dataset("lab")),
             *models, ("evaluation", evaluation), ("switching", switching)]
-    for wanted, name, stage in ((ladder, "ladder", difficulty_ladder), (detection, "detection", detection_stage)):
+    for wanted, name, stage in ((ladder, "ladder", difficulty_ladder), (detection, "detection", detection_stage),
+                                (open_set, "open_set", open_set_stage)):
         if wanted:
             work.append((name, stage))
             if name not in stages.done:
@@ -348,6 +371,7 @@ def _report(out: Path, seeds: dict[str, int], asked: dict[str, Any],
         plot_transfer,
     )
     from qbot_lab.diagnosis.detection import format_detection, plot_roc
+    from qbot_lab.study.open_set import format_open_set
     from qbot_lab.study.switching import plot_switching
     from qbot_lab.study.table2 import format_dagger_lab, format_table2, markdown_four_class, markdown_table2
 
@@ -385,6 +409,10 @@ def _report(out: Path, seeds: dict[str, int], asked: dict[str, Any],
     four_class = saved.get("baselines", {})  # (none in folders of earlier versions)
     if detection is not None:
         plot_roc(detection[protocol], figures / "detection_roc.png")
+    opened = {name: json.loads((out / "open_set" / name / "open_set.json").read_text(encoding="utf-8"))
+              for name in protocols if (out / "open_set" / name / "open_set.json").exists()}
+    for name in opened:
+        shutil.copyfile(out / "open_set" / name / "open_set.png", figures / f"open_set_{name}.png")
     ladder = out / "ladder" / "ladder.json"
     if ladder.exists():
         ladder = json.loads(ladder.read_text(encoding="utf-8"))
@@ -408,6 +436,9 @@ def _report(out: Path, seeds: dict[str, int], asked: dict[str, Any],
                          "runs beside D0 (as many as D0 has of a class)",
                          markdown_four_class({**{m: b["four_class"] for m, b in detection[name].items()},
                                               **four_class.get(name, {})})]
+        if name in opened:
+            sections += ["### Faults nobody trained for: the unknown answer against the fault zoo",
+                         format_open_set(opened[name], markdown=True)]
     write_bytes(out / "table2.md", ("\n\n".join(sections) + "\n").encode())
 
     def dagger_log(entries: list) -> list:
@@ -437,6 +468,8 @@ def _report(out: Path, seeds: dict[str, int], asked: dict[str, Any],
         results["dagger_lab_rollouts"] = dagger_log(log_lab["epochs"])
     if ladder is not None:
         results["ladder"] = ladder
+    for name, block in opened.items():
+        results["protocols"][name]["open_set"] = block
     if detection is not None:  # the ROC curves stay in detection.json; their areas come along
         for name, block in detection.items():
             results["protocols"][name]["detection"] = {
