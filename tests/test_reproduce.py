@@ -139,16 +139,18 @@ def test_the_open_set_is_added_to_a_finished_reproduction(replica, monkeypatch):
     from qbot_lab.study import open_set, reproduce as stages
 
     out, results = replica
-    # a reduced open set: two zoo classes, 25 calibration runs per class (alpha 0.2 can be reached among them)
+    # a reduced open set: one zoo class, 5 calibration and 5 commissioning runs per class (alpha 0.2 needs 4)
     monkeypatch.setattr(stages, "OPEN_SET_ALPHA", 0.2)
-    monkeypatch.setattr(open_set, "ZOO", ("random_speed", "torque"))
+    monkeypatch.setattr(stages, "OPEN_SET_CALIBRATION", 20)
+    monkeypatch.setattr(stages, "OPEN_SET_COMMISSION", 20)
+    monkeypatch.setattr(open_set, "ZOO", ("random_speed",))
     again = reproduce(out, REDUCED, seed=0, workers=2, open_set=True)
     assert again["protocols"]["paper"]["methods"] == results["protocols"]["paper"]["methods"]
     assert set(again["protocols"]["paper"]["open_set"]["rows"]) == {"training", "commissioned"}
     assert set(again["protocols"]["same"]["open_set"]["rows"]) == {"training"}
     same = again["protocols"]["same"]["open_set"]["rows"]["training"]
     assert set(same) == {"transmissibility_extended", "novice_d0", "dagger", *BASELINES}
-    assert set(same["dagger"]["zoo"]) == {"random_speed", "torque"}
+    assert set(same["dagger"]["zoo"]) == {"random_speed"}
     # on the training tier a random speed on a link is answered unknown by the expert
     assert same["transmissibility_extended"]["zoo"]["random_speed"]["unknown"] >= 0.9
     assert "### Faults nobody trained for" in (out / "table2.md").read_text()

@@ -61,8 +61,10 @@ STAGES = ("train_data", "test_data", "lab_data", "model", "model_lab", "evaluati
 #: held-out set has beside them, per held-out fault run of a class.
 DETECTION_ONSET = (10.0, 30.0)
 DETECTION_HEALTHY = 5
-#: With ``open_set``: lab-tier runs per known class the paper protocol's unknown answer is commissioned on (at
-#: 40 held-out runs per class; in proportion to them at other scales).
+#: With ``open_set``: training-tier runs per known class its unknown answer is calibrated on, and lab-tier runs
+#: per known class the paper protocol's is commissioned on (at 40 held-out runs per class; in proportion to them
+#: at other scales, never fewer than the alpha needs).
+OPEN_SET_CALIBRATION = 100
 OPEN_SET_COMMISSION = 50
 #: With ``open_set``: the share of known runs its unknown answer may take.
 OPEN_SET_ALPHA = 0.02
@@ -298,10 +300,11 @@ def reproduce(out: Path, scale: Scale | str = "quick", seed: int = 0, workers: i
 
         per_class, fewest = scale.test_per_class, study.smallest_calibration(OPEN_SET_ALPHA)
         # the calibration and commissioning sizes follow the held-out sets' (quick: 100 and 50 runs per class)
+        calibration = max(fewest, OPEN_SET_CALIBRATION * per_class // 40)
         commission = max(fewest, OPEN_SET_COMMISSION * per_class // 40)
         for name, tier, commissioned in (("same", 0.0, 0), ("paper", 1.0, commission)):
             study.open_set(out / "model", out / "open_set" / name, zoo=study.ZOO, per_class=per_class,
-                           calibration_per_class=max(fewest, per_class * 5 // 2), alpha=OPEN_SET_ALPHA, seed=seed,
+                           calibration_per_class=calibration, alpha=OPEN_SET_ALPHA, seed=seed,
                            workers=workers, train=runs("train"), tier=tier, commission_per_class=commissioned,
                            progress=(lambda stage, done, total, name=name: progress(f"open set {name}: {stage}", done,
                                                                                     total)) if progress else None)
