@@ -29,13 +29,14 @@ ZOO = ("bias", "scaling", "stale", "random_speed", "stop", "replay", "torque")
 
 def open_set(model: Path, out: Path, zoo: Sequence[str] = ZOO, per_class: int = 40, calibration_per_class: int = 100,
              alpha: float = 0.02, seed: int = 0, workers: int = 1, train: Sequence[Run] = (), tier: float = 1.0,
-             commission_per_class: int = 0, progress=None) -> dict[str, Any]:
+             commission_per_class: int = 0, baselines: dict[str, Any] | None = None, progress=None) -> dict[str, Any]:
     """The open-set evaluation of the model in folder ``model``: calibration runs of its training tier
     (``calibration_per_class`` per known class), ``per_class`` runs of each known and each ``zoo`` class on the
     lab tier at ``lab.scale`` ``tier`` (0: the training tier), and with ``train`` (the model's D0) the eight
-    baselines beside its methods; with ``commission_per_class``, as many more scoring-tier runs per known class
-    calibrate the answer a second time (the commissioned row; their labels are not read). The datasets go to
-    ``out/data`` (resumed if there); ``open_set.json``, ``open_set.md`` and ``open_set.png`` to ``out``."""
+    baselines beside its methods (or ``baselines`` fitted on it already); with ``commission_per_class``, as many
+    more scoring-tier runs per known class calibrate the answer a second time (the commissioned row; their labels
+    are not read). The datasets go to ``out/data`` (resumed if there); ``open_set.json``, ``open_set.md`` and
+    ``open_set.png`` to ``out``."""
     from qbot_lab.data.dataset import Dataset, DatasetSpec, generate
     from qbot_lab.data.executors import make_executor
     from qbot_lab.diagnosis.baselines import fit_baselines
@@ -78,8 +79,9 @@ def open_set(model: Path, out: Path, zoo: Sequence[str] = ZOO, per_class: int = 
                  progress=(lambda done, total, name=name: progress(f"{name} data", done, total)) if progress else None)
         runs[name] = list(Dataset(out / "data" / name))
     classifiers = {key: trained[key] for key in ("transmissibility_extended", "novice_d0", "dagger")}
-    if train:
-        classifiers.update(fit_baselines(train, seed))
+    if baselines is None and train:
+        baselines = fit_baselines(train, seed)
+    classifiers.update(baselines or {})
     zoo_runs = {name: [run for run in runs["zoo"] if run.label == name] for name in zoo}
     result = score_open_set(classifiers, runs["calibration"], runs["known"], zoo_runs, alpha,
                             runs.get("commission", ()))

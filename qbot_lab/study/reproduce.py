@@ -296,16 +296,18 @@ def reproduce(out: Path, scale: Scale | str = "quick", seed: int = 0, workers: i
         write_bytes(out / "detection.json", json.dumps({"protocols": result, "baselines": baselines}).encode())
 
     def open_set_stage() -> None:
+        from qbot_lab.diagnosis.baselines import fit_baselines
         from qbot_lab.study import open_set as study
 
         per_class, fewest = scale.test_per_class, study.smallest_calibration(OPEN_SET_ALPHA)
         # the calibration and commissioning sizes follow the held-out sets' (quick: 100 and 50 runs per class)
         calibration = max(fewest, OPEN_SET_CALIBRATION * per_class // 40)
         commission = max(fewest, OPEN_SET_COMMISSION * per_class // 40)
+        baselines = fit_baselines(runs("train"), seed)  # fitted once for both protocols
         for name, tier, commissioned in (("same", 0.0, 0), ("paper", 1.0, commission)):
             study.open_set(out / "model", out / "open_set" / name, zoo=study.ZOO, per_class=per_class,
                            calibration_per_class=calibration, alpha=OPEN_SET_ALPHA, seed=seed,
-                           workers=workers, train=runs("train"), tier=tier, commission_per_class=commissioned,
+                           workers=workers, tier=tier, commission_per_class=commissioned, baselines=baselines,
                            progress=(lambda stage, done, total, name=name: progress(f"open set {name}: {stage}", done,
                                                                                     total)) if progress else None)
 
