@@ -25,6 +25,7 @@ from typing import Any
 
 import numpy as np
 
+from qbot_lab.diagnosis.scoring import decide
 from qbot_lab.errors import QbotLabError
 from qbot_lab.runs import Run
 
@@ -48,10 +49,7 @@ def patterns(classifier: Any, runs: Sequence[Run]) -> tuple[list[str], np.ndarra
     """Per run, the class ``classifier`` decides and its evidence: the residual pattern (module docstring) of a
     transmissibility method, (runs, classes + robots); a baseline's class probabilities (decision function, for
     the SVMs), (runs, classes)."""
-    from qbot_lab.diagnosis.expert.classifier import TransmissibilityExpert
-    from qbot_lab.diagnosis.novice.causal import Novice
-
-    if isinstance(classifier, (TransmissibilityExpert, Novice)):
+    if _transmissibility(classifier):
         found = [_pattern(classifier, run) for run in runs]
         return [label for label, _ in found], np.array([row for _, row in found]).reshape(len(runs), -1)
     from qbot_lab.diagnosis.baselines import run_features
@@ -76,7 +74,7 @@ def _pattern(classifier: Any, run: Run) -> tuple[str, np.ndarray]:
                             for d, level in zip(classifier.detectors, classifier.detector_levels_)])
     # a class closed on this run (a gated hypothesis) has an infinite norm: held at a large finite one
     row = np.log(np.clip(np.r_[scores, healthy], 1e-12, 1e6))
-    return classifier.classes_[int(np.argmin(scores))], row
+    return decide(scores, classifier.classes_), row
 
 
 def _transmissibility(classifier: Any) -> bool:
