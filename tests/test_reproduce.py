@@ -144,7 +144,7 @@ def test_the_open_set_is_added_to_a_finished_reproduction(replica, monkeypatch):
     monkeypatch.setattr(stages, "OPEN_SET_CALIBRATION", 20)
     monkeypatch.setattr(stages, "OPEN_SET_COMMISSION", 20)
     monkeypatch.setattr(open_set, "ZOO", ("random_speed",))
-    again = reproduce(out, REDUCED, seed=0, workers=2, open_set=True)
+    again = reproduce(out, REDUCED, seed=0, workers=1, open_set=True)  # inline: no process pool to start
     assert again["protocols"]["paper"]["methods"] == results["protocols"]["paper"]["methods"]
     assert set(again["protocols"]["paper"]["open_set"]["rows"]) == {"training", "commissioned"}
     assert set(again["protocols"]["same"]["open_set"]["rows"]) == {"training"}
