@@ -123,7 +123,10 @@ class Rejector:
 
     def answers(self, decided: Sequence[str], evidence: np.ndarray) -> list[str]:
         """Each run's decided class, or ``unknown`` where its p-value is at most ``alpha``."""
-        p = self.p_values(decided, evidence)
+        return self.labelled(decided, self.p_values(decided, evidence))
+
+    def labelled(self, decided: Sequence[str], p: np.ndarray) -> list[str]:
+        """Each run's decided class, or ``unknown`` where its p-value ``p`` is at most ``alpha``."""
         return [UNKNOWN if value <= self.alpha else label for label, value in zip(decided, p)]
 
     def to_json(self) -> dict[str, Any]:

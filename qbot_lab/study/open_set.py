@@ -129,8 +129,8 @@ def _score(rejector, evidence: dict[str, tuple], truth: list[str]) -> dict[str, 
     from sklearn.metrics import roc_auc_score
 
     decided, known = evidence["known"]
-    answers = rejector.answers(decided, known)
     known_p = rejector.p_values(decided, known)
+    answers = rejector.labelled(decided, known_p)
     classes = sorted(set(truth))
     block: dict[str, Any] = {"known": {
         "runs": len(truth),
@@ -144,8 +144,8 @@ def _score(rejector, evidence: dict[str, tuple], truth: list[str]) -> dict[str, 
         if name == "known":
             continue
         zoo_decided, zoo_evidence, seeds = found
-        zoo_answers = rejector.answers(zoo_decided, zoo_evidence)
         p = rejector.p_values(zoo_decided, zoo_evidence)
+        zoo_answers = rejector.labelled(zoo_decided, p)
         block["zoo"][name] = {
             "runs": len(zoo_answers),
             "unknown": float(np.mean([a == UNKNOWN for a in zoo_answers])),
