@@ -237,6 +237,22 @@ def test_training_takes_its_rollouts_from_the_tier_it_is_told():
         TrainingConfig(rollout_tier="moon")
 
 
+def test_mixed_rollouts_spread_over_tiers_by_seed_and_replay_alike():
+    from qbot_lab.diagnosis.training.config import MIXED_LAB_SCALES, TrainingConfig, rollout_config
+    from qbot_lab.diagnosis.training.rollouts import rollouts
+
+    config = ExperimentConfig().replace(sim={"duration": 3.0})
+    tiers = rollout_config(config, TrainingConfig(rollout_tier="mixed"))
+    assert len(tiers) == len(MIXED_LAB_SCALES) and tiers[0] is config and tiers[2] == lab_tier(config)
+    pair = tiers[:2]  # the design tier and half the lab's departures
+    runs = rollouts(pair, ["motor", "fdi"], 8, seed=5, epoch=1, threads=1)
+    seeds = [run.meta["seed"] for run in runs]
+    assert {s % 2 for s in seeds} == {0, 1}  # both tiers met
+    for run in runs:  # each run is its tier's run of its seed, whichever tier its neighbours were in
+        alone = simulate(pair[run.meta["seed"] % 2].replace(fault={"name": run.label}), [run.meta["seed"]])[0]
+        np.testing.assert_array_equal(run.v, alone.v)
+
+
 def test_experts_can_read_the_gyro_instead_of_the_encoders_yaw_rate():
     import dataclasses as dc
 

@@ -1,5 +1,6 @@
 """An interrupted reproduction resumes at its first unfinished stage, on another number of workers, with the same
-tables (a tiny scale: 30 training runs per class, networks of 16 x 16)."""
+tables (a tiny scale: 30 training runs per class, networks of 16 x 16); the robustness suite, whose one seed's
+reproduction is the whole one the resumed one is compared with."""
 
 from __future__ import annotations
 
@@ -9,17 +10,30 @@ from dataclasses import replace
 import pytest
 
 from qbot_lab.diagnosis.training.config import TrainingConfig
+from qbot_lab import cli
+from qbot_lab.diagnosis.models import load_model
+from qbot_lab.diagnosis.scoring import decide
+from qbot_lab.errors import QbotLabError
 from qbot_lab.study.reproduce import Scale, reproduce
+from qbot_lab.study.robustness import robustness
 
 pytestmark = pytest.mark.slow  # the fast tier (pytest -m "not slow") leaves these out
 
 TINY = Scale("tiny", train_per_class=30, test_per_class=2, switching_segment=15.0,
              training=TrainingConfig(hidden=(16, 16), d0_epochs=1, dagger_epochs=1, rollouts=3, retrain_epochs=1,
                                      validation_per_class=1, stride=5, search_per_class=10))
+#: A small suite: the lab tier (shared by the three axes), one harsher lab tier, weaker faults, a lossier radio.
+SUITE = {"lab.scale": (1.0, 2.0), "fault.scale": (1.0, 0.5), "channel.scale": (1.0, 10.0)}
 
 
-def test_interrupted_reproduction_resumes_with_the_same_table_on_two_workers(tmp_path, monkeypatch):
-    whole = reproduce(tmp_path / "whole", TINY, seed=0, workers=1)
+@pytest.fixture(scope="module")
+def suite(tmp_path_factory):
+    out = tmp_path_factory.mktemp("suite")
+    return out, robustness(out, [0], TINY, per_class=2, seed=3, workers=1, suite=SUITE)
+
+
+def test_interrupted_reproduction_resumes_with_the_same_table_on_two_workers(suite, tmp_path, monkeypatch):
+    whole = json.loads((suite[0] / "seed_0" / "results.json").read_text())
     out = tmp_path / "again"
 
     def interrupted(*args, **kwargs):
@@ -35,7 +49,7 @@ def test_interrupted_reproduction_resumes_with_the_same_table_on_two_workers(tmp
     monkeypatch.undo()
     again = reproduce(out, TINY, seed=0, workers=2)
     assert {p: p.stat().st_mtime_ns for p in kept} == kept  # finished stages were not redone
-    assert (out / "table2.md").read_text() == (tmp_path / "whole" / "table2.md").read_text()
+    assert (out / "table2.md").read_text() == (suite[0] / "seed_0" / "table2.md").read_text()
     assert again["protocols"] == whole["protocols"] and again["switching"] == whole["switching"]
 
 
@@ -56,3 +70,50 @@ def test_the_lab_rollout_model_is_left_out_and_added_later(tmp_path):
         assert entry["methods"] == alone["protocols"][name]["methods"]
         assert set(entry["dagger_lab"]) == {"novice_d0", "dagger"}
     assert both["dagger"] == alone["dagger"] and len(both["dagger_lab_rollouts"]) == len(both["dagger"])
+
+
+def test_the_robustness_suite_scores_each_seeds_models_on_shared_points(suite, monkeypatch):
+    out, result = suite
+    assert result["complete"] and result["seeds_done"] == [0]
+    where = result["where"]
+    assert where["lab.scale"][0] == where["fault.scale"][0] == where["channel.scale"][0]  # the lab tier once
+    assert len(result["points"]) == 4 and len({p["dataset_seed"] for p in result["points"]}) == 4
+    from qbot_lab.data.dataset import Dataset
+
+    lab = list(Dataset(out / "points" / f"{where['lab.scale'][0]:02d}"))
+    model = load_model(out / "seed_0" / "model_lab")
+    truth = [r.label for r in lab]
+    correct = sum(decide(model["dagger"].run_scores(r), model.classes_) == t for r, t in zip(lab, truth))
+    scored = result["scores"]["0"][where["lab.scale"][0]]
+    assert scored["dagger_lab"]["accuracy"] == correct / len(lab)
+    block = result["summary"]["channel.scale"]
+    for k in range(2):
+        gap = (result["scores"]["0"][where["channel.scale"][k]]["dagger"]["accuracy"]
+               - result["scores"]["0"][where["channel.scale"][k]]["transmissibility_extended"]["accuracy"])
+        assert block["gaps"]["dagger_minus_expert"]["mean"][k] == block["gaps"]["dagger_minus_expert"]["worst"][k]
+        assert block["gaps"]["dagger_minus_expert"]["mean"][k] == pytest.approx(gap)
+    reproduced = json.loads((out / "seed_0" / "results.json").read_text())["protocols"]
+    assert result["table2"]["0"]["paper"]["dagger"] == reproduced["paper"]["methods"]["dagger"]["accuracy"]
+    assert (out / "robustness.png").stat().st_size > 10_000
+
+    def again(*args, **kwargs):
+        raise AssertionError("a finished seed was reproduced again")
+
+    monkeypatch.setattr("qbot_lab.study.reproduce.reproduce", again)
+    assert robustness(out, [0], TINY, per_class=2, seed=3, workers=1, suite=SUITE)["scores"] == result["scores"]
+    with pytest.raises(QbotLabError, match="asked otherwise"):
+        robustness(out, [0, 1], TINY, per_class=2, seed=3, workers=1, suite=SUITE)
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["--seeds", ","], "--seeds needs at least one training seed"),
+    (["--seeds", "0,x"], "'x' is not a whole number"),
+    (["--lab-scales", "1,-1"], "lab.scale must not be negative"),
+    (["--fault-scales", "nan"], "fault.scale"),
+    (["--channel-scales", ""], "channel.scale needs at least one value"),
+])
+def test_bad_suite_settings_get_one_line_and_nothing_written(argv, message, tmp_path, capsys):
+    assert cli.main(["robustness", *argv, "--out", str(tmp_path / "suite")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert message in err and len(err.splitlines()) == 1
+    assert not (tmp_path / "suite").exists()

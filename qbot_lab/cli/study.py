@@ -1,11 +1,13 @@
-"""``qbot-lab switching``, ``reproduce``, ``sweep``, ``closed-loop`` and ``open-set``: the paper's experiments,
-where each method breaks, and what it makes of faults it never saw."""
+"""``qbot-lab switching``, ``reproduce``, ``sweep``, ``closed-loop``, ``open-set`` and ``robustness``: the paper's
+experiments, where each method breaks, what it makes of faults it never saw, and how well the online novices keep
+their expert's robustness over training seeds."""
 
 from __future__ import annotations
 
 import argparse
 import os
 import time
+from dataclasses import replace
 from pathlib import Path
 
 from qbot_lab.cli.args import duration, positive_count, seed, stage_bars
@@ -57,7 +59,8 @@ def register(commands) -> None:
                        help="the dataset the baselines are fitted on (the model's D0)")
     sweep.add_argument("--axis", required=True,
                        help="a dotted configuration key (fault.motor.amplitude, fault.delay.delay, channel.loss, "
-                            "channel.latency, reference.period, ...) or fault.amplitude, tolerance.scale, lab.scale")
+                            "channel.latency, reference.period, ...) or fault.amplitude, fault.scale, channel.scale, "
+                            "tolerance.scale, lab.scale")
     sweep.add_argument("--values", required=True, help="comma-separated numbers or LOW-HIGH ranges (1-3,3-6)")
     sweep.add_argument("--per-class", type=int, default=20, help="held-out runs per class and value (default 20)")
     sweep.add_argument("--seed", type=seed, default=0, help="sweep seed (default 0); dataset seeds derive from it")
@@ -117,6 +120,57 @@ def register(commands) -> None:
     opened.add_argument("--out", type=Path, required=True,
                         help="folder for open_set.json, open_set.md, open_set.png and the runs (resumed)")
     opened.set_defaults(handler=open_set_command)
+
+    robust = commands.add_parser("robustness", help="the robustness suite: each training seed's quick "
+                                                     "reproduction scored beyond the lab tier (resumable)")
+    robust.add_argument("--seeds", default="0-4", help="training seeds, comma-separated or LOW-HIGH (default 0-4)")
+    robust.add_argument("--training", default="quick",
+                        help="training preset or TOML every seed trains with (default quick)")
+    robust.add_argument("--per-class", type=positive_count, default=20,
+                        help="held-out runs per class and point (default 20)")
+    robust.add_argument("--lab-scales", default="1,1.5,2,3", help="lab departures multiplied (default 1,1.5,2,3)")
+    robust.add_argument("--fault-scales", default="1,0.5,0.25",
+                        help="motor-noise and FDI amplitudes multiplied, on the lab tier (default 1,0.5,0.25)")
+    robust.add_argument("--channel-scales", default="1,5,10",
+                        help="the radio's loss and bad-spell chances multiplied, on the lab tier (default 1,5,10)")
+    robust.add_argument("--seed", type=seed, default=0, help="seed of the held-out points' runs (default 0)")
+    robust.add_argument("--workers", type=int, default=os.cpu_count() or 1, help="parallel workers (default: all)")
+    robust.add_argument("--out", type=Path, required=True,
+                        help="folder for robustness.json, robustness.png, the points' runs and each seed's "
+                             "reproduction (resumed)")
+    robust.set_defaults(handler=robustness_command)
+
+
+def robustness_command(args: argparse.Namespace) -> None:
+    from qbot_lab.diagnosis.training.config import load_training_config
+    from qbot_lab.errors import ConfigError
+    from qbot_lab.study.reproduce import scale
+    from qbot_lab.study.robustness import format_robustness, parse_seeds, robustness
+
+    if args.workers < 1:
+        raise ConfigError(f"--workers must be at least 1, got {args.workers}")
+    seeds = parse_seeds(args.seeds)
+    suite = {axis: _numbers(getattr(args, name), f"--{name.replace('_', '-')}")
+             for axis, name in (("lab.scale", "lab_scales"), ("fault.scale", "fault_scales"),
+                                ("channel.scale", "channel_scales"))}
+    chosen = replace(scale("quick"), training=load_training_config(args.training))
+    start = time.perf_counter()
+    with stage_bars() as progress:
+        result = robustness(args.out, seeds, chosen, args.per_class, args.seed, args.workers, suite,
+                            say=lambda text: print(text, flush=True), progress=progress)
+    print()
+    print(format_robustness(result))
+    print(f"\nthis call {time.perf_counter() - start:.0f} s; wrote {args.out}/robustness.json, robustness.png")
+
+
+def _numbers(text: str, name: str) -> list[float]:
+    """Comma-separated numbers (``--lab-scales 1,1.5,2``)."""
+    from qbot_lab.errors import ConfigError
+
+    try:
+        return [float(t) for t in text.split(",") if t.strip()]
+    except ValueError:
+        raise ConfigError(f"{name}: {text!r} is not a comma-separated list of numbers") from None
 
 
 def open_set_command(args: argparse.Namespace) -> None:

@@ -1,7 +1,7 @@
 """The paper's artefacts: the end-to-end Table 2 reproduction, the switching-fault experiment, the CAV
-Section 7 example, the sweeps, the closed-loop comparison of drivers (:mod:`.loop_comparison`) and their
-figures. What the layer above (:mod:`qbot_lab.viz`) takes from here it takes from this package alone
-(:data:`__all__`), loaded on first use.
+Section 7 example, the sweeps, the robustness suite over training seeds (:mod:`.robustness`), the closed-loop
+comparison of drivers (:mod:`.loop_comparison`) and their figures. What the layer above (:mod:`qbot_lab.viz`)
+takes from here it takes from this package alone (:data:`__all__`), loaded on first use.
 
 May import: every layer below it (core, :mod:`qbot_lab.sim`, :mod:`qbot_lab.cav`, :mod:`qbot_lab.data`,
 :mod:`qbot_lab.loop`, :mod:`qbot_lab.diagnosis`); never :mod:`qbot_lab.viz` or :mod:`qbot_lab.cli`."""

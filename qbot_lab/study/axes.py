@@ -63,6 +63,23 @@ def _tolerance_scale(config, value):
     return config.replace(tolerance={key: float(value) * base[key] for key in base})
 
 
+def _fault_scale(config, value):
+    from qbot_lab.config import check_non_negative
+
+    check_non_negative("fault.scale", value)
+    motor, fdi = config.fault.motor.amplitude, config.fault.fdi.amplitude
+    return _set(_set(config, "fault.motor.amplitude", float(value) * motor), "fault.fdi.amplitude", float(value) * fdi)
+
+
+def _channel_scale(config, value):
+    from qbot_lab.config import check_non_negative
+
+    check_non_negative("channel.scale", value)
+    channel = config.channel
+    return config.replace(channel={"loss": min(1.0, float(value) * channel.loss),
+                                   "burst_enter": min(1.0, float(value) * channel.burst_enter)})
+
+
 def _lab_scale(config, value):
     from qbot_lab.sim.config import lab_tier
 
@@ -75,6 +92,9 @@ NAMED = {axis.name: axis for axis in (
     Axis("tolerance.scale", "every manufacturing tolerance of the configuration multiplied (1: as it is)",
          _tolerance_scale),
     Axis("lab.scale", "every lab departure multiplied (0: the design tier, 1: the lab tier)", _lab_scale),
+    Axis("fault.scale", "motor-noise and FDI amplitudes multiplied (1: as configured)", _fault_scale),
+    Axis("channel.scale", "the radio's isolated-loss and bad-spell-entry chances multiplied (1: as configured)",
+         _channel_scale),
 )}
 
 

@@ -212,9 +212,9 @@ def reproduce(out: Path, scale: Scale | str = "quick", seed: int = 0, workers: i
 
         return list(Dataset(data[name]))
 
-    # model folder: its DAgger rollouts' tier; model_lab has model's D0 and settings but the rollouts, so it
-    # starts from model's D0 stage
-    tiers = {"model": "design", "model_lab": "lab"}
+    # model folder: its DAgger rollouts' tier (model: the training's, by default the design tier's); model_lab has
+    # model's D0 and settings but the rollouts, so it starts from model's D0 stage
+    tiers = {"model": settings.rollout_tier, "model_lab": "lab"}
     if "model_lab" not in stages.done:
         if not lab_rollouts:
             del tiers["model_lab"]

@@ -10,11 +10,13 @@ from pathlib import Path
 from qbot_lab.config import check_bool, from_mapping, read_toml
 from qbot_lab.errors import QbotLabError
 
-__all__ = ["TrainingConfig", "ROLLOUT_TIERS", "YAW_SIGNALS", "load_training_config", "BetaSchedule", "rollout_config",
-           "Stopwatch"]
+__all__ = ["TrainingConfig", "ROLLOUT_TIERS", "MIXED_LAB_SCALES", "YAW_SIGNALS", "load_training_config",
+           "BetaSchedule", "rollout_config", "Stopwatch"]
 
 #: Where DAgger's rollouts may come from.
-ROLLOUT_TIERS = ("design", "lab")
+ROLLOUT_TIERS = ("design", "lab", "mixed")
+#: With ``rollout_tier = "mixed"``: the lab departures' multiples the rollouts are spread over (0: the design tier).
+MIXED_LAB_SCALES = (0.0, 0.5, 1.0, 1.5, 2.0)
 #: The yaw-rate channels an expert may read, and their signal letters (see
 #: :func:`qbot_lab.diagnosis.operators.fir.signal`).
 YAW_SIGNALS = {"encoders": "w", "gyro": "g"}
@@ -72,8 +74,10 @@ class TrainingConfig:
     seed : int
         Seed of the weights, the shuffles and the rollouts' runs.
     rollout_tier : str
-        Where DAgger's rollouts come from: ``"design"`` (D0's own configuration) or ``"lab"`` (the same with the
-        packaged lab preset's departures; QBot platform only). The expert labels them from their measured
+        Where DAgger's rollouts come from: ``"design"`` (D0's own configuration), ``"lab"`` (the same with the
+        packaged lab preset's departures) or ``"mixed"`` (each rollout in one of the tiers of
+        :data:`MIXED_LAB_SCALES`, by its seed: a randomised tier, so that the novice meets departures on both
+        sides of the lab's); QBot platform only but for ``"design"``. The expert labels them from their measured
         outputs alone; the validation runs stay in D0's configuration.
     yaw : str
         The yaw-rate channel the expert's operators (and so the novice's networks) read: ``"encoders"`` (the
@@ -161,8 +165,9 @@ def load_training_config(path: Path | str | None) -> TrainingConfig:
 
 
 def rollout_config(config, settings: TrainingConfig):
-    """The configuration DAgger's rollouts run in: D0's, or D0's moved to the lab tier; refuses settings the
-    platform cannot run (the lab tier and the closed loop are the QBot testbed's)."""
+    """The configuration DAgger's rollouts run in: D0's, D0's moved to the lab tier, or (``mixed``) a tuple of
+    tiers that :func:`~qbot_lab.diagnosis.training.rollouts.rollouts` spreads the rollouts over by seed; refuses
+    settings the platform cannot run (the lab tier and the closed loop are the QBot testbed's)."""
     from qbot_lab.data.platforms import platform_of
 
     needs = [f"training.rollout_tier = {settings.rollout_tier!r}"] if settings.rollout_tier != "design" else []
@@ -173,6 +178,8 @@ def rollout_config(config, settings: TrainingConfig):
         return config
     from qbot_lab.sim.config import lab_tier
 
+    if settings.rollout_tier == "mixed":
+        return tuple(lab_tier(config, scale) for scale in MIXED_LAB_SCALES)
     return lab_tier(config)
 
 

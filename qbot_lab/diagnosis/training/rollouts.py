@@ -24,17 +24,29 @@ __all__ = ["rollouts", "rollout_driver", "expert_decisions", "disagreement", "tr
            "replay_aggregate"]
 
 
-def rollouts(config: ExperimentConfig, classes: Sequence[str], count: int, seed: int, epoch: int,
-             driver: Novice | None = None, threads: int = 2) -> list[Run]:
+def rollouts(config: ExperimentConfig | tuple[ExperimentConfig, ...], classes: Sequence[str], count: int, seed: int,
+             epoch: int, driver: Novice | None = None, threads: int = 2) -> list[Run]:
     """``count`` fresh runs for DAgger epoch ``epoch`` (classes in turn; seeds never shared with a dataset's);
     with a ``driver`` novice, each platoon is driven by its held decisions through the mitigation policies.
-    ``threads``: MuJoCo batch threads (any count gives the same runs)."""
+    ``config`` may be a tuple of tiers: each run is simulated in tier ``seed % len(config)``. ``threads``: MuJoCo
+    batch threads (any count gives the same runs)."""
     runs = []
     for c, label in enumerate(classes):
         seeds = [run_seed(seed, 1000 + epoch, i) for i in range(c, count, len(classes))]
         if seeds:
-            runs += _simulate(config.replace(fault={"name": label}), seeds, driver, threads)
+            runs += _simulate_tiers(config, label, seeds, driver, threads)
     return runs
+
+
+def _simulate_tiers(config, label: str, seeds: Sequence[int], driver: Novice | None, threads: int) -> list[Run]:
+    """Class ``label``'s runs of ``seeds``, in their order, each in its tier (one configuration: all in it)."""
+    tiers = config if isinstance(config, tuple) else (config,)
+    runs: dict[int, Run] = {}
+    for t, tier in enumerate(tiers):
+        chosen = [s for s in seeds if s % len(tiers) == t]
+        if chosen:
+            runs.update(zip(chosen, _simulate(tier.replace(fault={"name": label}), chosen, driver, threads)))
+    return [runs[s] for s in seeds]
 
 
 def _simulate(config: ExperimentConfig, seeds: Sequence[int], driver: Novice | None, threads: int) -> list[Run]:
@@ -97,7 +109,7 @@ def record_aggregate(out: Path, epoch: int, runs: Sequence[Run], masks: Sequence
          for r, m in zip(runs, masks)]).encode())
 
 
-def replay_aggregate(out: Path, epoch: int, config: ExperimentConfig, expert, novice,
+def replay_aggregate(out: Path, epoch: int, config: ExperimentConfig | tuple[ExperimentConfig, ...], expert, novice,
                      in_the_loop: bool = False, threads: int = 2) -> tuple[np.ndarray, np.ndarray]:
     """Re-create the samples epoch ``epoch`` aggregated (its rollouts are re-simulated from their seeds, on
     ``threads`` MuJoCo threads, driven by the novice that drove them if they were in the loop)."""
@@ -106,7 +118,7 @@ def replay_aggregate(out: Path, epoch: int, config: ExperimentConfig, expert, no
     runs, masks = [], []
     for label in dict.fromkeys(r["label"] for r in records):
         group = [r for r in records if r["label"] == label]
-        runs += _simulate(config.replace(fault={"name": label}), [r["seed"] for r in group], driver, threads)
+        runs += _simulate_tiers(config, label, [r["seed"] for r in group], driver, threads)
         for r, run in zip(group, runs[-len(group):]):
             mask = np.zeros(run.samples, dtype=bool)
             mask[r["samples"]] = True
