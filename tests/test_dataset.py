@@ -111,6 +111,20 @@ def test_a_complete_dataset_is_left_as_it_is(reference):
     assert _files(reference) == before
 
 
+def test_a_finished_dataset_of_the_same_spec_is_reused_not_simulated(reference, tmp_path):
+    spec = DatasetSpec(Dataset(reference).config, per_class=3, seed=7)  # the reference's (ARGS)
+
+    class Refusing(InlineExecutor):
+        def map_unordered(self, *args, **kwargs):
+            raise AssertionError("a reused dataset was simulated")
+
+    generate(tmp_path / "again", spec, Refusing(), reuse=reference)
+    assert _files(tmp_path / "again") == _files(reference)
+    other = DatasetSpec(spec.config, classes=spec.classes, per_class=1, seed=spec.seed)
+    generate(tmp_path / "smaller", other, reuse=reference)  # another spec: simulated, not linked
+    assert len(Dataset(tmp_path / "smaller")) == len(spec.classes)
+
+
 @pytest.mark.parametrize(
     "toml, extra, message",
     [

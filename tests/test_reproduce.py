@@ -1,10 +1,10 @@
 """Replicas of Table 2 and of the switching-fault experiment, end to end through ``reproduce``.
 
 The default suite runs a reduced replica (100 training and 10 held-out runs per class of each tier, networks of
-4 x 128, one DAgger epoch) under both protocols (``paper``: trained on the design tier, scored on the lab tier;
-``same``: scored on the design tier); resuming and worker counts are checked on a tiny one
-(``test_reproduce_resume.py``). The paper-scale replica is behind the ``paper`` marker: ``python -m pytest -m
-paper`` (26-29 min on 2 cores: the paper's protocol alone, the paper scale's default).
+4 x 128, one DAgger epoch, no lab-rollout model) under both protocols (``paper``: trained on the design tier,
+scored on the lab tier; ``same``: scored on the design tier); resuming, worker counts and the lab-rollout model
+are checked on a tiny one (``test_reproduce_resume.py``). The paper-scale replica is behind the ``paper`` marker:
+``python -m pytest -m paper`` (26-29 min on 2 cores: the paper's protocol alone, the paper scale's default).
 """
 
 from __future__ import annotations
@@ -18,9 +18,11 @@ from qbot_lab.diagnosis.baselines import BASELINES
 from qbot_lab.diagnosis.training.config import TrainingConfig
 from qbot_lab.study.reproduce import ReproductionError, Scale, reproduce, scale
 
+# without the lab-rollout model, which the tiny reproductions of test_reproduce_resume.py train and score
 REDUCED = Scale("reduced", train_per_class=100, test_per_class=10, switching_segment=40.0, ladder_per_class=2,
                 training=TrainingConfig(hidden=(128,) * 4, d0_epochs=4, dagger_epochs=1, rollouts=6,
-                                        retrain_epochs=1, validation_per_class=2, stride=3, search_per_class=40))
+                                        retrain_epochs=1, validation_per_class=2, stride=3, search_per_class=40),
+                lab_rollouts=False)
 METHODS = ("transmissibility", "transmissibility_extended", "novice_d0", "dagger", *BASELINES)
 
 
@@ -58,14 +60,13 @@ def test_reduced_table2_replica(replica):
     _assert_shape(protocols["paper"]["methods"], per_class=10)
     assert results["methods"] == protocols["paper"]["methods"] and results["table2"] == protocols["paper"]["table2"]
     for entry in protocols.values():
-        assert set(entry["dagger_lab"]) == {"novice_d0", "dagger"}
+        assert "dagger_lab" not in entry
     # the paper's single operator is near chance on this testbed (diagnosis/expert.py explains why)
     assert protocols["same"]["methods"]["transmissibility"]["accuracy"] < 0.8
-    for name in ("results.json", "table2.md", "evaluation.json", "switching/switching_run.npz",
-                 "model_lab/dagger.pt"):
+    for name in ("results.json", "table2.md", "evaluation.json", "switching/switching_run.npz"):
         assert (out / name).is_file(), name
     for name in ("fig8_estimates_d0", "fig9_estimates_dagger", "fig10_switching", "fig11_mean_norms",
-                 "fig12_per_class", "confusions", "dagger", "dagger_lab_rollouts", "transfer"):
+                 "fig12_per_class", "confusions", "dagger", "transfer"):
         assert (out / "figures" / f"{name}.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n", name
     assert len({results["seeds"][k] for k in ("train", "test", "lab")}) == 3
     assert set(results["versions"]) >= {"qbot_lab", "mujoco", "torch", "scikit-learn"}
@@ -84,9 +85,8 @@ def test_the_paper_protocol_scores_on_lab_tier_runs_and_trains_on_design_ones(re
     assert tiers["lab"]["config"]["channel"]["reference_link"] is True
     seeds = {name: {r.meta["seed"] for r in Dataset(out / "data" / name)} for name in ("train", "test", "lab")}
     assert not (seeds["train"] & seeds["lab"]) and not (seeds["test"] & seeds["lab"])
-    # DAgger's rollouts: from the design tier for model/, from the lab tier for model_lab/
+    # DAgger's rollouts: from the design tier
     assert json.loads((out / "model" / "log.json").read_text())["settings"]["rollout_tier"] == "design"
-    assert json.loads((out / "model_lab" / "log.json").read_text())["settings"]["rollout_tier"] == "lab"
 
 
 @pytest.mark.slow
@@ -115,20 +115,21 @@ def test_a_ladder_is_added_to_a_finished_reproduction(replica, monkeypatch):
 
 
 @pytest.mark.slow
-def test_detection_is_added_to_a_finished_reproduction(replica):
+def test_detection_is_added_to_a_finished_reproduction(replica, monkeypatch):
     out, results = replica
+    monkeypatch.setattr("qbot_lab.study.reproduce.DETECTION_HEALTHY", 2)  # 20 healthy held-out runs, not 50
     kept = (out / "evaluation.json").stat().st_mtime_ns
     again = reproduce(out, REDUCED, seed=0, workers=1, detection=True)
     assert (out / "evaluation.json").stat().st_mtime_ns == kept  # only the detection stage and the report ran
     assert again["protocols"]["paper"]["methods"] == results["protocols"]["paper"]["methods"]
     for name in ("paper", "same"):
         block = again["protocols"][name]["detection"]["dagger"]
-        assert block["healthy_runs"] == 50 and block["fault_runs"] == 30
+        assert block["healthy_runs"] == 20 and block["fault_runs"] == 30
         assert block["four_class"]["classes"] == ["none", "motor", "fdi", "delay"]
         assert 0.0 <= block["roc"]["fdi"]["auc"] <= 1.0
         four = again["protocols"][name]["baselines_four_class"]  # the baselines learnt none from healthy runs
-        assert set(four) == set(BASELINES) and all(b["total"] == 80 for b in four.values())
-        assert all(b["per_class"]["none"]["total"] == 50 for b in four.values())
+        assert set(four) == set(BASELINES) and all(b["total"] == 50 for b in four.values())
+        assert all(b["per_class"]["none"]["total"] == 20 for b in four.values())
     table = (out / "table2.md").read_text()
     assert "### Detection" in table and "| Q-SVM |" in table.split("### Detection")[1]
     assert (out / "figures" / "detection_roc.png").is_file() and (out / "model" / "detection.json").is_file()

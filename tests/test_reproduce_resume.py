@@ -40,8 +40,8 @@ def test_interrupted_reproduction_resumes_with_the_same_table_on_two_workers(sui
         raise KeyboardInterrupt
 
     monkeypatch.setattr("qbot_lab.study.switching.switching_experiment", interrupted)
-    with pytest.raises(KeyboardInterrupt):
-        reproduce(out, TINY, seed=0, workers=2)
+    with pytest.raises(KeyboardInterrupt):  # its datasets linked from the whole one's
+        reproduce(out, TINY, seed=0, workers=2, datasets_from=suite[0] / "seed_0")
     done = json.loads((out / "stages.json").read_text())["done"]
     assert list(done) == ["train_data", "test_data", "lab_data", "model", "model_lab", "evaluation"]
     kept = {p: p.stat().st_mtime_ns for p in (out / "data/train/manifest.json", out / "model/dagger.pt",
@@ -53,10 +53,12 @@ def test_interrupted_reproduction_resumes_with_the_same_table_on_two_workers(sui
     assert again["protocols"] == whole["protocols"] and again["switching"] == whole["switching"]
 
 
-def test_the_lab_rollout_model_is_left_out_and_added_later(tmp_path):
+def test_the_lab_rollout_model_is_left_out_and_added_later(suite, tmp_path):
     out = tmp_path / "paper_protocol"
     protocol_alone = replace(TINY, lab_rollouts=False)  # as the paper scale: the lab-rollout model when asked
-    alone = reproduce(out, protocol_alone, seed=0, workers=2)
+    alone = reproduce(out, protocol_alone, seed=0, workers=2, datasets_from=suite[0] / "seed_0")
+    linked = suite[0] / "seed_0" / "data" / "train" / "manifest.json"
+    assert (out / "data" / "train" / "manifest.json").stat().st_ino == linked.stat().st_ino  # not simulated
     assert list(json.loads((out / "stages.json").read_text())["done"]) == [
         "train_data", "test_data", "lab_data", "model", "evaluation", "switching", "report"]
     assert not (out / "model_lab").exists() and "dagger_lab_rollouts" not in alone
@@ -66,6 +68,7 @@ def test_the_lab_rollout_model_is_left_out_and_added_later(tmp_path):
     both = reproduce(out, protocol_alone, seed=0, workers=2, lab_rollouts=True)  # the same folder, now with it
     assert {p: p.stat().st_mtime_ns for p in kept} == kept
     assert (out / "model_lab" / "dagger.pt").is_file() and (out / "figures" / "dagger_lab_rollouts.png").is_file()
+    assert json.loads((out / "model_lab" / "log.json").read_text())["settings"]["rollout_tier"] == "lab"
     for name, entry in both["protocols"].items():
         assert entry["methods"] == alone["protocols"][name]["methods"]
         assert set(entry["dagger_lab"]) == {"novice_d0", "dagger"}

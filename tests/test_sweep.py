@@ -42,29 +42,35 @@ def _sweep(out, trained, **kwargs):
                  **kwargs)
 
 
-def test_a_sweep_scores_every_method_at_every_value_on_runs_of_its_own(trained, tmp_path):
+@pytest.fixture(scope="module")
+def swept(trained, tmp_path_factory):
+    out = tmp_path_factory.mktemp("swept") / "s"
+    return out, _sweep(out, trained)
+
+
+def test_a_sweep_scores_every_method_at_every_value_on_runs_of_its_own(trained, swept):
     _, train_runs = trained
-    result = _sweep(tmp_path / "s", trained)
+    folder, result = swept
     assert result["axis"] == "fault.amplitude" and result["values"] == VALUES and result["question"] == "fixed"
     assert result["complete"] and set(result["methods"]) == METHODS
     for method in result["methods"].values():
         assert len(method["accuracy"]) == 2 and all(0.0 <= a <= 1.0 for a in method["accuracy"])
         assert [set(p) for p in method["per_class"]] == [{"motor", "fdi", "delay"}] * 2
     assert [r["runs"] for r in result["runs"]] == [6, 6]
-    seeds = [{run.meta["seed"] for run in Dataset(tmp_path / "s" / r["dataset"])} for r in result["runs"]]
+    seeds = [{run.meta["seed"] for run in Dataset(folder / r["dataset"])} for r in result["runs"]]
     assert not seeds[0] & seeds[1]
     assert not (seeds[0] | seeds[1]) & {run.meta["seed"] for run in train_runs}
     # each value's runs have that value
     for value, r in zip(VALUES, result["runs"]):
-        run = Dataset(tmp_path / "s" / r["dataset"]).run(0)
+        run = Dataset(folder / r["dataset"]).run(0)
         assert run.meta["config"]["fault"]["motor"]["amplitude"] == value
         assert run.meta["config"]["fault"]["fdi"]["amplitude"] == value
-    assert (tmp_path / "s" / "sweep.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
-    assert json.loads((tmp_path / "s" / "sweep.json").read_text())["methods"] == result["methods"]
+    assert (folder / "sweep.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert json.loads((folder / "sweep.json").read_text())["methods"] == result["methods"]
 
 
-def test_an_interrupted_sweep_resumes_keeping_the_finished_value(trained, tmp_path, monkeypatch):
-    whole = _sweep(tmp_path / "whole", trained)
+def test_an_interrupted_sweep_resumes_keeping_the_finished_value(trained, swept, tmp_path, monkeypatch):
+    whole = swept[1]
     calls = []
     score = sweep_module._score
 

@@ -128,11 +128,17 @@ def register(commands) -> None:
                         help="training preset or TOML every seed trains with (default quick)")
     robust.add_argument("--per-class", type=positive_count, default=20,
                         help="held-out runs per class and point (default 20)")
-    robust.add_argument("--lab-scales", default="1,1.5,2,3", help="lab departures multiplied (default 1,1.5,2,3)")
+    robust.add_argument("--lab-scales", default="1,1.5,2",
+                        help="lab departures multiplied (default 1,1.5,2; past 2.5 the wheel friction leaves its "
+                             "physical range)")
     robust.add_argument("--fault-scales", default="1,0.5,0.25",
                         help="motor-noise and FDI amplitudes multiplied, on the lab tier (default 1,0.5,0.25)")
     robust.add_argument("--channel-scales", default="1,5,10",
                         help="the radio's loss and bad-spell chances multiplied, on the lab tier (default 1,5,10)")
+    robust.add_argument("--lab-rollouts", action=argparse.BooleanOptionalAction, default=True,
+                        help="train and score each seed's lab-rollout model too (default: yes)")
+    robust.add_argument("--reuse-data", type=Path,
+                        help="another suite's folder: its datasets, where the same, are linked, not simulated again")
     robust.add_argument("--seed", type=seed, default=0, help="seed of the held-out points' runs (default 0)")
     robust.add_argument("--workers", type=int, default=os.cpu_count() or 1, help="parallel workers (default: all)")
     robust.add_argument("--out", type=Path, required=True,
@@ -157,6 +163,7 @@ def robustness_command(args: argparse.Namespace) -> None:
     start = time.perf_counter()
     with stage_bars() as progress:
         result = robustness(args.out, seeds, chosen, args.per_class, args.seed, args.workers, suite,
+                            lab_rollouts=args.lab_rollouts, reuse=args.reuse_data,
                             say=lambda text: print(text, flush=True), progress=progress)
     print()
     print(format_robustness(result))

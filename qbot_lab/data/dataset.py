@@ -151,6 +151,36 @@ def _finished(out: Path) -> dict[str, dict]:
     return done
 
 
+def _reuse(source: Path, out: Path, spec: DatasetSpec) -> None:
+    """Link ``source``'s files into ``out`` (via a sibling folder renamed into place) where ``source`` is a
+    finished dataset of ``spec`` and ``out`` is empty or absent."""
+    import os
+    import shutil
+
+    if (out.exists() and any(out.iterdir())) or not (source / MANIFEST).is_file():
+        return
+    try:
+        manifest = {"platform": "qbot", **read_json(source / MANIFEST, DatasetError)}
+    except DatasetError:
+        return
+    wanted = spec.to_json()
+    if {k: manifest.get(k) for k in wanted} != wanted:
+        return
+
+    def link(src, dst):
+        try:
+            os.link(src, dst)
+        except OSError:
+            shutil.copy2(src, dst)
+
+    staging = out.with_name(f".{out.name}.reuse")
+    shutil.rmtree(staging, ignore_errors=True)
+    shutil.copytree(source, staging, copy_function=link)
+    if out.exists():
+        out.rmdir()
+    staging.rename(out)
+
+
 def _prepare(out: Path, spec: DatasetSpec) -> bool:
     """Check ``out`` can hold this dataset; returns True when it is already complete."""
     wanted = spec.to_json()
@@ -173,17 +203,22 @@ def generate(
     *,
     chunk_size: int = 32,
     progress: Callable[[int, int], None] | None = None,
+    reuse: Path | None = None,
 ) -> Path:
     """Make (or finish) the dataset ``spec`` in folder ``out``; returns the manifest's path.
 
     ``executor`` runs the chunks (:func:`~qbot_lab.data.executors.make_executor`; default: this process);
-    ``progress(done, total)`` is called at the start and after every chunk.
+    ``progress(done, total)`` is called at the start and after every chunk. ``reuse``: a finished dataset of the
+    same ``spec`` elsewhere, whose files are hard-linked (copied across file systems) into an empty or absent
+    ``out`` instead of simulated again (ignored where it holds no such dataset).
     """
     if executor is None:
         from qbot_lab.data.executors import make_executor
 
         executor = make_executor("process", 1)
     out = Path(out)
+    if reuse is not None:
+        _reuse(Path(reuse), out, spec)
     if _prepare(out, spec):
         dataset = Dataset(out)
         dataset.verify()

@@ -162,7 +162,7 @@ def reproduce(out: Path, scale: Scale | str = "quick", seed: int = 0, workers: i
               say: Callable[[str], None] | None = None,
               progress: Callable[[str, int, int], None] | None = None, protocol: str = "paper",
               ladder: bool = False, lab_rollouts: bool | None = None, detection: bool = False,
-              open_set: bool = False) -> dict[str, Any]:
+              open_set: bool = False, datasets_from: Path | None = None) -> dict[str, Any]:
     """Run (or finish) the reproduction of ``scale`` with ``seed`` in folder ``out``; returns ``results.json``'s
     content, whose top-level table is ``protocol``'s (``paper``: scored on the lab tier; ``same``: on the design
     tier). ``detection`` calibrates the design model's detectors on healthy design-tier runs and scores them under
@@ -174,7 +174,9 @@ def reproduce(out: Path, scale: Scale | str = "quick", seed: int = 0, workers: i
     (:data:`qbot_lab.study.sweep.LADDER`) with the fixed
     model, also to a finished reproduction. ``lab_rollouts``: train the lab-rollout model (``model_lab``; None: as
     ``scale.lab_rollouts``); without it none is trained, one trained earlier in ``out`` is kept and reported, and
-    a later call with it trains it and scores everything again. ``say`` gets one line per step;
+    a later call with it trains it and scores everything again. ``datasets_from``: another reproduction's folder
+    whose training and held-out datasets, where they are the same, are linked instead of simulated again (a
+    paired comparison of trainings on one seed's data). ``say`` gets one line per step;
     ``progress(stage, done, total)`` follows the dataset stages."""
     from qbot_lab.data.dataset import DatasetSpec
 
@@ -204,7 +206,8 @@ def reproduce(out: Path, scale: Scale | str = "quick", seed: int = 0, workers: i
             from qbot_lab.data.executors import make_executor
 
             generate(data[name], specs[name], make_executor("process", workers),
-                     progress=(lambda done, total: progress(f"{name} data", done, total)) if progress else None)
+                     progress=(lambda done, total: progress(f"{name} data", done, total)) if progress else None,
+                     reuse=Path(datasets_from) / "data" / name if datasets_from else None)
         return work
 
     def runs(name: str) -> list:

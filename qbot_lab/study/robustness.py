@@ -39,7 +39,7 @@ __all__ = ["SUITE", "METHODS", "RobustnessError", "robustness", "parse_seeds", "
            "plot_robustness"]
 
 #: The suite's axes and their values (the lab tier is 1 on each).
-SUITE = {"lab.scale": (1.0, 1.5, 2.0, 3.0), "fault.scale": (1.0, 0.5, 0.25), "channel.scale": (1.0, 5.0, 10.0)}
+SUITE = {"lab.scale": (1.0, 1.5, 2.0), "fault.scale": (1.0, 0.5, 0.25), "channel.scale": (1.0, 5.0, 10.0)}
 #: The methods scored: their name, and the model folder and classifier of each seed's reproduction they are.
 METHODS = {"transmissibility_extended": ("model", "transmissibility_extended"), "novice_d0": ("model", "novice_d0"),
            "dagger": ("model", "dagger"), "dagger_lab": ("model_lab", "dagger")}
@@ -106,16 +106,17 @@ def _points(suite: dict[str, tuple[float, ...]]) -> tuple[list, dict[str, list[i
 
 
 def robustness(out: Path, seeds: Sequence[int], scale=None, per_class: int = 20, seed: int = 0,
-               workers: int = 1, suite: dict[str, Sequence[float]] | None = None,
-               say: Callable[[str], None] | None = None,
+               workers: int = 1, suite: dict[str, Sequence[float]] | None = None, lab_rollouts: bool = True,
+               reuse: Path | None = None, say: Callable[[str], None] | None = None,
                progress: Callable[[str, int, int], None] | None = None) -> dict[str, Any]:
     """Run (or finish) the robustness suite in ``out``; returns ``robustness.json``'s content.
 
     ``seeds``: the training seeds (each one's D0, weights and rollouts); ``scale``: every seed's reproduction's
     sizes and training (:class:`~qbot_lab.study.reproduce.Scale`; default: the quick scale); ``per_class``: held-out
     runs per class and point, from dataset seeds derived from ``seed`` and checked disjoint from every seed's D0;
-    ``suite``: the axes and values (default
-    :data:`SUITE`)."""
+    ``suite``: the axes and values (default :data:`SUITE`); without ``lab_rollouts`` no lab-rollout model is
+    trained or scored (a cause measured on the design-rollout model alone costs half the training); ``reuse``:
+    another suite's folder whose points' and seeds' datasets, where the same, are linked instead of simulated."""
     from qbot_lab.data.dataset import Dataset, DatasetSpec, generate
     from qbot_lab.data.executors import make_executor
     from qbot_lab.sim.config import ExperimentConfig
@@ -136,8 +137,9 @@ def robustness(out: Path, seeds: Sequence[int], scale=None, per_class: int = 20,
         if {p.seed for p in spec.plan()} & trained:
             raise RobustnessError(f"point {i}'s held-out runs share seeds with a training seed's D0; choose another "
                                   "--seed")
+    methods = [m for m in METHODS if lab_rollouts or METHODS[m][0] == "model"]
     asked = as_json({"seeds": list(seeds), "scale": asdict(scale), "per_class": per_class, "seed": seed,
-                     "suite": {k: list(v) for k, v in suite.items()}})
+                     "suite": {k: list(v) for k, v in suite.items()}, "methods": methods})
     saved = claim_folder(out, _FILE, asked, "robustness suite", RobustnessError,
                          differs="other seeds, training, points or sizes")
     state = {"scores": {}, "table2": {}} if saved is None else {"scores": saved["scores"], "table2": saved["table2"]}
@@ -146,7 +148,8 @@ def robustness(out: Path, seeds: Sequence[int], scale=None, per_class: int = 20,
     for i, spec in enumerate(specs):
         folder = out / "points" / f"{i:02d}"
         generate(folder, spec, make_executor("process", workers),
-                 progress=(lambda done, total, i=i: progress(f"point {i} data", done, total)) if progress else None)
+                 progress=(lambda done, total, i=i: progress(f"point {i} data", done, total)) if progress else None,
+                 reuse=Path(reuse) / "points" / f"{i:02d}" if reuse else None)
         runs.append(list(Dataset(folder)))
     for s in seeds:
         key = str(s)
@@ -154,13 +157,14 @@ def robustness(out: Path, seeds: Sequence[int], scale=None, per_class: int = 20,
             say(f"[seed {s}] finished earlier: kept")
             continue
         say(f"[seed {s}] reproduction")
-        results = reproduce(out / f"seed_{s}", scale, seed=s, workers=workers, lab_rollouts=True,
-                            say=lambda text, s=s: say(f"  [seed {s}] {text}"), progress=progress)
+        results = reproduce(out / f"seed_{s}", scale, seed=s, workers=workers, lab_rollouts=lab_rollouts,
+                            say=lambda text, s=s: say(f"  [seed {s}] {text}"), progress=progress,
+                            datasets_from=Path(reuse) / f"seed_{s}" if reuse else None)
         state["table2"][key] = _table2(results)
-        models = _load_models(out / f"seed_{s}")
+        models = _load_models(out / f"seed_{s}", methods)
         scores = state["scores"].setdefault(key, [])
         for i in range(len(scores), len(configs)):
-            scores.append(_score(models, runs[i]))
+            scores.append(_score(models, methods, runs[i]))
             say(f"[seed {s}] point {i}: " + ", ".join(f"{NAMES[m]} {100 * v['accuracy']:.1f} %"
                                                       for m, v in scores[-1].items()))
             _save(out, asked, state, where, specs)
@@ -181,19 +185,20 @@ def _table2(results: dict[str, Any]) -> dict[str, dict[str, float]]:
     return table
 
 
-def _load_models(folder: Path) -> dict[str, Any]:
+def _load_models(folder: Path, methods: Sequence[str]) -> dict[str, Any]:
     from qbot_lab.diagnosis.models import load_model
 
-    return {name: load_model(folder / name) for name in {where for where, _ in METHODS.values()}}
+    return {name: load_model(folder / name) for name in {METHODS[m][0] for m in methods}}
 
 
-def _score(models: dict[str, Any], runs: Sequence) -> dict[str, Any]:
-    """Every suite method's per-class k/n and accuracy on ``runs``."""
+def _score(models: dict[str, Any], methods: Sequence[str], runs: Sequence) -> dict[str, Any]:
+    """The suite's ``methods``' per-class k/n and accuracy on ``runs``."""
     from qbot_lab.diagnosis.scoring import decide, score
 
     truth = [run.label for run in runs]
     scored = {}
-    for method, (folder, key) in METHODS.items():
+    for method in methods:
+        folder, key = METHODS[method]
         model = models[folder]
         predicted = [decide(model[key].run_scores(run), model.classes_) for run in runs]
         result = score(truth, predicted, model.classes_)
@@ -215,10 +220,10 @@ def _save(out: Path, asked: dict[str, Any], state: dict[str, Any], where: dict[s
     if done:
         for axis, indices in where.items():
             block: dict[str, Any] = {"values": asked["suite"][axis], "methods": {}, "gaps": {}}
-            for method in METHODS:
+            for method in asked["methods"]:
                 per_seed = [[scores[s][i][method]["accuracy"] for s in done] for i in indices]
                 block["methods"][method] = {k: [_spread(p)[k] for p in per_seed] for k in ("mean", "min", "max")}
-            for gap, (a, b) in GAPS.items():
+            for gap, (a, b) in ((g, pair) for g, pair in GAPS.items() if set(pair) <= set(asked["methods"])):
                 per_seed = [[scores[s][i][a]["accuracy"] - scores[s][i][b]["accuracy"] for s in done]
                             for i in indices]
                 block["gaps"][gap] = {"mean": [_spread(p)["mean"] for p in per_seed],
