@@ -175,6 +175,16 @@ def test_the_gyro_records_yaw_rate_with_its_bias_noise_and_quantum():
     assert design.gyro[0, 30:].mean() == pytest.approx(design.yaw_rate[0, 30:].mean(), rel=0.01)
 
 
+def test_each_observation_carries_the_gyro_reading_the_run_records():
+    config = lab_tier(ExperimentConfig()).replace(sim={"duration": 3.0}, fault={"name": "motor"})
+    experiment = Experiment(config, runs=2)
+    seen = [experiment.reset([4, 5]).gyro]
+    while not experiment.done:
+        seen.append(experiment.step().gyro)
+    recorded = np.stack([run.gyro for run in experiment.records()])  # (runs, robots, samples)
+    assert np.array_equal(np.stack(seen, axis=-1), recorded)  # what a driver reads online, bit for bit
+
+
 def test_a_lab_run_is_the_same_whatever_runs_beside_it_and_however_many_threads():
     config = lab_tier(ExperimentConfig()).replace(sim={"duration": 10.0}, fault={"name": "delay"})
     alone = simulate(config, [7])[0]

@@ -142,12 +142,12 @@ def test_the_loop_is_causal(model):
 class _Scripted:
     """A stand-in classifier of one run: returns the classes of ``script`` in turn, located at robot 2."""
 
-    classes, window, needs_gyro = ("motor", "fdi", "delay"), 5, False
+    classes, window = ("motor", "fdi", "delay"), 5
 
     def __init__(self, script, runs=1):
         self.script = iter(script)
 
-    def step_runs(self, v, yaw_rate, seq=None):
+    def step_runs(self, v, yaw_rate, gyro=None, seq=None):
         return np.array([next(self.script)]), np.array([2]), None
 
 

@@ -85,9 +85,9 @@ class ClassifierDriver(Driver):
     online : callable
         ``online(runs=n)`` gives a fresh streaming classifier of ``n`` runs, such as
         ``functools.partial(OnlineClassifier, novice, robots)``
-        (:class:`~qbot_lab.diagnosis.novice.online.OnlineClassifier`): ``step_runs(v, yaw_rate, seq=...)``, ``classes``,
-        ``window`` (samples), ``needs_gyro`` (the loop feeds the encoders' yaw rate, no gyro, and the followers'
-        message sequence numbers as ``seq``); with a ``detector``, its ``alarms``, and a run's decisions act only
+        (:class:`~qbot_lab.diagnosis.novice.online.OnlineClassifier`): ``step_runs(v, yaw_rate, gyro, seq=...)``
+        (the loop feeds the encoders' and the gyros' yaw rates and the followers' message sequence numbers),
+        ``classes``, ``window`` (samples); with a ``detector``, its ``alarms``, and a run's decisions act only
         once it has raised one. It is called at
         every :meth:`reset`, so a novice in training is used with its weights of the moment.
     name : str
@@ -106,9 +106,6 @@ class ClassifierDriver(Driver):
 
     def reset(self, runs):
         self._online = self.make(runs=runs)
-        if self._online.needs_gyro:
-            raise QbotLabError(f"the {self.name} model reads the gyro, which the closed loop does not feed; "
-                               "train it with training.yaw = 'encoders'")
         self._k = 0
         self._held = [Decision("none")] * runs
         self._candidate = np.zeros(runs, dtype=int)
@@ -116,7 +113,8 @@ class ClassifierDriver(Driver):
         self._streak = np.zeros(runs, dtype=int)
 
     def decide(self, observation):
-        index, robot, _ = self._online.step_runs(observation.v, observation.yaw_rate, seq=observation.msg_seq)
+        index, robot, _ = self._online.step_runs(observation.v, observation.yaw_rate, observation.gyro,
+                                                 seq=observation.msg_seq)
         # with a calibrated detector, a run is healthy to the driver until its first alarm
         detected = self._online.alarms >= 0 if getattr(self._online, "detector", None) is not None else None
         self._k += 1

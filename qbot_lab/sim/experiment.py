@@ -42,8 +42,7 @@ class Observation:
     time : float
         Simulation time in s.
     v, yaw_rate : ndarray, shape (runs, robots)
-        Measured forward speeds (m/s) and turn rates (rad/s), from the wheel encoders (the run records each
-        robot's gyro too).
+        Measured forward speeds (m/s) and turn rates (rad/s), from the wheel encoders.
     v_ref : ndarray, shape (runs,)
         qbot1's desired speed at this sample in m/s.
     received : ndarray, shape (runs, robots)
@@ -55,6 +54,8 @@ class Observation:
         Sequence number of the V2V message each follower holds (as :attr:`qbot_lab.runs.Run.msg_seq`).
     depth : ndarray, shape (runs, robots), optional
         Each robot's forward depth reading in m (NaN: nothing in range), with ``range.enabled``.
+    gyro : ndarray, shape (runs, robots), optional
+        Each robot's gyro yaw rate in rad/s, as the run records it (ideal in the design tier).
     """
 
     time: float
@@ -65,6 +66,7 @@ class Observation:
     pose: np.ndarray
     msg_seq: np.ndarray | None = None
     depth: np.ndarray | None = None
+    gyro: np.ndarray | None = None
 
 
 class Experiment:
@@ -265,17 +267,24 @@ class Experiment:
         if self.done:
             self._log["v_des"][:, :, k] = received
         return Observation(time=m.time, v=m.v, yaw_rate=m.yaw_rate, v_ref=self.v_ref[:, k],
-                           received=received, pose=m.pose, msg_seq=self._log["msg_seq"][:, :, k], depth=depth)
+                           received=received, pose=m.pose, msg_seq=self._log["msg_seq"][:, :, k], depth=depth,
+                           gyro=self._gyro_reading(self._log["gyro"][:, :, k], k))
+
+    def _gyro_reading(self, true_rate: np.ndarray, k: int | slice) -> np.ndarray:
+        """The gyros' readings (rad/s) of the true yaw rates ``true_rate`` at sample(s) ``k``: the lab's errors
+        (drawn per run before it starts) where it has a gyro, the true rates otherwise."""
+        if self.lab is None or not self.config.lab.gyro_enabled:
+            return true_rate
+        g = self._gyro
+        return gyro_reading(true_rate, g["gyro_bias"] if isinstance(k, int) else g["gyro_bias"][..., None],
+                            g["gyro_scale"] if isinstance(k, int) else g["gyro_scale"][..., None],
+                            g["gyro_noise"][..., k], self.config.lab.gyro_resolution)
 
     def records(self) -> list[Run]:
         """The finished runs as :class:`Run` records (one per seed)."""
         if not self.done:
             raise RuntimeError("the runs are not finished")
-        gyro = self._log["gyro"]
-        if self.lab is not None and self.config.lab.gyro_enabled:
-            g = self._gyro
-            gyro = gyro_reading(gyro, g["gyro_bias"][..., None], g["gyro_scale"][..., None], g["gyro_noise"],
-                                self.config.lab.gyro_resolution)
+        gyro = self._gyro_reading(self._log["gyro"], slice(None))
         return [
             Run(t=self.times.copy(), v=self._log["v"][i], yaw_rate=self._log["yaw_rate"][i], v_ref=self.v_ref[i],
                 v_des=self._log["v_des"][i], pose=self._log["pose"][i], msg_seq=self._log["msg_seq"][i],

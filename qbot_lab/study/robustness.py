@@ -247,9 +247,9 @@ def _save(out: Path, asked: dict[str, Any], state: dict[str, Any], where: dict[s
     return result
 
 
-def format_robustness(result: dict[str, Any]) -> str:
-    """The summary as text: per axis, each method's mean accuracy [seeds' range] per value, then the gaps (mean /
-    worst seed), then Table 2 over the seeds."""
+def format_robustness(result: dict[str, Any], markdown: bool = False) -> str:
+    """The summary as text (or Markdown tables): per axis, each method's mean accuracy [seeds' range] per value,
+    then the gaps (mean / worst seed, in points), then Table 2 over the seeds."""
     from qbot_lab.diagnosis.scoring import format_table
 
     def pct(x):
@@ -263,10 +263,10 @@ def format_robustness(result: dict[str, Any]) -> str:
                 for m, s in block["methods"].items()]
         rows += [[gap.replace("_", " "), *(f"{100 * a:+.1f} / {100 * w:+.1f}" for a, w in zip(g["mean"], g["worst"]))]
                  for gap, g in block["gaps"].items()]
-        parts += ["", format_table(head, rows, rule=True)]
+        parts += ["", format_table(head, rows, markdown=markdown, rule=True)]
     for protocol, methods in result["table2_summary"].items():
         rows = [[NAMES[m], pct(s["mean"]), f"{pct(s['min'])}-{pct(s['max'])}"] for m, s in methods.items()]
-        parts += ["", format_table([f"Table 2, {protocol}", "mean", "range"], rows, rule=True)]
+        parts += ["", format_table([f"Table 2, {protocol}", "mean", "range"], rows, markdown=markdown, rule=True)]
     return "\n".join(parts)
 
 

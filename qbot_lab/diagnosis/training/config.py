@@ -132,8 +132,6 @@ class TrainingConfig:
             raise QbotLabError(f"training.yaw must be one of {', '.join(YAW_SIGNALS)}, got {self.yaw!r}")
         check_bool("training.in_the_loop", self.in_the_loop)
         check_bool("training.linear", self.linear)
-        if self.in_the_loop and self.yaw != "encoders":
-            raise QbotLabError("training.in_the_loop needs training.yaw = 'encoders' (the loop feeds no gyro)")
         if not (0.0 <= self.beta <= 1.0 and 0.0 <= self.beta_decay <= 1.0) or not 0 < self.lr < 1:
             raise QbotLabError("training.beta and beta_decay must lie in [0, 1], lr in (0, 1)")
 
