@@ -13,7 +13,8 @@ model's DAgger novice. The headline is, per point, the DAgger novice's accuracy 
 its own D0 novice's, the mean and the worst over the seeds. The folder::
 
     DIR/robustness.json   what was asked, the points, per seed and point every method's per-class k/n, each
-                          seed's Table 2 accuracies (both protocols), and the summary (mean, range, gaps)
+                          seed's Table 2 (every method's accuracy, both protocols), and the summary (mean, range,
+                          gaps; Table 2 over the seeds)
     DIR/robustness.png    accuracy along each axis (mean line, seeds' range shaded) over the gaps
     DIR/points/NN/        each point's held-out runs (points where two axes meet, such as the lab tier, once)
     DIR/seed_S/           each seed's reproduction
@@ -47,7 +48,7 @@ METHODS = {"transmissibility_extended": ("model", "transmissibility_extended"), 
 GAPS = {"dagger_minus_expert": ("dagger", "transmissibility_extended"), "dagger_minus_d0": ("dagger", "novice_d0"),
         "dagger_lab_minus_expert": ("dagger_lab", "transmissibility_extended")}
 NAMES = {"transmissibility_extended": "extended expert", "novice_d0": "D0 novice", "dagger": "DAgger novice",
-         "dagger_lab": "DAgger novice, lab rollouts"}
+         "dagger_lab": "DAgger novice, lab rollouts", "novice_d0_lab": "D0 novice of the lab-rollout model"}
 _FILE = "robustness.json"
 
 
@@ -175,13 +176,14 @@ def robustness(out: Path, seeds: Sequence[int], scale=None, per_class: int = 20,
 
 
 def _table2(results: dict[str, Any]) -> dict[str, dict[str, float]]:
-    """A reproduction's Table 2 accuracies of the suite's methods, per protocol."""
+    """A reproduction's Table 2 accuracies, per protocol: every method's, and the lab-rollout model's novices
+    (``novice_d0_lab``, ``dagger_lab``) where it was trained."""
     table = {}
     for name, entry in results["protocols"].items():
-        table[name] = {m: entry["methods"][m]["accuracy"] for m in ("transmissibility_extended", "novice_d0",
-                                                                   "dagger")}
-        if "dagger_lab" in entry:
-            table[name]["dagger_lab"] = entry["dagger_lab"]["dagger"]["accuracy"]
+        table[name] = {m: v["accuracy"] for m, v in entry["methods"].items()}
+        for key, method in (("novice_d0_lab", "novice_d0"), ("dagger_lab", "dagger")):
+            if "dagger_lab" in entry:
+                table[name][key] = entry["dagger_lab"][method]["accuracy"]
     return table
 
 
@@ -251,6 +253,7 @@ def format_robustness(result: dict[str, Any], markdown: bool = False) -> str:
     """The summary as text (or Markdown tables): per axis, each method's mean accuracy [seeds' range] per value,
     then the gaps (mean / worst seed, in points), then Table 2 over the seeds."""
     from qbot_lab.diagnosis.scoring import format_table
+    from qbot_lab.study.table2 import NAMES as TABLE2_NAMES
 
     def pct(x):
         return f"{100 * x:.1f}"
@@ -265,7 +268,8 @@ def format_robustness(result: dict[str, Any], markdown: bool = False) -> str:
                  for gap, g in block["gaps"].items()]
         parts += ["", format_table(head, rows, markdown=markdown, rule=True)]
     for protocol, methods in result["table2_summary"].items():
-        rows = [[NAMES[m], pct(s["mean"]), f"{pct(s['min'])}-{pct(s['max'])}"] for m, s in methods.items()]
+        rows = [[NAMES.get(m, TABLE2_NAMES.get(m, m)), pct(s["mean"]), f"{pct(s['min'])}-{pct(s['max'])}"]
+                for m, s in methods.items()]
         parts += ["", format_table([f"Table 2, {protocol}", "mean", "range"], rows, markdown=markdown, rule=True)]
     return "\n".join(parts)
 
