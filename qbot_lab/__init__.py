@@ -48,6 +48,7 @@ _EXPORTS = {
     "Novice": "qbot_lab.diagnosis.novice.causal",
     "OnlineClassifier": "qbot_lab.diagnosis.novice.online",
     "reproduce": "qbot_lab.study.reproduce",
+    "robustness": "qbot_lab.study.robustness",
     "QbotLabError": "qbot_lab.errors",
 }
 
