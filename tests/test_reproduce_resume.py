@@ -9,10 +9,10 @@ from dataclasses import replace
 
 import pytest
 
-from qbot_lab.diagnosis.training.config import TrainingConfig
 from qbot_lab import cli
 from qbot_lab.diagnosis.models import load_model
 from qbot_lab.diagnosis.scoring import decide
+from qbot_lab.diagnosis.training.config import TrainingConfig
 from qbot_lab.errors import QbotLabError
 from qbot_lab.study.reproduce import Scale, reproduce
 from qbot_lab.study.robustness import robustness

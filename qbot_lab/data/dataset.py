@@ -160,11 +160,9 @@ def _reuse(source: Path, out: Path, spec: DatasetSpec) -> None:
     if (out.exists() and any(out.iterdir())) or not (source / MANIFEST).is_file():
         return
     try:
-        manifest = {"platform": "qbot", **read_json(source / MANIFEST, DatasetError)}
+        if not _holds(source, spec.to_json()):
+            return
     except DatasetError:
-        return
-    wanted = spec.to_json()
-    if {k: manifest.get(k) for k in wanted} != wanted:
         return
 
     def link(src, dst):
@@ -181,13 +179,18 @@ def _reuse(source: Path, out: Path, spec: DatasetSpec) -> None:
     staging.rename(out)
 
 
+def _holds(folder: Path, wanted: dict) -> bool:
+    """Whether the finished dataset in ``folder`` (its manifest) is the one ``wanted`` (a spec's JSON)."""
+    # manifests written before there were platforms were the QBot's
+    manifest = {"platform": "qbot", **read_json(folder / MANIFEST, DatasetError)}
+    return {k: manifest.get(k) for k in wanted} == wanted
+
+
 def _prepare(out: Path, spec: DatasetSpec) -> bool:
     """Check ``out`` can hold this dataset; returns True when it is already complete."""
     wanted = spec.to_json()
     if (out / MANIFEST).exists():
-        # manifests written before there were platforms were the QBot's
-        manifest = {"platform": "qbot", **read_json(out / MANIFEST, DatasetError)}
-        if {k: manifest.get(k) for k in wanted} != wanted:
+        if not _holds(out, wanted):
             raise DatasetError(f"{out} holds a different dataset (another configuration, classes, size or seed); "
                                "choose another --out")
         return True

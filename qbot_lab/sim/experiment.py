@@ -268,23 +268,23 @@ class Experiment:
             self._log["v_des"][:, :, k] = received
         return Observation(time=m.time, v=m.v, yaw_rate=m.yaw_rate, v_ref=self.v_ref[:, k],
                            received=received, pose=m.pose, msg_seq=self._log["msg_seq"][:, :, k], depth=depth,
-                           gyro=self._gyro_reading(self._log["gyro"][:, :, k], k))
+                           gyro=self._gyro_reading(slice(k, k + 1))[..., 0])
 
-    def _gyro_reading(self, true_rate: np.ndarray, k: int | slice) -> np.ndarray:
-        """The gyros' readings (rad/s) of the true yaw rates ``true_rate`` at sample(s) ``k``: the lab's errors
-        (drawn per run before it starts) where it has a gyro, the true rates otherwise."""
+    def _gyro_reading(self, samples: slice) -> np.ndarray:
+        """The gyros' readings (rad/s), (runs, robots, samples), at ``samples``: the true yaw rates with the lab's
+        errors (drawn per run before it starts) where it has a gyro, the true rates otherwise."""
+        true_rate = self._log["gyro"][..., samples]
         if self.lab is None or not self.config.lab.gyro_enabled:
             return true_rate
         g = self._gyro
-        return gyro_reading(true_rate, g["gyro_bias"] if isinstance(k, int) else g["gyro_bias"][..., None],
-                            g["gyro_scale"] if isinstance(k, int) else g["gyro_scale"][..., None],
-                            g["gyro_noise"][..., k], self.config.lab.gyro_resolution)
+        return gyro_reading(true_rate, g["gyro_bias"][..., None], g["gyro_scale"][..., None],
+                            g["gyro_noise"][..., samples], self.config.lab.gyro_resolution)
 
     def records(self) -> list[Run]:
         """The finished runs as :class:`Run` records (one per seed)."""
         if not self.done:
             raise RuntimeError("the runs are not finished")
-        gyro = self._gyro_reading(self._log["gyro"], slice(None))
+        gyro = self._gyro_reading(slice(None))
         return [
             Run(t=self.times.copy(), v=self._log["v"][i], yaw_rate=self._log["yaw_rate"][i], v_ref=self.v_ref[i],
                 v_des=self._log["v_des"][i], pose=self._log["pose"][i], msg_seq=self._log["msg_seq"][i],

@@ -13,7 +13,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
-from qbot_lab.config import from_mapping, merge, to_mapping
+from qbot_lab.config import check_non_negative, from_mapping, merge, to_mapping
 from qbot_lab.errors import ConfigError
 
 __all__ = ["Axis", "NAMED", "get_axis", "parse_values", "value_label"]
@@ -64,16 +64,12 @@ def _tolerance_scale(config, value):
 
 
 def _fault_scale(config, value):
-    from qbot_lab.config import check_non_negative
-
     check_non_negative("fault.scale", value)
     motor, fdi = config.fault.motor.amplitude, config.fault.fdi.amplitude
     return _set(_set(config, "fault.motor.amplitude", float(value) * motor), "fault.fdi.amplitude", float(value) * fdi)
 
 
 def _channel_scale(config, value):
-    from qbot_lab.config import check_non_negative
-
     check_non_negative("channel.scale", value)
     channel = config.channel
     return config.replace(channel={"loss": min(1.0, float(value) * channel.loss),
