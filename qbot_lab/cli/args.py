@@ -9,7 +9,8 @@ import math
 import time
 from pathlib import Path
 
-__all__ = ["Parser", "duration", "seed", "positive_count", "class_list", "experiment_config", "cav_config",
+__all__ = ["Parser", "duration", "seed", "positive_count", "class_list", "add_members", "experiment_config",
+           "cav_config",
            "load_datasets", "generate_dataset", "stage_bars"]
 
 
@@ -55,11 +56,21 @@ def class_list(text: str) -> tuple[str, ...]:
     return tuple(name.strip() for name in text.split(",") if name.strip())
 
 
+def add_members(parser: argparse.ArgumentParser) -> None:
+    """``--members N``: a platoon of N robots, every fault class placeable at every follower and link."""
+    parser.add_argument("--members", type=int,
+                        help="robots in the platoon (2-10; default: the configuration's, 3), each fault drawn at any "
+                             "follower or link (fault.*.robots/links = \"all\")")
+
+
 def experiment_config(args: argparse.Namespace, **overrides):
-    """The configuration from ``--config``, with ``--duration`` (and other given overrides) applied."""
-    from qbot_lab.sim.config import ExperimentConfig, load_config
+    """The configuration from ``--config``, with ``--members``, ``--duration`` (and other given overrides)
+    applied."""
+    from qbot_lab.sim.config import ExperimentConfig, load_config, with_members
 
     config = load_config(args.config) if args.config else ExperimentConfig()
+    if getattr(args, "members", None) is not None:
+        config = with_members(config, args.members)
     if args.duration is not None:
         overrides["sim"] = {"duration": args.duration}
     return config.replace(**overrides)

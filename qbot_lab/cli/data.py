@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from qbot_lab.cli.args import class_list, duration, experiment_config, generate_dataset, seed
+from qbot_lab.cli.args import add_members, class_list, duration, experiment_config, generate_dataset, seed
 
 
 def register(commands) -> None:
@@ -18,6 +18,7 @@ def register(commands) -> None:
     data.add_argument("--workers", type=int, default=1, help="parallel workers (default 1)")
     data.add_argument("--out", type=Path, required=True, help="dataset folder (created; resumed if unfinished)")
     data.add_argument("--config", help="experiment preset (design, lab) or TOML file of overrides (default design)")
+    add_members(data)
     data.add_argument("--classes", type=class_list, default=DEFAULT_CLASSES,
                       help=f"comma-separated fault classes (default {','.join(DEFAULT_CLASSES)})")
     data.add_argument("--duration", type=duration, help="run length in s (default: the configuration's, 50 s)")

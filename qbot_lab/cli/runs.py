@@ -6,7 +6,7 @@ import argparse
 import time
 from pathlib import Path
 
-from qbot_lab.cli.args import duration, experiment_config, seed
+from qbot_lab.cli.args import add_members, duration, experiment_config, seed
 
 
 def register(commands) -> None:
@@ -18,6 +18,7 @@ def register(commands) -> None:
     sim.add_argument("--duration", type=duration, help="run length in s (default: the configuration's, 50 s)")
     sim.add_argument("--fault", choices=fault_names(), help="fault class (default: the configuration's, none)")
     sim.add_argument("--config", help="experiment preset (design, lab) or TOML file of overrides (default design)")
+    add_members(sim)
     sim.add_argument("--robot", type=Path, help="robot MJCF to use instead of the packaged QBot 2e")
     sim.add_argument("--out", type=Path, required=True, help="output run file (.npz)")
     sim.set_defaults(handler=simulate_command)

@@ -38,6 +38,9 @@ def register(commands) -> None:
     repro.add_argument("--workers", type=int, default=os.cpu_count() or 1,
                        help="parallel workers (default: all cores): the simulations', and with 2 or more the two "
                             "models train side by side; results do not depend on it")
+    repro.add_argument("--members", type=int, default=3,
+                       help="robots in the platoon (3-10; default 3, the paper's), each fault drawn at any follower "
+                            "or link; the tables gain per-position rows")
     repro.add_argument("--ladder", action="store_true",
                        help="add the standard difficulty ladder (four axes, five values, 20 runs per class each) "
                             "with its figures; may be added to a finished reproduction")
@@ -235,7 +238,7 @@ def reproduce_command(args: argparse.Namespace) -> None:
         results = reproduce(args.out, scale(args.scale), args.seed, args.workers,
                             say=lambda text: print(text, flush=True), progress=progress, protocol=args.protocol,
                             ladder=args.ladder, lab_rollouts=args.lab_rollouts, detection=args.detection,
-                            open_set=args.open_set)
+                            open_set=args.open_set, members=args.members)
     for name in sorted(results["protocols"], key=lambda n: n != args.protocol):
         entry = results["protocols"][name]
         tier = {"lab": "lab-tier", "test": "design-tier"}[entry["held_out"]]

@@ -10,8 +10,8 @@ rates would summarise each run; :func:`run_features` computes, per run:
 * per follower: the correlation between its yaw rate and the part of its speed its predecessor does not
   explain (the motor fault's signature, made visible without any model).
 
-That is 28 features for three robots. Every classifier sees them standardised (a ``StandardScaler`` in a
-pipeline), with scikit-learn's implementations and fixed random states.
+That is 28 features for three robots (:func:`feature_count`). Every classifier sees them standardised (a
+``StandardScaler`` in a pipeline), with scikit-learn's implementations and fixed random states.
 """
 
 from __future__ import annotations
@@ -25,13 +25,19 @@ from qbot_lab.data.metrics import best_lag
 from qbot_lab.errors import QbotLabError
 from qbot_lab.runs import Run
 
-__all__ = ["BASELINES", "run_features", "make_baseline", "fit_baselines", "score_baselines", "evaluate_baselines"]
+__all__ = ["BASELINES", "feature_count", "run_features", "make_baseline", "fit_baselines", "score_baselines",
+           "evaluate_baselines"]
 
 #: Table 2 keys and the paper's names.
 BASELINES = {"q_svm": "Q-SVM", "c_svm": "C-SVM", "qd": "QD", "g_nb": "G-NB", "ce_knn": "CE-KNN", "c_knn": "C-KNN",
              "rf": "RF", "be": "BE"}
 
 _HEALTHY_LAG = 2  # samples
+
+
+def feature_count(robots: int) -> int:
+    """How many features :func:`run_features` gives a run of ``robots`` robots: 6 per robot, 5 per follower."""
+    return 6 * robots + 5 * (robots - 1)
 
 
 def run_features(run: Run, max_lag: int = 40) -> np.ndarray:

@@ -16,8 +16,8 @@ from typing import Any
 from qbot_lab.data.platforms import config_from_mapping
 from qbot_lab.diagnosis.expert.classifier import TransmissibilityExpert
 from qbot_lab.diagnosis.novice.causal import CheckpointError, Novice
-from qbot_lab.diagnosis.scoring import decide, score
-from qbot_lab.runs import UNLABELLED, Run, write_bytes
+from qbot_lab.diagnosis.scoring import decide, score, score_positions
+from qbot_lab.runs import UNLABELLED, Run, fault_member, write_bytes
 
 __all__ = ["Model", "load_model", "check_compatible", "current_keys", "evaluate_model", "experiment_config",
            "read_expert_file", "write_expert_file", "TrainingLog"]
@@ -259,11 +259,14 @@ def evaluate_model(model: Model | Path, runs: Sequence[Run]) -> dict[str, Any]:
         runs = [run for run in runs if run.label != "none"]  # the classification tables: the fault runs
         truth = [run.label for run in runs]
     methods, run_scores, timings = {}, {}, {}
+    members = [fault_member(run.meta.get("fault", {})) for run in runs]
     for key in METHODS:
         start = time.perf_counter()
-        scores = [model[key].run_scores(run) for run in runs]
+        scores, located = zip(*(model[key].verdict(run) for run in runs)) if runs else ((), ())
         timings[key] = time.perf_counter() - start
         predicted = [decide(s, classes) for s in scores]
         methods[key] = score(truth, predicted, classes)
+        if any(m is not None for m in located):  # a method that locates the fault (not the paper's operator)
+            methods[key]["positions"] = score_positions(truth, members, predicted, located, classes)
         run_scores[key] = [[float(x) for x in s] for s in scores]
     return {"classes": classes, "methods": methods, "run_scores": run_scores, "classify_s": timings, **extra}

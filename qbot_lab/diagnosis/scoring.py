@@ -8,7 +8,7 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["score", "decide", "format_table", "per_class_cells", "format_scores"]
+__all__ = ["score", "score_positions", "decide", "format_table", "per_class_cells", "format_scores"]
 
 
 def score(truth: Sequence[str], predicted: Sequence[str], classes: Sequence[str]) -> dict[str, Any]:
@@ -24,6 +24,24 @@ def score(truth: Sequence[str], predicted: Sequence[str], classes: Sequence[str]
     return {"per_class": per_class, "correct": correct, "total": len(truth),
             "accuracy": correct / len(truth) if truth else float("nan"),
             "classes": list(classes), "confusion": confusion.tolist()}
+
+
+def score_positions(truth: Sequence[str], members: Sequence[int | None], predicted: Sequence[str],
+                    located: Sequence[int | None], classes: Sequence[str]) -> dict[str, Any]:
+    """Per true class and member (1-based: the faulty robot, or a faulty link's receiver), the runs, those
+    whose class was named (``class_correct``), those located at the member (``located``) and both
+    (``site_correct``); runs without a member (healthy, switching) are left out."""
+    cells: dict[str, dict[str, dict[str, int]]] = {c: {} for c in classes}
+    for t, m, p, found in zip(truth, members, predicted, located):
+        if m is None or t not in cells:
+            continue
+        cell = cells[t].setdefault(str(m), {"total": 0, "class_correct": 0, "located": 0, "site_correct": 0})
+        cell["total"] += 1
+        cell["class_correct"] += int(p == t)
+        cell["located"] += int(found == m)
+        cell["site_correct"] += int(p == t and found == m)
+    return {"classes": list(classes), "cells": {c: dict(sorted(v.items(), key=lambda kv: int(kv[0])))
+                                                for c, v in cells.items()}}
 
 
 def decide(scores: Sequence[float], classes: Sequence[str]) -> str:

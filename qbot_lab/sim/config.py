@@ -8,7 +8,7 @@ own settings, which live with the class in :mod:`qbot_lab.sim.faults` and appear
 from __future__ import annotations
 
 from collections.abc import Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from typing import Any
 
 from qbot_lab.config import (
@@ -23,12 +23,21 @@ from qbot_lab.config import (
     to_mapping,
 )
 from qbot_lab.errors import ConfigError
-from qbot_lab.sim.faults import FaultConfig
+from qbot_lab.sim.faults import FaultConfig, fault_settings
 from qbot_lab.sim.lab import LabConfig
 from qbot_lab.sim.rangefinder import RangeConfig
 
 __all__ = ["SimConfig", "ReferenceConfig", "ControllerConfig", "PlatoonConfig", "FaultConfig", "ChannelConfig",
-           "ToleranceConfig", "LabConfig", "RangeConfig", "ExperimentConfig", "load_config", "lab_tier"]
+           "ToleranceConfig", "LabConfig", "RangeConfig", "ExperimentConfig", "MAX_ROBOTS", "experiment_config",
+           "with_members", "load_config", "lab_tier"]
+
+#: The most robots a platoon may have: the largest the testbed is built and tested for (QBot platoons of 3-10;
+#: the highway platoons of 20-50 are the CAV model's).
+MAX_ROBOTS = 10
+
+#: The placement keys of a ``[fault.<name>]`` table and what ``"all"`` stands for in a platoon of n robots: every
+#: follower (the leader's speed has no predecessor to be checked against), every V2V link.
+_EVERYWHERE = {"robots": lambda n: list(range(2, n + 1)), "links": lambda n: list(range(1, n))}
 
 
 @dataclass(frozen=True)
@@ -120,7 +129,7 @@ class PlatoonConfig:
     Parameters
     ----------
     robots : int
-        Number of robots in the line (paper: 3); robot i + 1 follows robot i.
+        Number of robots in the line (paper: 3; at most :data:`MAX_ROBOTS`); robot i + 1 follows robot i.
     spacing : float
         Initial distance between neighbouring robot centres in m (a robot is 0.35 m across).
     """
@@ -131,6 +140,8 @@ class PlatoonConfig:
     def __post_init__(self) -> None:
         if isinstance(self.robots, bool) or not isinstance(self.robots, int) or self.robots < 1:
             raise ConfigError(f"platoon.robots must be a positive whole number, got {self.robots!r}")
+        if self.robots > MAX_ROBOTS:
+            raise ConfigError(f"platoon.robots is {self.robots}, above the scene's limit of {MAX_ROBOTS} robots")
         check_positive("platoon.spacing", self.spacing)
         if self.spacing < 0.4:
             raise ConfigError(f"platoon.spacing must be at least 0.4 m so robots do not overlap, got {self.spacing!r}")
@@ -268,7 +279,32 @@ class ExperimentConfig:
 
     def replace(self, **sections: Mapping[str, Any]) -> ExperimentConfig:
         """A copy with some values changed, e.g. ``cfg.replace(sim={"duration": 10.0})``."""
-        return from_mapping(merge(to_mapping(self), sections), ExperimentConfig)
+        return experiment_config(merge(to_mapping(self), sections))
+
+
+def experiment_config(values: Mapping[str, Any]) -> ExperimentConfig:
+    """An :class:`ExperimentConfig` from nested mappings (unknown keys and wrong types refused), where a fault
+    table's ``robots = "all"`` stands for every follower (2..n) and ``links = "all"`` for every link (1..n-1) of
+    the platoon's n robots."""
+    platoon, fault = values.get("platoon", {}), values.get("fault")
+    robots = platoon.get("robots", PlatoonConfig.robots) if isinstance(platoon, Mapping) else None
+    if isinstance(fault, Mapping) and type(robots) is int:  # anything else: from_mapping names what is wrong
+        def placed(table):
+            return {key: _EVERYWHERE[key](robots) if key in _EVERYWHERE and value == "all" else value
+                    for key, value in table.items()} if isinstance(table, Mapping) else table
+
+        values = {**values, "fault": {name: placed(table) for name, table in fault.items()}}
+    return from_mapping(values, ExperimentConfig)
+
+
+def with_members(config: ExperimentConfig, robots: int) -> ExperimentConfig:
+    """``config`` with a platoon of ``robots`` (2..:data:`MAX_ROBOTS`), every fault class placeable at every
+    follower and link (``"all"``: one drawn per run)."""
+    if isinstance(robots, bool) or not isinstance(robots, int) or not 2 <= robots <= MAX_ROBOTS:
+        raise ConfigError(f"a platoon has 2 to {MAX_ROBOTS} members (the scene's limit), got {robots!r}")
+    placements = {name: {f.name: "all" for f in fields(kind) if f.name in _EVERYWHERE}
+                  for name, kind in fault_settings().items()}
+    return config.replace(platoon={"robots": robots}, fault={k: v for k, v in placements.items() if v})
 
 
 def load_config(path) -> ExperimentConfig:
@@ -276,7 +312,7 @@ def load_config(path) -> ExperimentConfig:
     preset's name (``"design"``, ``"lab"``); keys it leaves out keep their defaults (the design tier)."""
     from qbot_lab.paths import config_path
 
-    return from_mapping(read_toml(config_path(path)), ExperimentConfig)
+    return experiment_config(read_toml(config_path(path)))
 
 
 def lab_tier(config: ExperimentConfig, scale: float = 1.0) -> ExperimentConfig:
@@ -291,4 +327,4 @@ def lab_tier(config: ExperimentConfig, scale: float = 1.0) -> ExperimentConfig:
         return config
     design = to_mapping(config)
     moved = scale_departures(design, read_toml(experiment_preset("lab")), scale)
-    return from_mapping(merge(design, moved), ExperimentConfig)
+    return experiment_config(merge(design, moved))

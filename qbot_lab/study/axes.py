@@ -13,7 +13,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
-from qbot_lab.config import check_non_negative, from_mapping, merge, to_mapping
+from qbot_lab.config import check_non_negative, merge, to_mapping
 from qbot_lab.errors import ConfigError
 
 __all__ = ["Axis", "NAMED", "get_axis", "parse_values", "value_label"]
@@ -33,7 +33,7 @@ class Axis:
 
 def _set(config, key: str, value: Value):
     """``config`` with the dotted ``key`` set to ``value`` (a number widened to ``[v, v]`` for a range key)."""
-    from qbot_lab.sim.config import ExperimentConfig
+    from qbot_lab.sim.config import experiment_config
 
     *path, last = key.split(".")
     values = to_mapping(config)
@@ -51,7 +51,7 @@ def _set(config, key: str, value: Value):
     update: dict = {last: list(value) if isinstance(value, tuple) else value}
     for part in reversed(path):
         update = {part: update}
-    return from_mapping(merge(values, update), ExperimentConfig)
+    return experiment_config(merge(values, update))
 
 
 def _fault_amplitude(config, value):

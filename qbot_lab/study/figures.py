@@ -20,7 +20,8 @@ from qbot_lab.figures import pyplot, save_png
 from qbot_lab.runs import Run
 from qbot_lab.study.table2 import NAMES, PAPER, PAPER_CLASSES, ROWS
 
-__all__ = ["plot_estimates", "plot_mean_norms", "plot_per_class", "plot_confusions", "plot_transfer"]
+__all__ = ["plot_estimates", "plot_mean_norms", "plot_per_class", "plot_confusions", "plot_transfer",
+           "plot_positions"]
 
 
 def plot_estimates(novice: Novice, runs: Sequence[Run], path: Path, title: str) -> None:
@@ -144,3 +145,35 @@ def plot_transfer(protocols: dict[str, dict[str, Any]], path: Path) -> None:
     ax.legend(fontsize=8, loc="upper center", ncol=len(names) + 1)
     fig.tight_layout()
     save_png(fig, path)
+
+
+def plot_positions(methods: dict[str, dict[str, Any]], path: Path) -> None:
+    """Heat maps, fault class by member, of each locating method's class accuracy and localisation accuracy
+    (runs with the class named; runs located at the member)."""
+    plt = pyplot()
+    keys = [k for k in ROWS if "positions" in methods.get(k, {})]
+    widest = max(len(c) for k in keys for c in methods[k]["positions"]["cells"].values())  # members
+    fig, axes = plt.subplots(2, len(keys), figsize=(max(6.0, 1.5 + 0.55 * widest * len(keys)), 5.0), squeeze=False)
+    for col, key in enumerate(keys):
+        cells = methods[key]["positions"]["cells"]
+        labels = list(cells)
+        members = sorted({int(m) for c in cells.values() for m in c})
+        for row, (field, what) in enumerate((("class_correct", "class"), ("located", "located"))):
+            grid = np.full((len(labels), len(members)), np.nan)
+            for i, label in enumerate(labels):
+                for j, member in enumerate(members):
+                    cell = cells[label].get(str(member))
+                    if cell and cell["total"]:
+                        grid[i, j] = cell[field] / cell["total"]
+            ax = axes[row, col]
+            ax.imshow(grid, cmap="RdYlGn", vmin=0.5, vmax=1.0, aspect="auto")
+            for (i, j), value in np.ndenumerate(grid):
+                if np.isfinite(value):
+                    ax.text(j, i, f"{100 * value:.0f}", ha="center", va="center", fontsize=7)
+            ax.set_xticks(range(len(members)), members, fontsize=7)
+            ax.set_yticks(range(len(labels)), labels, fontsize=7)
+            ax.set_xlabel("member (faulty robot, or faulty link's receiver)" if row else "", fontsize=7)
+            ax.set_title(f"{NAMES[key].split(' (')[0]}: {what} %", fontsize=8)
+    fig.tight_layout()
+    save_png(fig, path)
+

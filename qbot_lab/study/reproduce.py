@@ -50,7 +50,7 @@ from qbot_lab.diagnosis.training.config import TrainingConfig, load_training_con
 from qbot_lab.errors import QbotLabError
 from qbot_lab.folders import claim_folder
 from qbot_lab.runs import write_bytes
-from qbot_lab.sim.config import ExperimentConfig, lab_tier
+from qbot_lab.sim.config import MAX_ROBOTS, ExperimentConfig, lab_tier, with_members
 
 __all__ = ["Scale", "scale", "SCALES", "STAGES", "PROTOCOLS", "reproduce", "ReproductionError"]
 
@@ -162,7 +162,7 @@ def reproduce(out: Path, scale: Scale | str = "quick", seed: int = 0, workers: i
               say: Callable[[str], None] | None = None,
               progress: Callable[[str, int, int], None] | None = None, protocol: str = "paper",
               ladder: bool = False, lab_rollouts: bool | None = None, detection: bool = False,
-              open_set: bool = False, datasets_from: Path | None = None) -> dict[str, Any]:
+              open_set: bool = False, datasets_from: Path | None = None, members: int = 3) -> dict[str, Any]:
     """Run (or finish) the reproduction of ``scale`` with ``seed`` in folder ``out``; returns ``results.json``'s
     content, whose top-level table is ``protocol``'s (``paper``: scored on the lab tier; ``same``: on the design
     tier). ``detection`` calibrates the design model's detectors on healthy design-tier runs and scores them under
@@ -176,9 +176,12 @@ def reproduce(out: Path, scale: Scale | str = "quick", seed: int = 0, workers: i
     ``scale.lab_rollouts``); without it none is trained, one trained earlier in ``out`` is kept and reported, and
     a later call with it trains it and scores everything again. ``datasets_from``: another reproduction's folder
     whose training and held-out datasets, where they are the same, are linked instead of simulated again (a
-    paired comparison of trainings on one seed's data). ``say`` gets one line per step;
+    paired comparison of trainings on one seed's data). ``members``: robots in the platoon (3-10; the paper's
+    3), each fault drawn at any follower or link (:func:`~qbot_lab.sim.config.with_members`). ``say`` gets one
+    line per step;
     ``progress(stage, done, total)`` follows the dataset stages."""
     from qbot_lab.data.dataset import DatasetSpec
+    from qbot_lab.diagnosis.baselines import feature_count
 
     if isinstance(scale, str):
         scale = _named(scale)
@@ -187,11 +190,16 @@ def reproduce(out: Path, scale: Scale | str = "quick", seed: int = 0, workers: i
     out, say = Path(out), say or (lambda text: None)
     settings = replace(scale.training, seed=seed)
     lab_rollouts = scale.lab_rollouts if lab_rollouts is None else lab_rollouts
-    config = ExperimentConfig()
+    if isinstance(members, bool) or not isinstance(members, int) or not 3 <= members <= MAX_ROBOTS:
+        raise ReproductionError(f"reproduce needs 3 to {MAX_ROBOTS} members (the paper's operator reads qbot3), "
+                                f"got {members!r}")
+    config = with_members(ExperimentConfig(), members)
     lab = lab_tier(config)
     seeds = {"train": seed, "test": seed + 1, "lab": seed + 2, "switching": seed, "training": seed,
              "detection": seed + 3}
-    specs = {"train": DatasetSpec(config, per_class=scale.train_per_class, seed=seeds["train"]),
+    # D0 keeps one run per class more than the baselines have features (QD's covariances): 106 at 10 members
+    train_per_class = max(scale.train_per_class, feature_count(members) + 1)
+    specs = {"train": DatasetSpec(config, per_class=train_per_class, seed=seeds["train"]),
              "test": DatasetSpec(config, per_class=scale.test_per_class, seed=seeds["test"]),
              "lab": DatasetSpec(lab, per_class=scale.test_per_class, seed=seeds["lab"])}
     chosen = {key: value for key, value in asdict(scale).items() if key != "lab_rollouts"}  # it may be added later
@@ -281,7 +289,7 @@ def reproduce(out: Path, scale: Scale | str = "quick", seed: int = 0, workers: i
         write_detection(out / "model", detectors, {"tier": "design", "runs": len(calibration), "seed": seed})
         # the baselines learn "none" as a fourth class from as many healthy training-tier runs as D0 has of a class
         healthy_d0 = out / "data" / "healthy_train"
-        generate(healthy_d0, DatasetSpec(config, classes=("none",), per_class=scale.train_per_class,
+        generate(healthy_d0, DatasetSpec(config, classes=("none",), per_class=train_per_class,
                                          seed=seeds["detection"] + 2), make_executor("process", workers))
         fitted = fit_baselines([*runs("train"), *Dataset(healthy_d0)], seed)
         result, baselines = {}, {}
@@ -361,8 +369,8 @@ def _evaluate(out: Path, train_runs: list, test_runs: list, baselines: dict, fit
 
 
 def _summary(methods: dict[str, Any]) -> dict[str, Any]:
-    return {key: {"per_class": m["per_class"], "accuracy": m["accuracy"], "correct": m["correct"],
-                  "total": m["total"], "confusion": m["confusion"]} for key, m in methods.items()}
+    keys = ("per_class", "accuracy", "correct", "total", "confusion", "positions")
+    return {key: {k: m[k] for k in keys if k in m} for key, m in methods.items()}
 
 
 def _report(out: Path, seeds: dict[str, int], asked: dict[str, Any],
@@ -376,12 +384,14 @@ def _report(out: Path, seeds: dict[str, int], asked: dict[str, Any],
         plot_estimates,
         plot_mean_norms,
         plot_per_class,
+        plot_positions,
         plot_transfer,
     )
     from qbot_lab.diagnosis.detection import format_detection, plot_roc
     from qbot_lab.study.open_set import format_open_set
     from qbot_lab.study.switching import plot_switching
-    from qbot_lab.study.table2 import format_dagger_lab, format_table2, markdown_four_class, markdown_table2
+    from qbot_lab.study.table2 import (format_dagger_lab, format_positions, format_table2, markdown_four_class,
+                                       markdown_table2)
 
     protocols = json.loads((out / "evaluation.json").read_text(encoding="utf-8"))["protocols"]
     for p in protocols.values():  # a folder of an earlier version keys the DAgger novice otherwise
@@ -407,6 +417,8 @@ def _report(out: Path, seeds: dict[str, int], asked: dict[str, Any],
     plot_mean_norms(classes, evaluation["truth"], evaluation["run_scores"], figures / "fig11_mean_norms.png")
     plot_per_class(methods, figures / "fig12_per_class.png")
     plot_confusions(methods, figures / "confusions.png")
+    if any("positions" in m for m in methods.values()):  # (none in folders of earlier versions)
+        plot_positions(methods, figures / "positions.png")
     plot_transfer({name: p["methods"] for name, p in protocols.items()}, figures / "transfer.png")
     shutil.copyfile(out / "model" / "dagger.png", figures / "dagger.png")
     if lab_rollouts:
@@ -435,6 +447,9 @@ def _report(out: Path, seeds: dict[str, int], asked: dict[str, Any],
         sections += [f"## Protocol `{name}`: {_DESCRIBE[name]}", markdown_table2(protocols[name]["methods"])]
         if lab_rollouts:
             sections.append(format_dagger_lab(protocols[name]["dagger_lab"], markdown=True))
+        positions = format_positions(protocols[name]["methods"], markdown=True)
+        if positions:
+            sections += ["### Per position: class named / located at the member / runs", positions]
         if detection is not None:
             sections += [f"### Detection: healthy runs and faults that begin in {DETECTION_ONSET[0]:g}-"
                          f"{DETECTION_ONSET[1]:g} s (detectors calibrated on healthy design-tier runs)",

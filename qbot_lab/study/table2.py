@@ -7,7 +7,8 @@ from typing import Any
 from qbot_lab.diagnosis.models import current_keys
 from qbot_lab.diagnosis.scoring import format_table, per_class_cells
 
-__all__ = ["ROWS", "NAMES", "PAPER", "format_table2", "markdown_table2", "markdown_four_class", "format_dagger_lab"]
+__all__ = ["ROWS", "NAMES", "PAPER", "format_table2", "markdown_table2", "markdown_four_class", "format_dagger_lab",
+           "format_positions"]
 
 #: Table 2 method keys, in the order we print them, and their names in the paper (or ours, for rows it lacks).
 NAMES = {
@@ -78,3 +79,17 @@ def markdown_four_class(methods: dict[str, dict[str, Any]]) -> str:
     rows = [[NAMES[key], *per_class_cells(methods[key], classes)] for key in ROWS if key in methods]
     return format_table(["method", *classes, "successes", "accuracy"], rows, rule=False, markdown=True)
 
+
+
+def format_positions(methods: dict[str, dict[str, Any]], markdown: bool = False) -> str:
+    """Per fault class and member, each locating method's runs whose class was named and those located at the
+    member (``k/j/n``: class right, located right, runs), in Table 2's row order."""
+    keys = [key for key in ROWS if "positions" in methods.get(key, {})]
+    if not keys:
+        return ""
+    cells = {key: methods[key]["positions"]["cells"] for key in keys}
+    first = cells[keys[0]]
+    rows = [[f"{label}@{member}", *(f"{c[label][member]['class_correct']}/{c[label][member]['located']}/"
+                                     f"{c[label][member]['total']}" for c in cells.values())]
+            for label in first for member in first[label]]
+    return format_table(["class@member", *(NAMES[k].split(" (")[0] for k in keys)], rows, markdown=markdown)

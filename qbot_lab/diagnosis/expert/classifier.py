@@ -273,7 +273,12 @@ class TransmissibilityExpert:
 
     def run_scores(self, run: Run) -> np.ndarray:
         """Per class, the mean residual norm over the run at the located robot: the per-run decision's basis."""
-        return np.nanmean(self.class_norms(run, self.locate(run), per_sample=False), axis=1)
+        return self.verdict(run)[0]
+
+    def verdict(self, run: Run) -> tuple[np.ndarray, int | None]:
+        """The per-run decision's basis (:meth:`run_scores`) and the robot it is located at (:meth:`locate`)."""
+        target = self.locate(run)
+        return np.nanmean(self.class_norms(run, target, per_sample=False), axis=1), target
 
     def located_norms(self, run: Run) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Per sample, the class norms at the robot located on the window k .. k + w (classes, N), that robot

@@ -301,6 +301,21 @@ class Novice:
         the run's :meth:`group_norms` ``norms`` where given)."""
         return self._run_scores(run, self.group_norms(run) if norms is None else norms)
 
+    def locate(self, run: Run, norms: dict[Site, np.ndarray] | None = None) -> int | None:
+        """The robot the per-run decision is located at: the detector's whose mean norm over the run, relative
+        to its healthy level, is largest (None without detectors)."""
+        if not self.detectors:
+            return None
+        norms = self.group_norms(run) if norms is None else norms
+        anomaly = [np.mean(norms[d]) / level for d, level in zip(self.detectors, self.detector_levels_)]
+        return self.detector_targets[int(np.argmax(anomaly))]
+
+    def verdict(self, run: Run) -> tuple[np.ndarray, int | None]:
+        """The per-run decision's basis (:meth:`run_scores`) and its robot (:meth:`locate`), the networks run
+        once for both."""
+        norms = self.group_norms(run)
+        return self._run_scores(run, norms), self.locate(run, norms)
+
     def _run_scores(self, run: Run, norms: dict[Site, np.ndarray]) -> np.ndarray:
         located = self._located_class_norms(self._gated(run, norms, per_sample=False), per_sample=False)
         return located[:, self.params.window :].mean(axis=1)

@@ -7,7 +7,8 @@ A new class is one new file: a :class:`Fault` subclass with its ``Settings`` dat
 # isort: skip_file  (the import order below is the registration order)
 
 from qbot_lab.sim.faults.base import (Fault, FaultConfig, FaultEffects, FaultRealization, LinkAttack, TimeGrid,
-                                      fault_names, get_fault, link_name, register, unregister)
+                                      fault_names, fault_settings, get_fault, link_name, register,
+                                      unregister)
 from qbot_lab.sim.faults import healthy  # noqa: F401
 from qbot_lab.sim.faults import motor  # noqa: F401
 from qbot_lab.sim.faults import fdi  # noqa: F401
@@ -23,4 +24,4 @@ from qbot_lab.sim.faults import replay  # noqa: F401
 from qbot_lab.sim.faults import torque  # noqa: F401
 
 __all__ = ["Fault", "FaultConfig", "FaultEffects", "FaultRealization", "LinkAttack", "TimeGrid", "fault_names",
-           "get_fault", "link_name", "register", "unregister"]
+           "fault_settings", "get_fault", "link_name", "register", "unregister"]

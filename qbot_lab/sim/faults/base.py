@@ -26,8 +26,8 @@ if TYPE_CHECKING:
     from qbot_lab.sim.config import ExperimentConfig
 
 __all__ = ["TimeGrid", "FaultEffects", "FaultRealization", "Fault", "LinkAttack", "FaultConfig", "register",
-           "unregister", "fault_names", "get_fault", "link_name", "check_robots", "check_links", "noise_at",
-           "draw_frequency", "noise", "draw_onset", "from_onset", "first_sample"]
+           "unregister", "fault_names", "fault_settings", "get_fault", "link_name", "check_robots", "check_links",
+           "noise_at", "draw_frequency", "noise", "draw_onset", "from_onset", "first_sample"]
 
 _REGISTRY: dict[str, type[Fault]] = {}
 
@@ -309,7 +309,7 @@ class FaultConfig:
             raise ConfigError(f"unknown fault {name!r}; known: {', '.join(_REGISTRY)}")
         check_range("fault.frequency", frequency, strict=True)
         onset = onset_pair(onset)
-        tables = _tables()
+        tables = fault_settings()
         unknown = sorted(set(sections) - set(tables))
         if unknown:
             raise ConfigError(f"unknown configuration key fault.{unknown[0]!r}; known: "
@@ -365,7 +365,7 @@ class FaultConfig:
         """Read ``[fault]`` and its ``[fault.<name>]`` tables, refusing unknown keys and wrong types."""
         if not isinstance(values, Mapping):
             raise ConfigError(f"{prefix.rstrip('.')} must be a table, got {values!r}")
-        tables = _tables()
+        tables = fault_settings()
         unknown = sorted(set(values) - {*_HEAD_KEYS, *tables})
         if unknown:
             raise ConfigError(f"unknown configuration key {prefix}{unknown[0]!r}; known: "
@@ -378,6 +378,6 @@ class FaultConfig:
         return cls(head.name, head.frequency, head.onset, **sections)
 
 
-def _tables() -> dict[str, type]:
+def fault_settings() -> dict[str, type]:
     """The settings dataclass of every registered class that has one, in registration order."""
     return {name: kind.Settings for name, kind in _REGISTRY.items() if kind.Settings is not None}
