@@ -172,8 +172,9 @@ def plot_positions(methods: dict[str, dict[str, Any]], path: Path) -> None:
                     ax.text(j, i, f"{100 * value:.0f}", ha="center", va="center", fontsize=7)
             ax.set_xticks(range(len(members)), members, fontsize=7)
             ax.set_yticks(range(len(labels)), labels, fontsize=7)
-            ax.set_xlabel("member (faulty robot, or faulty link's receiver)" if row else "", fontsize=7)
+            ax.set_xlabel("member" if row else "", fontsize=7)
             ax.set_title(f"{NAMES[key].split(' (')[0]}: {what} %", fontsize=8)
+    fig.suptitle("per fault class and member (the faulty robot, or a faulty link's receiver)", fontsize=9)
     fig.tight_layout()
     save_png(fig, path)
 
