@@ -215,12 +215,33 @@ def test_the_closed_loop_command_writes_its_results(model, tmp_path):
 
 
 @pytest.mark.slow
+def test_a_dask_cluster_trains_in_the_loop_and_runs_the_closed_loop_with_the_same_bits(model, tmp_path):
+    pytest.importorskip("distributed")
+    from qbot_lab.data.executors import DaskExecutor
+
+    config = ExperimentConfig().replace(sim={"duration": 20.0})
+    d0 = list(Dataset(model.parent / "d0"))
+    train(d0, config, tmp_path / "model", IN_THE_LOOP, executor=DaskExecutor(workers=2))  # rollouts on the cluster
+    for name in ("novice_d0.pt", "dagger.pt", "aggregate-001.json"):
+        assert (tmp_path / "model" / name).read_bytes() == (model / name).read_bytes(), name
+    outs = {kind: tmp_path / kind for kind in ("process", "dask")}
+    for kind, out in outs.items():
+        assert main(["closed-loop", "--model", str(model), "--per-class", "2", "--no-video", "--workers", "2",
+                     "--executor", kind, "--out", str(out)]) == 0
+    results = [json.loads((out / "closed_loop.json").read_text()) for out in outs.values()]
+    assert results[0] == results[1]
+
+
+@pytest.mark.slow
 def test_closed_loop_refuses_bad_input(model, tmp_path, capsys):
     with pytest.raises(SystemExit) as exited:
         main(["closed-loop", "--model", str(model), "--per-class", "0", "--out", str(tmp_path)])
     assert exited.value.code == 2
     assert main(["closed-loop", "--model", str(tmp_path / "nowhere"), "--out", str(tmp_path / "o")]) == 2
     assert "not a trained model folder" in capsys.readouterr().err
+    unreachable = ["--executor", "dask", "--scheduler", "tcp://127.0.0.1:9", "--out", str(tmp_path / "u")]
+    assert main(["closed-loop", "--model", str(model), "--no-video", *unreachable]) == 2
+    assert "cannot reach the Dask scheduler" in capsys.readouterr().err and not (tmp_path / "u").exists()
 
 
 def test_every_fault_class_in_the_loop_has_a_policy():

@@ -65,8 +65,14 @@ def test_reduced_table2_replica(replica):
     assert protocols["same"]["methods"]["transmissibility"]["accuracy"] < 0.8
     for name in ("results.json", "table2.md", "evaluation.json", "switching/switching_run.npz"):
         assert (out / name).is_file(), name
+    # per position: the faults' members (2 and 3) with every run counted once, for the methods that locate
+    positions = protocols["paper"]["methods"]["dagger"]["positions"]["cells"]
+    assert {c: sum(m["total"] for m in v.values()) for c, v in positions.items()} == dict.fromkeys(
+        ("motor", "fdi", "delay"), 10) and {m for v in positions.values() for m in v} == {"2", "3"}
+    assert "positions" not in protocols["paper"]["methods"]["transmissibility"]  # the paper's operator: no member
+    assert "### Per position" in (out / "table2.md").read_text()
     for name in ("fig8_estimates_d0", "fig9_estimates_dagger", "fig10_switching", "fig11_mean_norms",
-                 "fig12_per_class", "confusions", "dagger", "transfer"):
+                 "fig12_per_class", "confusions", "dagger", "transfer", "positions"):
         assert (out / "figures" / f"{name}.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n", name
     assert len({results["seeds"][k] for k in ("train", "test", "lab")}) == 3
     assert set(results["versions"]) >= {"qbot_lab", "mujoco", "torch", "scikit-learn"}
@@ -183,6 +189,12 @@ def test_cli_rejects_bad_input_in_one_line(tmp_path, capsys):
     assert cli.main(["reproduce", "--out", str(tmp_path / "file" / "r")]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "cannot create" in err[0]
+    for members in ("2", "11"):
+        assert cli.main(["reproduce", "--members", members, "--out", str(tmp_path / "m")]) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and "3 to 10 members" in err[0] and not (tmp_path / "m").exists()
+    assert cli.main(["reproduce", "--scheduler", "tcp://127.0.0.1:9", "--out", str(tmp_path / "s")]) == 2
+    assert "--scheduler goes with --executor dask" in capsys.readouterr().err and not (tmp_path / "s").exists()
 
 
 def test_presets_are_the_training_files():

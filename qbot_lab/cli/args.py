@@ -9,7 +9,8 @@ import math
 import time
 from pathlib import Path
 
-__all__ = ["Parser", "duration", "seed", "positive_count", "class_list", "add_members", "experiment_config",
+__all__ = ["Parser", "duration", "seed", "positive_count", "class_list", "add_members", "add_executor",
+           "experiment_config",
            "cav_config",
            "load_datasets", "generate_dataset", "stage_bars"]
 
@@ -61,6 +62,14 @@ def add_members(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--members", type=int,
                         help="robots in the platoon (2-10; default: the configuration's, 3), each fault drawn at any "
                              "follower or link (fault.*.robots/links = \"all\")")
+
+
+def add_executor(parser: argparse.ArgumentParser, local: str = "a local process pool of --workers") -> None:
+    """``--executor`` and ``--scheduler``: where a command's simulations run (``local``: what ``process`` is)."""
+    parser.add_argument("--executor", choices=("process", "dask"), default="process",
+                        help=f"process: {local} (default); dask: a Dask cluster; the results are the same")
+    parser.add_argument("--scheduler", help="Dask scheduler address (default with --executor dask: a local cluster "
+                                            "of --workers workers on 127.0.0.1)")
 
 
 def experiment_config(args: argparse.Namespace, **overrides):

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from qbot_lab.cli.args import add_members, class_list, duration, experiment_config, generate_dataset, seed
+from qbot_lab.cli.args import add_executor, add_members, class_list, duration, experiment_config, generate_dataset, seed
 
 
 def register(commands) -> None:
@@ -22,9 +22,7 @@ def register(commands) -> None:
     data.add_argument("--classes", type=class_list, default=DEFAULT_CLASSES,
                       help=f"comma-separated fault classes (default {','.join(DEFAULT_CLASSES)})")
     data.add_argument("--duration", type=duration, help="run length in s (default: the configuration's, 50 s)")
-    data.add_argument("--executor", choices=("process", "dask"), default="process",
-                      help="local process pool (default) or a Dask cluster")
-    data.add_argument("--scheduler", help="Dask scheduler address (default: a local cluster on 127.0.0.1)")
+    add_executor(data)
     data.add_argument("--chunk-size", type=int, default=32, help="runs simulated together per task (default 32)")
     data.set_defaults(handler=dataset_command)
     verify = commands.add_parser("verify", help="check every run file of a dataset against its checksum")
@@ -40,8 +38,8 @@ def dataset_command(args: argparse.Namespace) -> None:
     if args.chunk_size < 1:
         raise ConfigError(f"--chunk-size must be at least 1, got {args.chunk_size}")
     spec = DatasetSpec(config=experiment_config(args), classes=args.classes, per_class=args.per_class, seed=args.seed)
-    executor = make_executor(args.executor, args.workers, args.scheduler)
-    wall = generate_dataset(args.out, spec, executor, args.chunk_size, "dataset")
+    with make_executor(args.executor, args.workers, args.scheduler) as executor:  # reached before anything is written
+        wall = generate_dataset(args.out, spec, executor, args.chunk_size, "dataset")
     print(f"{spec.per_class * len(spec.classes)} runs ({', '.join(spec.classes)} x {spec.per_class}) in {args.out}; "
           f"manifest {args.out / 'manifest.json'}; {wall:.1f} s")
 

@@ -6,7 +6,7 @@ import argparse
 import time
 from pathlib import Path
 
-from qbot_lab.cli.args import load_datasets, seed
+from qbot_lab.cli.args import add_executor, load_datasets, seed
 from qbot_lab.errors import QbotLabError
 
 
@@ -26,6 +26,10 @@ def register(commands) -> None:
     train.add_argument("--config", help="training preset (quick, paper, lab: quick with DAgger's rollouts from the "
                        "lab tier, cav) or TOML file (default: quick)")
     train.add_argument("--max-per-class", type=int, help="use at most this many runs of each class (in manifest order)")
+    train.add_argument("--workers", type=int, default=2,
+                       help="MuJoCo threads of the rollouts and validation runs here, or Dask workers of a local "
+                            "cluster (default 2); the model does not depend on it")
+    add_executor(train, "this process, on --workers MuJoCo threads")
     train.set_defaults(handler=train_command)
 
     evaluate = commands.add_parser("evaluate", help="score a trained model's experts and novices on a dataset")
@@ -115,9 +119,15 @@ def train_command(args: argparse.Namespace) -> None:
     from qbot_lab.diagnosis.training.dagger import train
     from qbot_lab.diagnosis.training.config import load_training_config
 
+    from qbot_lab.data.executors import make_executor
+
+    if args.workers < 1:
+        raise QbotLabError(f"--workers must be at least 1, got {args.workers}")
     settings = load_training_config(args.config)
+    engine = make_executor(args.executor, args.workers, args.scheduler) if args.executor == "dask" else None
     runs, config = load_datasets(args.data, args.max_per_class)
-    log = train(runs, config, args.out, settings, progress=lambda text: print(text, flush=True)).log
+    log = train(runs, config, args.out, settings, progress=lambda text: print(text, flush=True),
+                threads=args.workers, executor=engine).log
     last = log["epochs"][-1]
     print(f"model in {args.out}: D0 {len(runs)} runs, {len(log['epochs']) - 1} DAgger epochs, validation accuracy "
           f"{100 * last['validation']['accuracy']:.1f} %, per-sample agreement with the expert "

@@ -5,12 +5,13 @@ their expert's robustness over training seeds."""
 from __future__ import annotations
 
 import argparse
+import contextlib
 import os
 import time
 from dataclasses import replace
 from pathlib import Path
 
-from qbot_lab.cli.args import duration, positive_count, seed, stage_bars
+from qbot_lab.cli.args import add_executor, duration, positive_count, seed, stage_bars
 
 
 def register(commands) -> None:
@@ -38,6 +39,7 @@ def register(commands) -> None:
     repro.add_argument("--workers", type=int, default=os.cpu_count() or 1,
                        help="parallel workers (default: all cores): the simulations', and with 2 or more the two "
                             "models train side by side; results do not depend on it")
+    add_executor(repro, "this machine: process pools of --workers, the two models trained side by side")
     repro.add_argument("--members", type=int, default=3,
                        help="robots in the platoon (3-10; default 3, the paper's), each fault drawn at any follower "
                             "or link; the tables gain per-position rows")
@@ -70,9 +72,7 @@ def register(commands) -> None:
     sweep.add_argument("--workers", type=int, default=os.cpu_count() or 1, help="parallel workers (default: all)")
     sweep.add_argument("--config", help="experiment preset (design, lab) or TOML the axis moves "
                                         "(default: the model's D0 configuration)")
-    sweep.add_argument("--executor", choices=("process", "dask"), default="process",
-                       help="local process pool (default) or a Dask cluster")
-    sweep.add_argument("--scheduler", help="Dask scheduler address (default: a local cluster on 127.0.0.1)")
+    add_executor(sweep)
     sweep.add_argument("--retrain", action="store_true",
                        help="train a model and the baselines afresh at each value instead of keeping them fixed")
     sweep.add_argument("--train-per-class", type=int, default=100,
@@ -93,6 +93,9 @@ def register(commands) -> None:
                       help="let a held fault decision change again (default: kept once held, as its policy changes "
                            "what the classifier sees)")
     loop.add_argument("--no-video", action="store_true", help="skip the example video")
+    loop.add_argument("--workers", type=int, default=os.cpu_count() or 1,
+                      help="MuJoCo threads here, or Dask workers of a local cluster (default: all cores)")
+    add_executor(loop, "this process, on --workers MuJoCo threads")
     loop.add_argument("--out", type=Path, required=True,
                       help="folder for closed_loop.json, spacing.png and example.mp4 (resumed if unfinished)")
     loop.set_defaults(handler=closed_loop_command)
@@ -205,10 +208,15 @@ def open_set_command(args: argparse.Namespace) -> None:
 
 
 def closed_loop_command(args: argparse.Namespace) -> None:
+    from qbot_lab.data.executors import make_executor
+    from qbot_lab.errors import QbotLabError
     from qbot_lab.study.loop_comparison import closed_loop
 
+    if args.workers < 1:
+        raise QbotLabError(f"--workers must be at least 1, got {args.workers}")
+    engine = make_executor(args.executor, args.workers, args.scheduler) if args.executor == "dask" else None
     closed_loop(args.model, args.out, per_class=args.per_class, seed=args.seed, hold=args.hold,
-                latch=not args.no_latch, progress=print)
+                latch=not args.no_latch, threads=args.workers, progress=print, executor=engine)
     if not args.no_video:
         from qbot_lab.viz.loop_video import example_video
 
@@ -238,7 +246,8 @@ def reproduce_command(args: argparse.Namespace) -> None:
         results = reproduce(args.out, scale(args.scale), args.seed, args.workers,
                             say=lambda text: print(text, flush=True), progress=progress, protocol=args.protocol,
                             ladder=args.ladder, lab_rollouts=args.lab_rollouts, detection=args.detection,
-                            open_set=args.open_set, members=args.members)
+                            open_set=args.open_set, members=args.members, executor=args.executor,
+                            scheduler=args.scheduler)
     for name in sorted(results["protocols"], key=lambda n: n != args.protocol):
         entry = results["protocols"][name]
         tier = {"lab": "lab-tier", "test": "design-tier"}[entry["held_out"]]
@@ -277,17 +286,19 @@ def sweep_command(args: argparse.Namespace) -> None:
     for name in ("per_class", "workers", "train_per_class"):
         if getattr(args, name) < 1:
             raise ConfigError(f"--{name.replace('_', '-')} must be at least 1, got {getattr(args, name)}")
-    make_executor(args.executor, args.workers, args.scheduler)  # a bad executor choice fails before any work
+    engine = make_executor(args.executor, args.workers, args.scheduler)  # a bad choice fails before any work
     values = parse_values(args.values)
     config = load_config(args.config) if args.config else None
     training = load_training_config(args.training) if args.retrain else None
     train_runs, _ = load_datasets([args.train])
     start = time.perf_counter()
-    with stage_bars() as progress:
+    dask = args.executor == "dask"  # one cluster, reached first, for every dataset and retraining
+    with stage_bars() as progress, engine if dask else contextlib.nullcontext():
         result = sweep(args.out, args.model, train_runs, args.axis, values, args.per_class, args.seed,
-                       lambda: make_executor(args.executor, args.workers, args.scheduler), config=config,
+                       (lambda: engine) if dask else lambda: make_executor("process", args.workers), config=config,
                        retrain=args.retrain, training=training, train_per_class=args.train_per_class,
-                       say=lambda text: print(text, flush=True), progress=progress)
+                       say=lambda text: print(text, flush=True), progress=progress,
+                       train_executor=engine if dask else None)
     print()
     print(describe_sweep(result))
     if args.retrain:

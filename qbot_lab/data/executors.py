@@ -24,34 +24,50 @@ class Executor(Protocol):
     def __exit__(self, *exc: object) -> None: ...
 
 
-class InlineExecutor:
-    """Runs every task in this process, one after another (``--workers 1``)."""
+class _Engine:
+    """Entering opens the engine once: nested ``with`` blocks (a command's, then each stage's) share it, and the
+    outermost one closes it, so a command can connect first and fail before it writes anything."""
 
     workers = 1
+    _depth = 0
+
+    def __enter__(self):
+        if self._depth == 0:
+            self._open()
+        self._depth += 1
+        return self
+
+    def __exit__(self, *exc):
+        self._depth -= 1
+        if self._depth == 0:
+            self._close(exc[0] is None)
+
+    def _open(self) -> None:
+        pass
+
+    def _close(self, clean: bool) -> None:
+        pass
+
+
+class InlineExecutor(_Engine):
+    """Runs every task in this process, one after another (``--workers 1``)."""
 
     def map_unordered(self, fn, tasks):
         for task in tasks:
             yield fn(task)
 
-    def __enter__(self):
-        return self
 
-    def __exit__(self, *exc):
-        return None
-
-
-class ProcessExecutor:
+class ProcessExecutor(_Engine):
     """A local pool of ``workers`` processes (started with ``spawn``: no state leaks from this process)."""
 
     def __init__(self, workers: int):
         self.workers = workers
 
-    def __enter__(self):
+    def _open(self):
         import multiprocessing
         from concurrent.futures import ProcessPoolExecutor
 
         self._pool = ProcessPoolExecutor(self.workers, mp_context=multiprocessing.get_context("spawn"))
-        return self
 
     def map_unordered(self, fn, tasks):
         from concurrent.futures import as_completed
@@ -60,17 +76,18 @@ class ProcessExecutor:
         for future in as_completed(futures):
             yield future.result()
 
-    def __exit__(self, *exc):
-        self._pool.shutdown(wait=exc[0] is None, cancel_futures=True)
+    def _close(self, clean):
+        self._pool.shutdown(wait=clean, cancel_futures=True)
 
 
-class DaskExecutor:
-    """Tasks on a Dask cluster: the scheduler at ``address``, or a new local cluster bound to 127.0.0.1."""
+class DaskExecutor(_Engine):
+    """Tasks on a Dask cluster: the scheduler at ``address``, or a new local cluster of ``workers`` single-thread
+    worker processes bound to 127.0.0.1."""
 
     def __init__(self, address: str | None = None, workers: int = 1):
         self.address, self.workers = address, workers
 
-    def __enter__(self):
+    def _open(self):
         try:
             from distributed import Client, LocalCluster
         except ImportError:
@@ -80,10 +97,11 @@ class DaskExecutor:
             self._cluster = LocalCluster(n_workers=self.workers, threads_per_worker=1, processes=True,
                                          host="127.0.0.1", dashboard_address=None)
         try:
-            self._client = Client(self.address or self._cluster, timeout="20s")
+            self._client = Client(self.address or self._cluster, timeout="10s")
         except OSError as exc:
             raise QbotLabError(f"cannot reach the Dask scheduler at {self.address}: {exc}") from None
-        return self
+        if self.address is not None:  # a cluster's size: what a batch is shared out over
+            self.workers = max(1, sum(w.get("nthreads", 1) for w in self._client.scheduler_info()["workers"].values()))
 
     def map_unordered(self, fn, tasks):
         from distributed import as_completed
@@ -92,7 +110,7 @@ class DaskExecutor:
         for future in as_completed(futures):
             yield future.result()
 
-    def __exit__(self, *exc):
+    def _close(self, clean):
         self._client.close()
         if self._cluster is not None:
             self._cluster.close()

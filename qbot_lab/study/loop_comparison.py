@@ -43,12 +43,13 @@ def make_driver(name: str, model: Path, sample_time: float, hold: float, robots:
 
 
 def closed_loop(model: Path, out: Path, per_class: int = 40, seed: int = 0, hold: float = 2.0, latch: bool = True,
-                threads: int = 2, progress: Callable[[str], None] | None = None) -> dict:
+                threads: int = 2, progress: Callable[[str], None] | None = None, executor=None) -> dict:
     """Every class of ``model`` and healthy runs under each of :data:`DRIVERS`, ``per_class`` held-out runs each;
-    writes
-    ``closed_loop.json`` and ``spacing.png`` into ``out``. Each (driver, class) result is kept in
-    ``out/parts`` as it finishes, so an interrupted call resumes; ``out/asked.json`` holds the settings, and a
-    folder asked otherwise is refused."""
+    writes ``closed_loop.json`` and ``spacing.png`` into ``out``. Each (driver, class) batch runs here on
+    ``threads`` MuJoCo threads, or as a task of ``executor`` (:mod:`qbot_lab.data.executors`; the same results),
+    and is kept in ``out/parts`` as it finishes, so an interrupted call resumes; ``out/asked.json`` holds the
+    settings, and a folder asked otherwise is refused."""
+    from qbot_lab.data.executors import InlineExecutor
     from qbot_lab.diagnosis.models import experiment_config
     from qbot_lab.diagnosis.novice.causal import Novice
 
@@ -59,34 +60,40 @@ def closed_loop(model: Path, out: Path, per_class: int = 40, seed: int = 0, hold
     classes, window = list(novice.classes_) + ["none"], novice.params.window  # the healthy runs last
     settings = {"per_class": per_class, "seed": seed, "hold_s": hold, "latch": latch}
     asked = {**settings, "model": str(model.resolve())}
-    if claim_folder(out, "asked.json", asked, "closed-loop study", QbotLabError,
-                    differs="another model, per-class count, seed, hold or latch") is None:
-        write_bytes(out / "asked.json", json.dumps({"asked": asked}).encode())
-    (out / "parts").mkdir(exist_ok=True)
-    results: dict = {"classes": classes, "drivers": {}, **settings, "model": str(model)}
-    curves: dict = {}
-    for name in DRIVERS:
-        driver = make_driver(name, model, config.sim.sample_time, hold, config.platoon.robots, latch)
-        results["drivers"][name] = {}
-        for label in classes:
-            part = out / "parts" / f"{name}-{label}.json"
-            saved = read_json(part) if part.is_file() else {}
-            if saved.get("settings") != settings:
-                batch = run_closed_loop(config.replace(fault={"name": label}), loop_seeds(seed, label, per_class),
-                                        driver, threads)
-                error, _ = spacing_errors(batch)
-                saved = {"settings": settings, "scores": loop_scores(batch, window),
-                         "rms_over_time": np.sqrt(np.mean(error**2, axis=(0, 1))).tolist()}
-                write_bytes(part, json.dumps(saved).encode())
-            results["drivers"][name][label] = saved["scores"]
-            curves.setdefault(label, {})[name] = saved["rms_over_time"]
+    with executor if executor is not None else InlineExecutor() as engine:  # reached before anything is written
+        if claim_folder(out, "asked.json", asked, "closed-loop study", QbotLabError,
+                        differs="another model, per-class count, seed, hold or latch") is None:
+            write_bytes(out / "asked.json", json.dumps({"asked": asked}).encode())
+        (out / "parts").mkdir(exist_ok=True)
+        parts = {(name, label): read_json(out / "parts" / f"{name}-{label}.json") for name in DRIVERS
+                 for label in classes if (out / "parts" / f"{name}-{label}.json").is_file()}
+        parts = {key: saved for key, saved in parts.items() if saved.get("settings") == settings}
+        tasks = [(name, label, config, make_driver(name, model, config.sim.sample_time, hold, config.platoon.robots,
+                                                   latch), loop_seeds(seed, label, per_class),
+                  1 if executor is not None else threads, window, settings)
+                 for name in DRIVERS for label in classes if (name, label) not in parts]
+        for name, label, saved in engine.map_unordered(_loop_part, tasks):
+            write_bytes(out / "parts" / f"{name}-{label}.json", json.dumps(saved).encode())
+            parts[name, label] = saved
             s = saved["scores"]
             say(f"{name:>9} / {label:<6} spacing rms {s['spacing_rms']:.3f} m, closest {s['closest']:.2f} m, "
                 f"collisions {s['collisions']}, correct {100 * s['correct_decisions']:.0f} %, "
                 f"mitigated {s['mitigated']}/{per_class} runs")
+    results: dict = {"classes": classes, "drivers": {name: {label: parts[name, label]["scores"] for label in classes}
+                                                     for name in DRIVERS}, **settings, "model": str(model)}
+    curves = {label: {name: parts[name, label]["rms_over_time"] for name in DRIVERS} for label in classes}
     write_bytes(out / "closed_loop.json", json.dumps(results, indent=1).encode())
     plot_spacing(curves, config.sim.sample_time, out / "spacing.png")
     return results
+
+
+def _loop_part(task) -> tuple[str, str, dict]:
+    """One (driver, class) batch of the closed loop (an executor's task): its scores and spacing error."""
+    name, label, config, driver, seeds, threads, window, settings = task
+    batch = run_closed_loop(config.replace(fault={"name": label}), seeds, driver, threads)
+    error, _ = spacing_errors(batch)
+    return name, label, {"settings": settings, "scores": loop_scores(batch, window),
+                         "rms_over_time": np.sqrt(np.mean(error**2, axis=(0, 1))).tolist()}
 
 
 def plot_spacing(curves: dict, sample_time: float, path: Path) -> None:

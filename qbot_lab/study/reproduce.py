@@ -40,6 +40,7 @@ import platform
 import shutil
 import time
 from collections.abc import Callable
+from contextlib import nullcontext
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any
@@ -162,7 +163,8 @@ def reproduce(out: Path, scale: Scale | str = "quick", seed: int = 0, workers: i
               say: Callable[[str], None] | None = None,
               progress: Callable[[str, int, int], None] | None = None, protocol: str = "paper",
               ladder: bool = False, lab_rollouts: bool | None = None, detection: bool = False,
-              open_set: bool = False, datasets_from: Path | None = None, members: int = 3) -> dict[str, Any]:
+              open_set: bool = False, datasets_from: Path | None = None, members: int = 3,
+              executor: str = "process", scheduler: str | None = None) -> dict[str, Any]:
     """Run (or finish) the reproduction of ``scale`` with ``seed`` in folder ``out``; returns ``results.json``'s
     content, whose top-level table is ``protocol``'s (``paper``: scored on the lab tier; ``same``: on the design
     tier). ``detection`` calibrates the design model's detectors on healthy design-tier runs and scores them under
@@ -177,8 +179,10 @@ def reproduce(out: Path, scale: Scale | str = "quick", seed: int = 0, workers: i
     a later call with it trains it and scores everything again. ``datasets_from``: another reproduction's folder
     whose training and held-out datasets, where they are the same, are linked instead of simulated again (a
     paired comparison of trainings on one seed's data). ``members``: robots in the platoon (3-10; the paper's
-    3), each fault drawn at any follower or link (:func:`~qbot_lab.sim.config.with_members`). ``say`` gets one
-    line per step;
+    3), each fault drawn at any follower or link (:func:`~qbot_lab.sim.config.with_members`). ``executor``:
+    ``process`` (process pools of ``workers`` here, the two models trained side by side) or ``dask`` (every
+    simulation a task of the cluster at ``scheduler``, or of a local one of ``workers`` workers; the models
+    trained in turn; the same tables). ``say`` gets one line per step;
     ``progress(stage, done, total)`` follows the dataset stages."""
     from qbot_lab.data.dataset import DatasetSpec
     from qbot_lab.diagnosis.baselines import feature_count
@@ -205,143 +209,153 @@ def reproduce(out: Path, scale: Scale | str = "quick", seed: int = 0, workers: i
     chosen = {key: value for key, value in asdict(scale).items() if key != "lab_rollouts"}  # it may be added later
     asked = {"scale": {**chosen, "training": asdict(settings)}, "seed": seed, "protocol": protocol,
              "experiment": to_mapping(config), "lab": to_mapping(lab)}
-    stages = _Stages(out, json.loads(json.dumps(asked)))
-    data = {name: out / "data" / name for name in specs}
+    from qbot_lab.data.executors import make_executor
 
-    def dataset(name: str) -> Callable[[], None]:
-        def work() -> None:
-            from qbot_lab.data.dataset import generate
-            from qbot_lab.data.executors import make_executor
+    # with dask, one cluster runs every stage's simulations; it is reached before the folder is touched
+    cluster = make_executor(executor, workers, scheduler) if executor == "dask" else None
+    if cluster is None:
+        make_executor(executor, workers, scheduler)  # an unknown engine, a scheduler without dask: refused here
 
-            generate(data[name], specs[name], make_executor("process", workers),
-                     progress=(lambda done, total: progress(f"{name} data", done, total)) if progress else None,
-                     reuse=Path(datasets_from) / "data" / name if datasets_from else None)
-        return work
+    def simulations():
+        return cluster if cluster is not None else make_executor("process", workers)
 
-    def runs(name: str) -> list:
-        from qbot_lab.data.dataset import Dataset
+    with cluster if cluster is not None else nullcontext():
+        stages = _Stages(out, json.loads(json.dumps(asked)))
+        data = {name: out / "data" / name for name in specs}
 
-        return list(Dataset(data[name]))
+        def dataset(name: str) -> Callable[[], None]:
+            def work() -> None:
+                from qbot_lab.data.dataset import generate
 
-    # model folder: its DAgger rollouts' tier (model: the training's, by default the design tier's); model_lab has
-    # model's D0 and settings but the rollouts, so it starts from model's D0 stage
-    tiers = {"model": settings.rollout_tier, "model_lab": "lab"}
-    if "model_lab" not in stages.done:
-        if not lab_rollouts:
-            del tiers["model_lab"]
-        else:  # added to a reproduction made without it: scored again, with it
-            for later in ("evaluation", "report"):
-                stages.done.pop(later, None)
+                generate(data[name], specs[name], simulations(),
+                         progress=(lambda done, total: progress(f"{name} data", done, total)) if progress else None,
+                         reuse=Path(datasets_from) / "data" / name if datasets_from else None)
+            return work
 
-    def model(folder: str) -> Callable[[], None]:
-        def work() -> None:
-            from qbot_lab.diagnosis.training.dagger import start_from, train
+        def runs(name: str) -> list:
+            from qbot_lab.data.dataset import Dataset
 
-            if folder != "model":
-                start_from(out / "model", out / folder)
-            train(runs("train"), config, out / folder, replace(settings, rollout_tier=tiers[folder]),
-                  progress=lambda text: say(f"  {text}"))
-        return work
+            return list(Dataset(data[name]))
 
-    def models_side_by_side(finished: Callable[[str], None]) -> None:  # each fills the cores the other leaves idle
-        from qbot_lab.diagnosis.training.side_by_side import TrainingJob, train_side_by_side
+        # model folder: its DAgger rollouts' tier (model: the training's, by default the design tier's); model_lab has
+        # model's D0 and settings but the rollouts, so it starts from model's D0 stage
+        tiers = {"model": settings.rollout_tier, "model_lab": "lab"}
+        if "model_lab" not in stages.done:
+            if not lab_rollouts:
+                del tiers["model_lab"]
+            else:  # added to a reproduction made without it: scored again, with it
+                for later in ("evaluation", "report"):
+                    stages.done.pop(later, None)
 
-        jobs = [TrainingJob(folder, data["train"], config, out / folder, replace(settings, rollout_tier=tier),
-                            None if folder == "model" else out / "model") for folder, tier in tiers.items()]
-        train_side_by_side(*jobs, workers, say, finished)
+        def model(folder: str) -> Callable[[], None]:
+            def work() -> None:
+                from qbot_lab.diagnosis.training.dagger import start_from, train
 
-    def evaluation() -> None:
-        from qbot_lab.diagnosis.baselines import fit_baselines
+                if folder != "model":
+                    start_from(out / "model", out / folder)
+                train(runs("train"), config, out / folder, replace(settings, rollout_tier=tiers[folder]),
+                      progress=lambda text: say(f"  {text}"), executor=cluster)
+            return work
 
-        train_runs = runs("train")
-        start = time.perf_counter()
-        baselines = fit_baselines(train_runs, seed)  # fitted once on D0, scored under both protocols
-        fit_s = time.perf_counter() - start
-        result = {name: _evaluate(out, train_runs, runs(folder), baselines, fit_s, "model_lab" in tiers)
-                  for name, folder in PROTOCOLS.items()}
-        write_bytes(out / "evaluation.json", json.dumps({"protocols": result}).encode())
+        def models_side_by_side(finished: Callable[[str], None]) -> None:  # each fills the cores the other leaves idle
+            from qbot_lab.diagnosis.training.side_by_side import TrainingJob, train_side_by_side
 
-    def switching() -> None:
-        from qbot_lab.study.switching import switching_experiment
+            jobs = [TrainingJob(folder, data["train"], config, out / folder, replace(settings, rollout_tier=tier),
+                                None if folder == "model" else out / "model") for folder, tier in tiers.items()]
+            train_side_by_side(*jobs, workers, say, finished)
 
-        switching_experiment(out / "model", seeds["switching"], out / "switching", segment=scale.switching_segment)
+        def evaluation() -> None:
+            from qbot_lab.diagnosis.baselines import fit_baselines
 
-    def difficulty_ladder() -> None:
-        from qbot_lab.data.executors import make_executor
-        from qbot_lab.study.sweep import ladder as run_ladder
+            train_runs = runs("train")
+            start = time.perf_counter()
+            baselines = fit_baselines(train_runs, seed)  # fitted once on D0, scored under both protocols
+            fit_s = time.perf_counter() - start
+            result = {name: _evaluate(out, train_runs, runs(folder), baselines, fit_s, "model_lab" in tiers)
+                      for name, folder in PROTOCOLS.items()}
+            write_bytes(out / "evaluation.json", json.dumps({"protocols": result}).encode())
 
-        result = run_ladder(out / "ladder", out / "model", runs("train"), seed,
-                            lambda: make_executor("process", workers), per_class=scale.ladder_per_class,
-                            say=lambda text: say(f"  {text}"), progress=progress)
-        write_bytes(out / "ladder" / "ladder.json", json.dumps(result).encode())
+        def switching() -> None:
+            from qbot_lab.study.switching import switching_experiment
 
-    def detection_stage() -> None:
-        from qbot_lab.data.dataset import Dataset, generate
-        from qbot_lab.data.executors import make_executor
-        from qbot_lab.diagnosis.detection import calibrate_methods, healthy_runs, score_detection
-        from qbot_lab.diagnosis.models import load_model, write_detection
+            switching_experiment(out / "model", seeds["switching"], out / "switching", segment=scale.switching_segment)
 
-        from qbot_lab.diagnosis.baselines import fit_baselines, score_baselines
+        def difficulty_ladder() -> None:
+            from qbot_lab.study.sweep import ladder as run_ladder
 
-        model = load_model(out / "model")
-        calibration = healthy_runs(config, max(10, scale.test_per_class * 5 // 2), seed, threads=workers)
-        detectors = calibrate_methods(model.classifiers, calibration)
-        write_detection(out / "model", detectors, {"tier": "design", "runs": len(calibration), "seed": seed})
-        # the baselines learn "none" as a fourth class from as many healthy training-tier runs as D0 has of a class
-        healthy_d0 = out / "data" / "healthy_train"
-        generate(healthy_d0, DatasetSpec(config, classes=("none",), per_class=train_per_class,
-                                         seed=seeds["detection"] + 2), make_executor("process", workers))
-        fitted = fit_baselines([*runs("train"), *Dataset(healthy_d0)], seed)
-        result, baselines = {}, {}
-        for name, tier in (("paper", lab), ("same", config)):
-            held_out = []
-            for kind, spec in (("healthy", DatasetSpec(tier, classes=("none",), seed=seeds["detection"],
-                                                       per_class=DETECTION_HEALTHY * scale.test_per_class)),
-                               ("onset", DatasetSpec(tier.replace(fault={"onset": list(DETECTION_ONSET)}),
-                                                     per_class=scale.test_per_class, seed=seeds["detection"] + 1))):
-                folder = out / "data" / f"{kind}_{PROTOCOLS[name]}"
-                generate(folder, spec, make_executor("process", workers))
-                held_out += list(Dataset(folder))
-            result[name] = score_detection(model.classifiers, {name: detectors}, held_out)[name]
-            baselines[name] = score_baselines(fitted, held_out, ["none", *model.classes_])["methods"]
-        write_bytes(out / "detection.json", json.dumps({"protocols": result, "baselines": baselines}).encode())
+            result = run_ladder(out / "ladder", out / "model", runs("train"), seed,
+                                simulations, per_class=scale.ladder_per_class,
+                                say=lambda text: say(f"  {text}"), progress=progress)
+            write_bytes(out / "ladder" / "ladder.json", json.dumps(result).encode())
 
-    def open_set_stage() -> None:
-        from qbot_lab.diagnosis.baselines import fit_baselines
-        from qbot_lab.study import open_set as study
+        def detection_stage() -> None:
+            from qbot_lab.data.dataset import Dataset, generate
+            from qbot_lab.diagnosis.detection import calibrate_methods, healthy_runs, score_detection
+            from qbot_lab.diagnosis.models import load_model, write_detection
 
-        per_class, fewest = scale.test_per_class, study.smallest_calibration(OPEN_SET_ALPHA)
-        # the calibration and commissioning sizes follow the held-out sets' (quick: 100 and 50 runs per class)
-        calibration = max(fewest, OPEN_SET_CALIBRATION * per_class // 40)
-        commission = max(fewest, OPEN_SET_COMMISSION * per_class // 40)
-        baselines = fit_baselines(runs("train"), seed)  # fitted once for both protocols
-        for name, tier, commissioned in (("same", 0.0, 0), ("paper", 1.0, commission)):
-            study.open_set(out / "model", out / "open_set" / name, zoo=study.ZOO, per_class=per_class,
-                           calibration_per_class=calibration, alpha=OPEN_SET_ALPHA, seed=seed,
-                           workers=workers, tier=tier, commission_per_class=commissioned, baselines=baselines,
-                           progress=(lambda stage, done, total, name=name: progress(f"open set {name}: {stage}", done,
-                                                                                    total)) if progress else None)
+            from qbot_lab.diagnosis.baselines import fit_baselines, score_baselines
 
-    def report() -> None:
-        _report(out, seeds, asked, stages.done)
+            model = load_model(out / "model")
+            calibration = healthy_runs(config, max(10, scale.test_per_class * 5 // 2), seed, threads=workers)
+            detectors = calibrate_methods(model.classifiers, calibration)
+            write_detection(out / "model", detectors, {"tier": "design", "runs": len(calibration), "seed": seed})
+            # the baselines learn "none" as a fourth class from as many healthy training-tier runs as D0 has of a class
+            healthy_d0 = out / "data" / "healthy_train"
+            generate(healthy_d0, DatasetSpec(config, classes=("none",), per_class=train_per_class,
+                                             seed=seeds["detection"] + 2), simulations())
+            fitted = fit_baselines([*runs("train"), *Dataset(healthy_d0)], seed)
+            result, baselines = {}, {}
+            for name, tier in (("paper", lab), ("same", config)):
+                held_out = []
+                for kind, spec in (("healthy", DatasetSpec(tier, classes=("none",), seed=seeds["detection"],
+                                                           per_class=DETECTION_HEALTHY * scale.test_per_class)),
+                                   ("onset", DatasetSpec(tier.replace(fault={"onset": list(DETECTION_ONSET)}),
+                                                         per_class=scale.test_per_class, seed=seeds["detection"] + 1))):
+                    folder = out / "data" / f"{kind}_{PROTOCOLS[name]}"
+                    generate(folder, spec, simulations())
+                    held_out += list(Dataset(folder))
+                result[name] = score_detection(model.classifiers, {name: detectors}, held_out)[name]
+                baselines[name] = score_baselines(fitted, held_out, ["none", *model.classes_])["methods"]
+            write_bytes(out / "detection.json", json.dumps({"protocols": result, "baselines": baselines}).encode())
 
-    models: list = [(folder, model(folder)) for folder in tiers]
-    if workers >= 2 and len(tiers) == 2 and not tiers.keys() & stages.done.keys():  # both at once, each end recorded
-        models = [(tuple(tiers), models_side_by_side)]
-    work = [("train_data", dataset("train")), ("test_data", dataset("test")), ("lab_data", dataset("lab")),
-            *models, ("evaluation", evaluation), ("switching", switching)]
-    for wanted, name, stage in ((ladder, "ladder", difficulty_ladder), (detection, "detection", detection_stage),
-                                (open_set, "open_set", open_set_stage)):
-        if wanted:
-            work.append((name, stage))
-            if name not in stages.done:
-                stages.done.pop("report", None)  # the report is written again, with it
-    for name, stage in [*work, ("report", report)]:
-        if isinstance(name, tuple):
-            stages.run_together(name, stage, say)
-        else:
-            stages.run(name, stage, say)
-    return json.loads((out / "results.json").read_text(encoding="utf-8"))
+        def open_set_stage() -> None:
+            from qbot_lab.diagnosis.baselines import fit_baselines
+            from qbot_lab.study import open_set as study
+
+            per_class, fewest = scale.test_per_class, study.smallest_calibration(OPEN_SET_ALPHA)
+            # the calibration and commissioning sizes follow the held-out sets' (quick: 100 and 50 runs per class)
+            calibration = max(fewest, OPEN_SET_CALIBRATION * per_class // 40)
+            commission = max(fewest, OPEN_SET_COMMISSION * per_class // 40)
+            baselines = fit_baselines(runs("train"), seed)  # fitted once for both protocols
+            for name, tier, commissioned in (("same", 0.0, 0), ("paper", 1.0, commission)):
+                told = (lambda stage, done, total, name=name: progress(f"open set {name}: {stage}", done, total)) \
+                    if progress else None
+                study.open_set(out / "model", out / "open_set" / name, zoo=study.ZOO, per_class=per_class,
+                               calibration_per_class=calibration, alpha=OPEN_SET_ALPHA, seed=seed,
+                               workers=workers, tier=tier, commission_per_class=commissioned, baselines=baselines,
+                               progress=told)
+
+        def report() -> None:
+            _report(out, seeds, asked, stages.done)
+
+        models: list = [(folder, model(folder)) for folder in tiers]
+        # both at once (each end recorded), with local processes
+        if cluster is None and workers >= 2 and len(tiers) == 2 and not tiers.keys() & stages.done.keys():
+            models = [(tuple(tiers), models_side_by_side)]
+        work = [("train_data", dataset("train")), ("test_data", dataset("test")), ("lab_data", dataset("lab")),
+                *models, ("evaluation", evaluation), ("switching", switching)]
+        for wanted, name, stage in ((ladder, "ladder", difficulty_ladder), (detection, "detection", detection_stage),
+                                    (open_set, "open_set", open_set_stage)):
+            if wanted:
+                work.append((name, stage))
+                if name not in stages.done:
+                    stages.done.pop("report", None)  # the report is written again, with it
+        for name, stage in [*work, ("report", report)]:
+            if isinstance(name, tuple):
+                stages.run_together(name, stage, say)
+            else:
+                stages.run(name, stage, say)
+        return json.loads((out / "results.json").read_text(encoding="utf-8"))
 
 
 def _evaluate(out: Path, train_runs: list, test_runs: list, baselines: dict, fit_s: float,

@@ -67,12 +67,13 @@ def _labels(values: Sequence) -> list[str]:
 def sweep(out: Path, model: Path, train_runs: Sequence, axis: str, values: Sequence[Value], per_class: int,
           seed: int, make_executor: Callable[[], Any], config=None, retrain: bool = False, training=None,
           train_per_class: int = 100, say: Callable[[str], None] | None = None,
-          progress: Callable[[str, int, int], None] | None = None) -> dict[str, Any]:
+          progress: Callable[[str, int, int], None] | None = None, train_executor=None) -> dict[str, Any]:
     """Run (or finish) a sweep; returns ``sweep.json``'s content.
 
     ``config`` is the configuration the axis moves (default: the model's D0 configuration); ``make_executor()``
     gives a fresh executor for each dataset (as ``qbot-lab dataset`` makes them); ``training`` the settings of
-    each retraining (default: the quick preset).
+    each retraining (default: the quick preset), whose simulations ``train_executor`` runs where given
+    (:func:`~qbot_lab.diagnosis.training.dagger.train`'s ``executor``).
     """
     from qbot_lab.data.dataset import DatasetSpec
     from qbot_lab.diagnosis.models import load_model
@@ -112,7 +113,8 @@ def sweep(out: Path, model: Path, train_runs: Sequence, axis: str, values: Seque
                                      seed=dataset_seed(seed, i, training=True))
             value_train = _dataset(out / "train" / f"{i:03d}", train_spec, make_executor, progress,
                                    f"{label} training data")
-            model_i, fit_s = _train(out / "models" / f"{i:03d}", value_train, configs[i], training, say)
+            model_i, fit_s = _train(out / "models" / f"{i:03d}", value_train, configs[i], training, say,
+                                    train_executor)
             baselines, base_s = _fit(value_train, seed)
         else:
             if fixed_baselines is None:
@@ -164,11 +166,11 @@ def _dataset(folder: Path, spec, make_executor, progress, stage: str) -> list:
     return list(Dataset(folder))
 
 
-def _train(folder: Path, runs, config, training, say) -> tuple[Path, float]:
+def _train(folder: Path, runs, config, training, say, executor) -> tuple[Path, float]:
     from qbot_lab.diagnosis.training.dagger import train
 
     start = time.perf_counter()
-    train(runs, config, folder, training, progress=lambda text: say(f"  {text}"))
+    train(runs, config, folder, training, progress=lambda text: say(f"  {text}"), executor=executor)
     return folder, time.perf_counter() - start
 
 

@@ -76,7 +76,8 @@ class DaggerRun:
     ``calibration`` runs set the novice's detector levels after each retraining; ``x0``/``y0`` are the base
     samples (D0's, or a new class's), ``xa``/``ya`` the aggregate of rollout samples; ``validation`` runs are
     scored after every epoch; ``config`` is the configuration the rollouts run in (``training.rollout_tier``),
-    on ``threads`` MuJoCo threads, or on those ``epoch_threads`` returns, asked before each epoch.
+    on ``threads`` MuJoCo threads, or on those ``epoch_threads`` returns, asked before each epoch, or by an
+    entered ``executor`` (:mod:`qbot_lab.data.executors`).
     """
 
     out: Path
@@ -97,6 +98,7 @@ class DaggerRun:
     watch: Stopwatch = field(default_factory=Stopwatch)
     threads: int = 2
     epoch_threads: Callable[[], int] | None = None
+    executor: Any = None
 
 
 class DaggerTrainer:
@@ -118,14 +120,16 @@ class DaggerTrainer:
           dagger.png             the rounds' progress
 
     ``threads``: MuJoCo threads of its simulations (validation runs, rollouts; any count gives the same model),
-    or what ``epoch_threads`` returns, asked before each round.
+    or what ``epoch_threads`` returns, asked before each round; ``executor``: an entered engine of
+    :mod:`qbot_lab.data.executors` (a Dask cluster, a process pool) that runs them instead, with the same bits.
     """
 
     def __init__(self, d0: Sequence[Run], config: Any, out: Path, settings: TrainingConfig = TrainingConfig(),
                  progress: Callable[[str], None] | None = None, threads: int = 2,
-                 epoch_threads: Callable[[], int] | None = None):
+                 epoch_threads: Callable[[], int] | None = None, executor=None):
         self.d0, self.config, self.out, self.settings = list(d0), config, Path(out), settings
         self.progress, self.threads, self.epoch_threads = progress, threads, epoch_threads
+        self.executor = executor
         self.params = NoviceParams(settings.history, tuple(settings.hidden), settings.window, settings.linear,
                                    settings.older, settings.older_step)
         reach, shortest = int(self.params.ages.max()) + 1, min(run.samples for run in self.d0)
@@ -174,7 +178,7 @@ class DaggerTrainer:
         header = {"settings": asdict(settings), "classes": classes, "d0_runs": len(d0), "expert_orders": orders}
         with watch("validation_runs"):
             runs = rollouts(config, classes, settings.validation_per_class * len(classes), settings.seed, 999,
-                            threads=self.threads)
+                            threads=self.threads, executor=self.executor)
         with watch("validation"):
             validation = ValidationRuns(expert, runs, params.window)
         novice = Novice(operator_specs(expert), classes, params)
@@ -186,7 +190,7 @@ class DaggerTrainer:
             novice = Novice.load(out, f"round-{last:03d}" if last > 0 else "novice_d0")
             for previous in range(1, last + 1):  # the aggregate so far, from its recorded rollout samples
                 xp, yp = replay_aggregate(out, previous, rollout_config(config, settings), expert, novice,
-                                          settings.in_the_loop, self.threads)
+                                          settings.in_the_loop, self.threads, self.executor)
                 xa, ya = np.concatenate([xa, xp], axis=1), np.concatenate([ya, yp], axis=1)
             say(f"resuming after epoch {last}")
         else:
@@ -209,7 +213,8 @@ class DaggerTrainer:
             say(f"D0: {Stopwatch.describe(parts)}")
             last = 0
         self.state = DaggerRun(out, rollout_config(config, settings), classes, expert, novice, d0, x0, y0, xa, ya,
-                               settings, validation, log, header, say, watch, self.threads, self.epoch_threads)
+                               settings, validation, log, header, say, watch, self.threads, self.epoch_threads,
+                               self.executor)
         self._rounds = DaggerRounds(settings)
         self.round_num = last
         return self
@@ -251,15 +256,18 @@ class DaggerTrainer:
 def train(d0: Sequence[Run], config: Any, out: Path | None = None, settings: TrainingConfig = TrainingConfig(),
           progress: Callable[[str], None] | None = None,
           d0_saved: Callable[[], None] | None = None, threads: int = 2,
-          epoch_threads: Callable[[], int] | None = None) -> Model:
+          epoch_threads: Callable[[], int] | None = None, executor=None) -> Model:
     """Train the novice on D0 and improve it with DAgger (:class:`DaggerTrainer`, every round); resumable in
     ``out``, or in a temporary folder where ``out`` is None. Returns the trained model (its ``log`` the
     training's). ``d0_saved`` is called once the D0 stage is on disk (another training may then start from it:
-    :func:`start_from`)."""
+    :func:`start_from`). ``executor`` (:func:`~qbot_lab.data.executors.make_executor`, entered here) runs the
+    validation runs and rollouts in place of this process' ``threads``; the model's bits are the same."""
     import tempfile
 
-    with tempfile.TemporaryDirectory(prefix="qbot_lab-model-") if out is None else nullcontext(out) as folder:
-        trainer = DaggerTrainer(d0, config, Path(folder), settings, progress, threads, epoch_threads).start()
+    with tempfile.TemporaryDirectory(prefix="qbot_lab-model-") if out is None else nullcontext(out) as folder, \
+            executor if executor is not None else nullcontext() as engine:
+        trainer = DaggerTrainer(d0, config, Path(folder), settings, progress, threads, epoch_threads,
+                                engine).start()
         if d0_saved is not None:
             d0_saved()
         while trainer.round_num < settings.dagger_epochs:
@@ -302,7 +310,7 @@ class DaggerRounds:
             s.threads = s.epoch_threads()
         with watch("rollouts"):
             runs = rollouts(s.config, s.classes, settings.rollouts, settings.seed, epoch,
-                            driver=novice if settings.in_the_loop else None, threads=s.threads)
+                            driver=novice if settings.in_the_loop else None, threads=s.threads, executor=s.executor)
         masks, decided, differ = [], 0, 0
         with watch("labelling"):
             for run in runs:

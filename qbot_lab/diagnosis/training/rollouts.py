@@ -20,33 +20,52 @@ from qbot_lab.runs import Run, write_bytes
 if TYPE_CHECKING:
     from qbot_lab.sim.config import ExperimentConfig
 
-__all__ = ["rollouts", "rollout_driver", "expert_decisions", "disagreement", "training_samples", "record_aggregate",
-           "replay_aggregate"]
+__all__ = ["rollouts", "simulate_groups", "rollout_driver", "expert_decisions", "disagreement", "training_samples",
+           "record_aggregate", "replay_aggregate"]
 
 
 def rollouts(config: ExperimentConfig | tuple[ExperimentConfig, ...], classes: Sequence[str], count: int, seed: int,
-             epoch: int, driver: Novice | None = None, threads: int = 2) -> list[Run]:
+             epoch: int, driver: Novice | None = None, threads: int = 2, executor=None) -> list[Run]:
     """``count`` fresh runs for DAgger epoch ``epoch`` (classes in turn; seeds never shared with a dataset's);
     with a ``driver`` novice, each platoon is driven by its held decisions through the mitigation policies.
     ``config`` may be a tuple of tiers: each run is simulated in tier ``seed % len(config)``. ``threads``: MuJoCo
-    batch threads (any count gives the same runs)."""
-    runs = []
+    batch threads; ``executor``: an entered :mod:`~qbot_lab.data.executors` engine that simulates them instead
+    (a worker's share on one thread). Any count and engine give the same runs."""
+    groups = []
     for c, label in enumerate(classes):
         seeds = [run_seed(seed, 1000 + epoch, i) for i in range(c, count, len(classes))]
         if seeds:
-            runs += _simulate_tiers(config, label, seeds, driver, threads)
-    return runs
+            groups.append((label, seeds))
+    return [run for runs in simulate_groups(config, groups, driver, threads, executor) for run in runs]
 
 
-def _simulate_tiers(config, label: str, seeds: Sequence[int], driver: Novice | None, threads: int) -> list[Run]:
-    """Class ``label``'s runs of ``seeds``, in their order, each in its tier (one configuration: all in it)."""
+def simulate_groups(config: ExperimentConfig | tuple[ExperimentConfig, ...], groups: Sequence[tuple[str, list[int]]],
+                    driver: Novice | None, threads: int, executor=None) -> list[list[Run]]:
+    """Per group (a class label and its seeds), its runs in seed order, each in its tier (``seed % len(config)``
+    of a tuple of tiers), simulated here on ``threads`` MuJoCo threads or by ``executor``, each worker a share
+    of every batch."""
     tiers = config if isinstance(config, tuple) else (config,)
-    runs: dict[int, Run] = {}
-    for t, tier in enumerate(tiers):
-        chosen = [s for s in seeds if s % len(tiers) == t]
-        if chosen:
-            runs.update(zip(chosen, _simulate(tier.replace(fault={"name": label}), chosen, driver, threads)))
-    return [runs[s] for s in seeds]
+    tasks = []
+    for label, seeds in groups:
+        for t, tier in enumerate(tiers):
+            chosen = [s for s in seeds if s % len(tiers) == t]
+            if chosen:
+                tasks.append((tier.replace(fault={"name": label}), chosen, driver))
+    if executor is None:
+        done = dict(_simulate_task((*task, threads)) for task in tasks)
+    else:
+        shares = max(1, getattr(executor, "workers", 1))
+        split = [(tier, seeds[i::shares], driver, 1) for tier, seeds, driver in tasks for i in range(shares)
+                 if seeds[i::shares]]
+        done = dict(executor.map_unordered(_simulate_task, split))
+    runs = {seed: run for seeds, batch in done.items() for seed, run in zip(seeds, batch)}
+    return [[runs[s] for s in seeds] for _, seeds in groups]
+
+
+def _simulate_task(task) -> tuple[tuple[int, ...], list[Run]]:
+    """One batch of runs (an executor's task): ``(config, seeds, driver, threads)`` -> (seeds, runs)."""
+    config, seeds, driver, threads = task
+    return tuple(seeds), _simulate(config, seeds, driver, threads)
 
 
 def _simulate(config: ExperimentConfig, seeds: Sequence[int], driver: Novice | None, threads: int) -> list[Run]:
@@ -110,17 +129,20 @@ def record_aggregate(out: Path, epoch: int, runs: Sequence[Run], masks: Sequence
 
 
 def replay_aggregate(out: Path, epoch: int, config: ExperimentConfig | tuple[ExperimentConfig, ...], expert, novice,
-                     in_the_loop: bool = False, threads: int = 2) -> tuple[np.ndarray, np.ndarray]:
+                     in_the_loop: bool = False, threads: int = 2, executor=None) -> tuple[np.ndarray, np.ndarray]:
     """Re-create the samples epoch ``epoch`` aggregated (its rollouts are re-simulated from their seeds, on
-    ``threads`` MuJoCo threads, driven by the novice that drove them if they were in the loop)."""
+    ``threads`` MuJoCo threads or by ``executor``, driven by the novice that drove them if they were in the
+    loop)."""
     driver = rollout_driver(out, epoch, in_the_loop)
     records = json.loads((out / f"aggregate-{epoch:03d}.json").read_text())
+    groups = [[r for r in records if r["label"] == label] for label in dict.fromkeys(r["label"] for r in records)]
+    simulated = simulate_groups(config, [(g[0]["label"], [r["seed"] for r in g]) for g in groups], driver, threads,
+                                executor)
     runs, masks = [], []
-    for label in dict.fromkeys(r["label"] for r in records):
-        group = [r for r in records if r["label"] == label]
-        runs += _simulate_tiers(config, label, [r["seed"] for r in group], driver, threads)
-        for r, run in zip(group, runs[-len(group):]):
+    for group, batch in zip(groups, simulated):
+        for r, run in zip(group, batch):
             mask = np.zeros(run.samples, dtype=bool)
             mask[r["samples"]] = True
+            runs.append(run)
             masks.append(mask)
     return training_samples(runs, expert, novice, masks=masks)

@@ -1,0 +1,60 @@
+"""Platoons of N: every fault class placeable at any follower or link ("all"), the scene's limit, and the
+per-position scores of a run's class and member."""
+
+from __future__ import annotations
+
+import pytest
+
+from qbot_lab.cli import main
+from qbot_lab.diagnosis.scoring import score_positions
+from qbot_lab.errors import ConfigError
+from qbot_lab.runs import fault_member
+from qbot_lab.sim.config import MAX_ROBOTS, ExperimentConfig, experiment_config, with_members
+from qbot_lab.sim.experiment import simulate
+from qbot_lab.study.table2 import format_positions
+
+
+def test_all_places_every_fault_class_at_every_follower_and_link():
+    five = with_members(ExperimentConfig(), 5)
+    assert five.platoon.robots == 5
+    assert five.fault.motor.robots == five.fault.torque.robots == (2, 3, 4, 5)
+    assert five.fault.fdi.links == five.fault.delay.links == five.fault.replay.links == (1, 2, 3, 4)
+    assert with_members(ExperimentConfig(), 3) == ExperimentConfig()  # the paper's platoon: its placements
+    toml = experiment_config({"platoon": {"robots": 4}, "fault": {"name": "fdi", "fdi": {"links": "all"}}})
+    assert toml.fault.fdi.links == (1, 2, 3) and toml.fault.motor.robots == (2, 3)
+
+
+def test_a_drawn_member_reaches_beyond_the_papers_three():
+    config = with_members(ExperimentConfig(), 6).replace(sim={"duration": 2.0})
+    members = {label: {fault_member(run.meta["fault"]) for run in simulate(config.replace(fault={"name": label}),
+                                                                           range(12))}
+               for label in ("motor", "fdi")}
+    assert members["motor"] <= {2, 3, 4, 5, 6} and max(members["motor"]) >= 5
+    assert members["fdi"] <= {2, 3, 4, 5, 6} and max(members["fdi"]) >= 5  # a link's receiver
+
+
+@pytest.mark.parametrize("robots", [1, 11, True])
+def test_a_platoon_outside_the_scenes_limit_is_refused(robots):
+    with pytest.raises(ConfigError, match="members"):
+        with_members(ExperimentConfig(), robots)
+
+
+def test_bad_placements_are_refused_in_one_line(tmp_path, capsys):
+    with pytest.raises(ConfigError, match="above the scene's limit"):
+        ExperimentConfig().replace(platoon={"robots": MAX_ROBOTS + 1})
+    with pytest.raises(ConfigError, match="names 6, but a platoon of 5"):
+        with_members(ExperimentConfig(), 5).replace(fault={"name": "motor", "motor": {"robots": [6]}})
+    assert main(["dataset", "--per-class", "1", "--members", "11", "--out", str(tmp_path / "d")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "2 to 10 members" in err[0] and not (tmp_path / "d").exists()
+
+
+def test_positions_count_each_run_at_its_member():
+    truth, members = ["motor", "motor", "fdi", "fdi", "none"], [2, 4, 3, 3, None]
+    predicted, located = ["motor", "fdi", "fdi", "fdi", "motor"], [2, 4, 3, 2, 3]
+    cells = score_positions(truth, members, predicted, located, ["motor", "fdi"])["cells"]
+    assert cells["motor"] == {"2": {"total": 1, "class_correct": 1, "located": 1, "site_correct": 1},
+                              "4": {"total": 1, "class_correct": 0, "located": 1, "site_correct": 0}}
+    assert cells["fdi"] == {"3": {"total": 2, "class_correct": 2, "located": 1, "site_correct": 1}}
+    table = format_positions({"dagger": {"positions": {"cells": cells}}})
+    assert "motor@4" in table and "2/1/2" in table
