@@ -49,6 +49,8 @@ _EXPORTS = {
     "OnlineClassifier": "qbot_lab.diagnosis.novice.online",
     "reproduce": "qbot_lab.study.reproduce",
     "robustness": "qbot_lab.study.robustness",
+    "platoons": "qbot_lab.study.platoons",
+    "with_members": "qbot_lab.sim.config",
     "QbotLabError": "qbot_lab.errors",
 }
 

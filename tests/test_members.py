@@ -58,3 +58,38 @@ def test_positions_count_each_run_at_its_member():
     assert cells["fdi"] == {"3": {"total": 2, "class_correct": 2, "located": 1, "site_correct": 1}}
     table = format_positions({"dagger": {"positions": {"cells": cells}}})
     assert "motor@4" in table and "2/1/2" in table
+
+
+def test_a_cost_that_grows_linearly_fits_its_line():
+    from qbot_lab.study.platoons import linear_fit
+
+    fit = linear_fit([3, 5, 10], [2.0 * n + 1 for n in (3, 5, 10)])
+    assert abs(fit["slope"] - 2.0) < 1e-9 and fit["max_relative_residual"] < 1e-9
+    assert linear_fit([3, 5, 10], [1.0, 1.0, 9.0])["max_relative_residual"] > 0.1  # not a line
+
+
+def test_the_platoons_study_refuses_bad_sizes_in_one_line(tmp_path, capsys):
+    for members, message in (("2,5", "3-10"), ("5,11", "3-10"), ("x", "not a whole number"), (",", "at least one")):
+        assert main(["platoons", "--members", members, "--seeds", "0", "--out", str(tmp_path / "p")]) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and message in err[0] and not (tmp_path / "p").exists(), (members, err)
+
+
+def test_a_slid_novice_gives_each_new_follower_the_last_trained_members_networks():
+    import torch
+
+    from qbot_lab.diagnosis.novice.causal import Novice, NoviceParams, OperatorSpec
+    from qbot_lab.diagnosis.novice.sliding import slide
+
+    specs = [OperatorSpec(f"{label}@{t}", label, t, f"v{t}", (f"v{t - 1}", f"w{t}"), 1.0)
+             for label in ("motor", "healthy") for t in (2, 3)]
+    novice = Novice(specs, ["motor"], NoviceParams(history=4, hidden=(8,)))
+    novice.detector_levels_ = [0.5, 0.7]
+    slid = slide(novice, 5)
+    assert [(s.label, s.target, s.output, s.inputs) for s in slid.specs if s.label == "motor"] == [
+        ("motor", 2, "v2", ("v1", "w2")), ("motor", 3, "v3", ("v2", "w3")), ("motor", 4, "v4", ("v3", "w4")),
+        ("motor", 5, "v5", ("v4", "w5"))]
+    assert slid.detector_targets == [2, 3, 4, 5] and slid.detector_levels_ == [0.5, 0.7, 0.7, 0.7]
+    source, copy = novice.net.weights[0].data, slid.net.weights[0].data
+    assert torch.equal(copy[3], source[1]) and torch.equal(copy[0], source[0])  # motor@5 is motor@3's network
+    assert slide(novice, 3).specs == novice.specs  # its own size: the novice itself

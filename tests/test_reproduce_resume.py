@@ -117,6 +117,24 @@ def test_the_robustness_suite_scores_each_seeds_models_on_shared_points(suite, m
         robustness(out, [0, 1], TINY, per_class=2, seed=3, workers=1, suite=SUITE)
 
 
+def test_platoons_of_three_and_four_with_positions_sizes_times_and_a_slid_novice(tmp_path):
+    from qbot_lab.study.platoons import format_platoons, platoons
+
+    result = platoons(tmp_path / "sizes", [3, 4], [0], replace(TINY, lab_rollouts=False), workers=1)
+    assert result["summary"]["members"]["3"]["slid"]["onto"] == 4  # the three-robot novice along four robots
+    assert 0.0 <= result["runs"]["3/0"]["slid"]["accuracy"] <= 1.0
+    entry = result["summary"]["members"]["4"]
+    cells = entry["positions"]["dagger"]
+    assert {m for c in cells.values() for m in c} <= {"2", "3", "4"}
+    assert {c: sum(m["total"] for m in v.values()) for c, v in cells.items()} == dict.fromkeys(
+        ("motor", "fdi", "delay"), 2)
+    assert entry["networks"] == 8 * 3  # per follower: three classes' and the detector's speed and yaw networks
+    assert entry["novice_parameters"] > 0 and entry["step_ms"] > 0 and entry["train_s"] > 0
+    assert "lines against N" in format_platoons(result) and (tmp_path / "sizes" / "platoons.png").is_file()
+    stages = json.loads((tmp_path / "sizes" / "N4" / "seed_0" / "stages.json").read_text())
+    assert stages["asked"]["experiment"]["platoon"]["robots"] == 4
+
+
 @pytest.mark.parametrize("argv, message", [
     (["--seeds", ","], "--seeds needs at least one training seed"),
     (["--seeds", "0,x"], "'x' is not a whole number"),

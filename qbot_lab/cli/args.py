@@ -9,7 +9,7 @@ import math
 import time
 from pathlib import Path
 
-__all__ = ["Parser", "duration", "seed", "positive_count", "class_list", "add_members", "add_executor",
+__all__ = ["Parser", "duration", "seed", "positive_count", "class_list", "whole_numbers", "add_members", "add_executor",
            "experiment_config",
            "cav_config",
            "load_datasets", "generate_dataset", "stage_bars"]
@@ -55,6 +55,25 @@ def positive_count(text: str) -> int:
 def class_list(text: str) -> tuple[str, ...]:
     """Comma-separated fault class names (``--classes motor,fdi``); checked against the platform later."""
     return tuple(name.strip() for name in text.split(",") if name.strip())
+
+
+def whole_numbers(text: str, flag: str, what: str = "value") -> list[int]:
+    """Distinct whole numbers of at least 0, comma-separated or LOW-HIGH ranges (``--seeds 0-4``, ``--members
+    3,5,10``); anything else is one :class:`~qbot_lab.errors.ConfigError` line naming ``flag``."""
+    from qbot_lab.errors import ConfigError
+
+    numbers: list[int] = []
+    for token in (t.strip() for t in text.split(",") if t.strip()):
+        low, _, high = token.partition("-")
+        try:
+            numbers += list(range(int(low), int(high) + 1)) if high else [int(low)]
+        except ValueError:
+            raise ConfigError(f"{flag}: {token!r} is not a whole number or a LOW-HIGH range") from None
+    if not numbers:
+        raise ConfigError(f"{flag} needs at least one {what}")
+    if min(numbers) < 0 or len(set(numbers)) != len(numbers):
+        raise ConfigError(f"{flag} must be distinct whole numbers of at least 0, got {text!r}")
+    return numbers
 
 
 def add_members(parser: argparse.ArgumentParser) -> None:

@@ -1,6 +1,6 @@
-"""``qbot-lab switching``, ``reproduce``, ``sweep``, ``closed-loop``, ``open-set`` and ``robustness``: the paper's
-experiments, where each method breaks, what it makes of faults it never saw, and how well the online novices keep
-their expert's robustness over training seeds."""
+"""``qbot-lab switching``, ``reproduce``, ``sweep``, ``closed-loop``, ``open-set``, ``robustness`` and ``platoons``:
+the paper's experiments, where each method breaks, what it makes of faults it never saw, how well the online
+novices keep their expert's robustness over training seeds, and how the diagnosis grows with the platoon."""
 
 from __future__ import annotations
 
@@ -11,7 +11,7 @@ import time
 from dataclasses import replace
 from pathlib import Path
 
-from qbot_lab.cli.args import add_executor, duration, positive_count, seed, stage_bars
+from qbot_lab.cli.args import add_executor, duration, positive_count, seed, stage_bars, whole_numbers
 
 
 def register(commands) -> None:
@@ -152,16 +152,29 @@ def register(commands) -> None:
                              "reproduction (resumed)")
     robust.set_defaults(handler=robustness_command)
 
+    sizes = commands.add_parser("platoons", help="Table 2, per-position scores and the diagnosis' cost at several "
+                                                 "platoon sizes, over training seeds (resumable)")
+    sizes.add_argument("--members", default="3,5,10", help="platoon sizes, 3-10, comma-separated or LOW-HIGH "
+                                                          "(default 3,5,10)")
+    sizes.add_argument("--seeds", default="0-2", help="training seeds, comma-separated or LOW-HIGH (default 0-2)")
+    sizes.add_argument("--lab-rollouts", action="store_true",
+                       help="train and score each reproduction's lab-rollout model too (default: no)")
+    sizes.add_argument("--workers", type=int, default=os.cpu_count() or 1, help="parallel workers (default: all)")
+    add_executor(sizes, "this machine: process pools of --workers")
+    sizes.add_argument("--out", type=Path, required=True,
+                       help="folder for platoons.json, platoons.png and each size's reproductions (resumed)")
+    sizes.set_defaults(handler=platoons_command)
+
 
 def robustness_command(args: argparse.Namespace) -> None:
     from qbot_lab.diagnosis.training.config import load_training_config
     from qbot_lab.errors import ConfigError
     from qbot_lab.study.reproduce import scale
-    from qbot_lab.study.robustness import format_robustness, parse_seeds, robustness
+    from qbot_lab.study.robustness import format_robustness, robustness
 
     if args.workers < 1:
         raise ConfigError(f"--workers must be at least 1, got {args.workers}")
-    seeds = parse_seeds(args.seeds)
+    seeds = whole_numbers(args.seeds, "--seeds", "training seed")
     suite = {axis: _numbers(getattr(args, name), f"--{name.replace('_', '-')}")
              for axis, name in (("lab.scale", "lab_scales"), ("fault.scale", "fault_scales"),
                                 ("channel.scale", "channel_scales"))}
@@ -174,6 +187,25 @@ def robustness_command(args: argparse.Namespace) -> None:
     print()
     print(format_robustness(result))
     print(f"\nthis call {time.perf_counter() - start:.0f} s; wrote {args.out}/robustness.json, robustness.png")
+
+
+def platoons_command(args: argparse.Namespace) -> None:
+    from qbot_lab.data.executors import make_executor
+    from qbot_lab.errors import ConfigError
+    from qbot_lab.study.platoons import format_platoons, platoons
+
+    if args.workers < 1:
+        raise ConfigError(f"--workers must be at least 1, got {args.workers}")
+    members, seeds = whole_numbers(args.members, "--members", "size"), whole_numbers(args.seeds, "--seeds", "seed")
+    make_executor(args.executor, args.workers, args.scheduler)  # a bad engine choice: refused before any work
+    start = time.perf_counter()
+    with stage_bars() as progress:
+        result = platoons(args.out, members, seeds, workers=args.workers, lab_rollouts=args.lab_rollouts,
+                          executor=args.executor, scheduler=args.scheduler,
+                          say=lambda text: print(text, flush=True), progress=progress)
+    print()
+    print(format_platoons(result))
+    print(f"\nthis call {time.perf_counter() - start:.0f} s; wrote {args.out}/platoons.json, platoons.png")
 
 
 def _numbers(text: str, name: str) -> list[float]:

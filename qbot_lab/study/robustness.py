@@ -36,7 +36,7 @@ from qbot_lab.errors import QbotLabError
 from qbot_lab.folders import as_json, claim_folder
 from qbot_lab.runs import write_bytes
 
-__all__ = ["SUITE", "METHODS", "RobustnessError", "robustness", "parse_seeds", "check_suite", "format_robustness",
+__all__ = ["SUITE", "METHODS", "RobustnessError", "robustness", "check_suite", "format_robustness",
            "plot_robustness"]
 
 #: The suite's axes and their values (the lab tier is 1 on each).
@@ -54,23 +54,6 @@ _FILE = "robustness.json"
 
 class RobustnessError(QbotLabError):
     """A robustness request or folder that cannot be used as asked."""
-
-
-def parse_seeds(text: str) -> list[int]:
-    """``--seeds`` as whole numbers: ``"0,1,2,3,4"`` or a range ``"0-4"``."""
-    tokens = [t.strip() for t in text.split(",") if t.strip()]
-    seeds: list[int] = []
-    for token in tokens:
-        low, _, high = token.partition("-")
-        try:
-            seeds += list(range(int(low), int(high) + 1)) if high else [int(low)]
-        except ValueError:
-            raise RobustnessError(f"--seeds: {token!r} is not a whole number or a LOW-HIGH range") from None
-    if not seeds:
-        raise RobustnessError("--seeds needs at least one training seed")
-    if min(seeds) < 0 or len(set(seeds)) != len(seeds):
-        raise RobustnessError(f"--seeds must be distinct whole numbers of at least 0, got {text!r}")
-    return seeds
 
 
 def check_suite(suite: dict[str, Sequence[float]]) -> dict[str, tuple[float, ...]]:
@@ -144,6 +127,7 @@ def robustness(out: Path, seeds: Sequence[int], scale=None, per_class: int = 20,
     saved = claim_folder(out, _FILE, asked, "robustness suite", RobustnessError,
                          differs="other seeds, training, points or sizes")
     state = {"scores": {}, "table2": {}} if saved is None else {"scores": saved["scores"], "table2": saved["table2"]}
+    _save(out, asked, state, where, specs)  # the folder is the suite's from now on: an interrupted first point resumes
     start = time.perf_counter()
     runs = []
     for i, spec in enumerate(specs):

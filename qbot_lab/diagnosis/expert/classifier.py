@@ -244,6 +244,12 @@ class TransmissibilityExpert:
             raise QbotLabError(f"not a saved transmissibility expert: {exc}") from None
         return expert
 
+    @property
+    def parameter_count(self) -> int:
+        """The bank's fitted coefficients, every hypothesis' and detector's operators (the model's size)."""
+        banks = [*getattr(self, "hypotheses_", self.hypotheses), *getattr(self, "detectors_", self.detectors or [])]
+        return sum(op.parameter_count for h in banks for op in h.operators)
+
     def anomaly(self, run: Run) -> np.ndarray:
         """Per detector robot, its healthy norm relative to its healthy level, shape (detectors, N)."""
         self._check(run)

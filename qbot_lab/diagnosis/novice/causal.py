@@ -191,6 +191,11 @@ class Novice:
         """The robot each detector watches, in :attr:`detectors` order."""
         return [d.target for d in self.detectors]
 
+    @property
+    def parameter_count(self) -> int:
+        """The networks' weights and biases, scaling included (the model's size)."""
+        return sum(int(t.numel()) for t in self.net.state_dict().values())
+
     def estimates(self, run: Run, networks: Sequence[int] | None = None) -> np.ndarray:
         """Every network's causal estimate over the run, shape (networks, N); or only those of ``networks``
         (indices into :attr:`specs`)."""

@@ -119,6 +119,11 @@ class FIRTransmissibility:
         """Number of taps per input, d + r + 1."""
         return self.d + self.r + 1
 
+    @property
+    def parameter_count(self) -> int:
+        """Fitted taps, every input's (d + r + 1 each)."""
+        return self.length * len(self.inputs)
+
     def _inputs(self, run: Run) -> tuple[np.ndarray, int]:
         """The stacked inputs (m, N), and the realigning lag in samples (0 unless delay-aware)."""
         channels = [signal(run, name) for name in self.inputs]

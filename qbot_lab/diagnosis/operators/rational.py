@@ -65,6 +65,11 @@ class RationalTransmissibility:
         """Samples of past one equation reads, max(na, nb) + 1."""
         return max(self.na, self.nb) + 1
 
+    @property
+    def parameter_count(self) -> int:
+        """Fitted coefficients: na poles and nb + 1 per input."""
+        return self.na + (self.nb + 1) * len(self.inputs)
+
     def _channels(self, run: Run, lag: int = 0) -> np.ndarray:
         """The inputs (m, N), ``lag_input`` delayed by ``lag`` samples."""
         return np.stack([shift(signal(run, name), lag) if name == self.lag_input else signal(run, name)
