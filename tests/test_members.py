@@ -93,3 +93,14 @@ def test_a_slid_novice_gives_each_new_follower_the_last_trained_members_networks
     source, copy = novice.net.weights[0].data, slid.net.weights[0].data
     assert torch.equal(copy[3], source[1]) and torch.equal(copy[0], source[0])  # motor@5 is motor@3's network
     assert slide(novice, 3).specs == novice.specs  # its own size: the novice itself
+
+
+def test_the_viewer_labels_every_robot_of_a_long_platoon():
+    import umsgpack
+
+    from qbot_lab.viz.viewer import scene_commands
+
+    run = simulate(with_members(ExperimentConfig(), 7).replace(sim={"duration": 1.0}), [0])[0]
+    labelled = {umsgpack.unpackb(c)["path"] for c in scene_commands(run)
+                if umsgpack.unpackb(c).get("type") == "set_object" and "label" in umsgpack.unpackb(c)["path"]}
+    assert labelled == {f"/meshcat/platoon/qbot{i}/label" for i in range(1, 8)}

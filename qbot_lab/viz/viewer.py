@@ -95,6 +95,10 @@ def scene_commands(run: Run) -> list[bytes]:
         for name, shape, colour, local in geoms:
             commands.append(SetObject(shape, g.MeshLambertMaterial(color=colour), robot.append(name)))
             commands.append(SetTransform(local, robot.append(name)))
+        label = g.MeshBasicMaterial(map=g.ImageTexture(g.PngImage(_label_png(f"qbot{i + 1}"))), transparent=True)
+        # its name on a thin upright card above it, facing the camera's side of the track
+        commands.append(SetObject(g.Box([1.2, 0.001, 0.3]), label, robot.append("label")))
+        commands.append(SetTransform(_pose(0.0, 0.0, 0.0, z=0.7), robot.append("label")))
     animation = Animation(default_framerate=rate)
     heading = np.unwrap(run.pose[..., 2], axis=1)
     for k in range(run.samples):
@@ -110,6 +114,17 @@ def scene_commands(run: Run) -> list[bytes]:
     commands.append(SetProperty("position", [0.0, 0.5 * span, 0.8 * span],
                                 MeshcatPath(("Cameras", "default", "rotated", "<object>"))))
     return [umsgpack.packb(command.lower()) for command in commands]
+
+
+def _label_png(text: str) -> bytes:
+    """``text`` in black on a transparent 400 x 100 px PNG: a robot's name tag."""
+    import cv2
+
+    image = np.zeros((100, 400, 4), dtype=np.uint8)
+    (width, height), _ = cv2.getTextSize(text, cv2.FONT_HERSHEY_SIMPLEX, 2.2, 5)
+    cv2.putText(image, text, ((400 - width) // 2, (100 + height) // 2), cv2.FONT_HERSHEY_SIMPLEX, 2.2,
+                (0, 0, 0, 255), 5, cv2.LINE_AA)
+    return cv2.imencode(".png", image)[1].tobytes()
 
 
 class _Here:
