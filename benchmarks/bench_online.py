@@ -24,7 +24,7 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 import numpy as np  # noqa: E402
 
 from qbot_lab.diagnosis.novice.causal import Novice  # noqa: E402
-from qbot_lab.diagnosis.novice.online import OnlineClassifier  # noqa: E402
+from qbot_lab.diagnosis.novice.online import OnlineClassifier, step_times  # noqa: E402
 from qbot_lab.sim.config import ExperimentConfig  # noqa: E402
 from qbot_lab.sim.experiment import simulate  # noqa: E402
 
@@ -39,12 +39,7 @@ def main() -> None:
     run = simulate(ExperimentConfig().replace(sim={"duration": args.seconds}, fault={"name": "fdi"}), [1])[0]
     medians, tails = [], []
     for _ in range(args.repeats):
-        online = OnlineClassifier(novice, run.robots)
-        times = np.empty(run.samples)
-        for k in range(run.samples):
-            start = time.perf_counter()
-            online.step(run.v[:, k], run.yaw_rate[:, k], run.gyro[:, k])
-            times[k] = time.perf_counter() - start
+        times = step_times(novice, run)
         medians.append(np.median(times) * 1e3)
         tails.append(np.percentile(times, 99) * 1e3)
     print(f"{len(novice.specs)} networks of {novice.params.hidden}, history {novice.params.history}, "

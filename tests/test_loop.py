@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+import importlib.util
 import json
 
 import numpy as np
@@ -210,12 +211,16 @@ def test_the_closed_loop_command_writes_its_results(model, tmp_path):
         if name in ("none", "oracle"):
             assert driver["none"]["mitigated"] == 0 and driver["none"]["correct_decisions"] == 1.0
     assert (out / "spacing.png").stat().st_size > 0
+    if importlib.util.find_spec("distributed"):  # the same batches as tasks of a local Dask cluster: the same scores
+        assert main(["closed-loop", "--model", str(model), "--per-class", "2", "--no-video", "--workers", "2",
+                     "--executor", "dask", "--out", str(tmp_path / "dask")]) == 0
+        assert json.loads((tmp_path / "dask" / "closed_loop.json").read_text()) == result
     # the same folder asked otherwise is refused before anything runs
     assert main(["closed-loop", "--model", str(model), "--per-class", "3", "--no-video", "--out", str(out)]) == 2
 
 
 @pytest.mark.slow
-def test_a_dask_cluster_trains_in_the_loop_and_runs_the_closed_loop_with_the_same_bits(model, tmp_path):
+def test_a_dask_cluster_trains_in_the_loop_with_the_same_bits(model, tmp_path):
     pytest.importorskip("distributed")
     from qbot_lab.data.executors import DaskExecutor
 
@@ -224,12 +229,6 @@ def test_a_dask_cluster_trains_in_the_loop_and_runs_the_closed_loop_with_the_sam
     train(d0, config, tmp_path / "model", IN_THE_LOOP, executor=DaskExecutor(workers=2))  # rollouts on the cluster
     for name in ("novice_d0.pt", "dagger.pt", "aggregate-001.json"):
         assert (tmp_path / "model" / name).read_bytes() == (model / name).read_bytes(), name
-    outs = {kind: tmp_path / kind for kind in ("process", "dask")}
-    for kind, out in outs.items():
-        assert main(["closed-loop", "--model", str(model), "--per-class", "2", "--no-video", "--workers", "2",
-                     "--executor", kind, "--out", str(out)]) == 0
-    results = [json.loads((out / "closed_loop.json").read_text()) for out in outs.values()]
-    assert results[0] == results[1]
 
 
 @pytest.mark.slow

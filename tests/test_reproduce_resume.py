@@ -56,10 +56,14 @@ def test_interrupted_reproduction_resumes_with_the_same_table_on_two_workers(sui
 def test_a_reproduction_on_a_local_dask_cluster_gives_the_same_tables(suite, tmp_path):
     pytest.importorskip("distributed")
     whole = json.loads((suite[0] / "seed_0" / "results.json").read_text())
-    # the datasets linked (their Dask path is test_dataset's): the trainings' rollouts and validation runs on it
-    again = reproduce(tmp_path / "dask", TINY, seed=0, workers=2, datasets_from=suite[0] / "seed_0",
-                      executor="dask")
-    assert again["protocols"] == whole["protocols"] and again["switching"] == whole["switching"]
+    # the datasets linked (their Dask path is test_dataset's): the training's rollouts and validation runs on it,
+    # the design-rollout model alone (the lab-rollout one trains the same way)
+    again = reproduce(tmp_path / "dask", replace(TINY, lab_rollouts=False), seed=0, workers=2,
+                      datasets_from=suite[0] / "seed_0", executor="dask")
+    for name, entry in whole["protocols"].items():
+        assert again["protocols"][name]["methods"] == entry["methods"], name
+        assert again["protocols"][name]["table2"] == entry["table2"], name
+    assert again["switching"] == whole["switching"]
 
 
 def test_the_lab_rollout_model_is_left_out_and_added_later(suite, tmp_path):

@@ -149,18 +149,10 @@ def step_time(novice, run, repeats: int = 3) -> float:
     networks on one thread."""
     from threadpoolctl import threadpool_limits
 
-    from qbot_lab.diagnosis.novice.online import OnlineClassifier
+    from qbot_lab.diagnosis.novice.online import step_times
 
-    best = np.inf
     with threadpool_limits(1):
-        for _ in range(repeats):
-            online = OnlineClassifier(novice, run.robots)
-            times = np.empty(run.samples)
-            for k in range(run.samples):
-                begin = time.perf_counter()
-                online.step(run.v[:, k], run.yaw_rate[:, k], run.gyro[:, k])
-                times[k] = time.perf_counter() - begin
-            best = min(best, float(np.median(times)))
+        best = min(float(np.median(step_times(novice, run))) for _ in range(repeats))
     return 1e3 * best
 
 

@@ -16,7 +16,7 @@ from qbot_lab.diagnosis.operators.holds import HoldReader
 from qbot_lab.errors import QbotLabError
 from qbot_lab.diagnosis.novice.causal import Novice
 
-__all__ = ["OnlineDecision", "OnlineClassifier"]
+__all__ = ["OnlineDecision", "OnlineClassifier", "step_times"]
 
 
 @dataclass(frozen=True)
@@ -269,3 +269,17 @@ class OnlineClassifier:
         np.min(self._lag_sums, axis=1, out=self._lag_norms)
         np.sqrt(self._lag_norms, out=self._lag_norms)
         self._sums[self._realigned] = self._lag_norms
+
+
+def step_times(novice: Novice, run) -> np.ndarray:
+    """Wall time of every step (s) of a fresh classifier fed ``run`` one sample at a time (on however many
+    threads numpy is given: set them before calling)."""
+    import time
+
+    online = OnlineClassifier(novice, run.robots)
+    times = np.empty(run.samples)
+    for k in range(run.samples):
+        begin = time.perf_counter()
+        online.step(run.v[:, k], run.yaw_rate[:, k], run.gyro[:, k])
+        times[k] = time.perf_counter() - begin
+    return times
