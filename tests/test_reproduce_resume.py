@@ -121,10 +121,15 @@ def test_the_robustness_suite_scores_each_seeds_models_on_shared_points(suite, m
         robustness(out, [0, 1], TINY, per_class=2, seed=3, workers=1, suite=SUITE)
 
 
-def test_platoons_of_three_and_four_with_positions_sizes_times_and_a_slid_novice(tmp_path):
+def test_platoons_of_three_and_four_with_positions_sizes_times_and_a_slid_novice(suite, tmp_path):
     from qbot_lab.study.platoons import format_platoons, platoons
 
-    result = platoons(tmp_path / "sizes", [3, 4], [0], replace(TINY, lab_rollouts=False), workers=1)
+    (tmp_path / "earlier" / "N3").mkdir(parents=True)  # the suite's seed 0 is this study's N = 3 reproduction
+    (tmp_path / "earlier" / "N3" / "seed_0").symlink_to(suite[0] / "seed_0")
+    result = platoons(tmp_path / "sizes", [3, 4], [0], replace(TINY, lab_rollouts=False), workers=1,
+                      reuse=tmp_path / "earlier")
+    linked = tmp_path / "sizes" / "N3" / "seed_0" / "data" / "train" / "manifest.json"
+    assert linked.stat().st_ino == (suite[0] / "seed_0" / "data" / "train" / "manifest.json").stat().st_ino
     assert result["summary"]["members"]["3"]["slid"]["onto"] == 4  # the three-robot novice along four robots
     assert 0.0 <= result["runs"]["3/0"]["slid"]["accuracy"] <= 1.0
     entry = result["summary"]["members"]["4"]

@@ -161,6 +161,8 @@ def register(commands) -> None:
                        help="train and score each reproduction's lab-rollout model too (default: no)")
     sizes.add_argument("--workers", type=int, default=os.cpu_count() or 1, help="parallel workers (default: all)")
     add_executor(sizes, "this machine: process pools of --workers")
+    sizes.add_argument("--reuse-data", type=Path,
+                       help="another study's folder: its datasets, where the same, are linked, not simulated again")
     sizes.add_argument("--out", type=Path, required=True,
                        help="folder for platoons.json, platoons.png and each size's reproductions (resumed)")
     sizes.set_defaults(handler=platoons_command)
@@ -201,7 +203,7 @@ def platoons_command(args: argparse.Namespace) -> None:
     start = time.perf_counter()
     with stage_bars() as progress:
         result = platoons(args.out, members, seeds, workers=args.workers, lab_rollouts=args.lab_rollouts,
-                          executor=args.executor, scheduler=args.scheduler,
+                          executor=args.executor, scheduler=args.scheduler, reuse=args.reuse_data,
                           say=lambda text: print(text, flush=True), progress=progress)
     print()
     print(format_platoons(result))

@@ -52,11 +52,12 @@ class PlatoonsError(QbotLabError):
 
 def platoons(out: Path, members: Sequence[int], seeds: Sequence[int], scale=None, workers: int = 1,
              lab_rollouts: bool = False, executor: str = "process", scheduler: str | None = None,
-             say: Callable[[str], None] | None = None,
+             reuse: Path | None = None, say: Callable[[str], None] | None = None,
              progress: Callable[[str, int, int], None] | None = None) -> dict[str, Any]:
     """Run (or finish) the study in ``out`` for platoon sizes ``members`` and training ``seeds`` at ``scale``
     (default: the quick one); returns ``platoons.json``'s content. ``lab_rollouts``, ``workers``,
-    ``executor`` and ``scheduler`` go to every reproduction."""
+    ``executor`` and ``scheduler`` go to every reproduction; ``reuse``: another study's folder (or one laid out
+    as ``N<N>/seed_<S>``) whose reproductions' datasets, where the same, are linked instead of simulated."""
     from dataclasses import asdict
 
     from qbot_lab.sim.config import MAX_ROBOTS
@@ -86,6 +87,7 @@ def platoons(out: Path, members: Sequence[int], seeds: Sequence[int], scale=None
             folder = out / f"N{n}" / f"seed_{s}"
             results = reproduce(folder, scale, seed=s, workers=workers, lab_rollouts=lab_rollouts, members=n,
                                 executor=executor, scheduler=scheduler, progress=progress,
+                                datasets_from=Path(reuse) / f"N{n}" / f"seed_{s}" if reuse else None,
                                 say=lambda text, n=n, s=s: say(f"  [N = {n}, seed {s}] {text}"))
             runs[key] = _measure(folder, results)
             say(f"[N = {n}, seed {s}] DAgger {100 * runs[key]['table2']['paper']['dagger']:.1f} % (paper protocol), "
