@@ -19,7 +19,9 @@ beside the model trained there. The folder::
     DIR/platoons.png    accuracy against N, the costs against N with their lines, DAgger's per-position heat map
     DIR/N<N>/seed_<S>/  each reproduction
 
-A reproduction that finished is kept; run again, the same command goes on where it stopped.
+A reproduction that finished is kept; run again, the same command goes on where it stopped, and a call with more
+sizes or seeds adds them to the folder (the online step's time is best measured on an idle machine:
+``benchmarks/bench_members.py`` times the folder's novices alone).
 """
 
 from __future__ import annotations
@@ -55,7 +57,9 @@ def platoons(out: Path, members: Sequence[int], seeds: Sequence[int], scale=None
              reuse: Path | None = None, say: Callable[[str], None] | None = None,
              progress: Callable[[str, int, int], None] | None = None) -> dict[str, Any]:
     """Run (or finish) the study in ``out`` for platoon sizes ``members`` and training ``seeds`` at ``scale``
-    (default: the quick one); returns ``platoons.json``'s content. ``lab_rollouts``, ``workers``,
+    (default: the quick one); returns ``platoons.json``'s content, whose summary covers every reproduction the
+    folder holds at those sizes (a later call may add sizes or seeds; finished ones are kept). ``lab_rollouts``,
+    ``workers``,
     ``executor`` and ``scheduler`` go to every reproduction; ``reuse``: another study's folder (or one laid out
     as ``N<N>/seed_<S>``) whose reproductions' datasets, where the same, are linked instead of simulated."""
     from dataclasses import asdict
@@ -71,11 +75,11 @@ def platoons(out: Path, members: Sequence[int], seeds: Sequence[int], scale=None
     if members[0] < 3 or members[-1] > MAX_ROBOTS:
         raise PlatoonsError(f"--members must lie in 3-{MAX_ROBOTS}, got {members}")
     scale = scale if scale is not None else named("quick")
-    asked = as_json({"members": members, "seeds": seeds, "scale": asdict(scale), "lab_rollouts": lab_rollouts})
+    asked = as_json({"scale": asdict(scale), "lab_rollouts": lab_rollouts})
     saved = claim_folder(out, _FILE, asked, "platoon-size study", PlatoonsError,
-                         differs="other sizes, seeds or scale")
+                         differs="another scale or lab-rollout choice")
     runs: dict[str, dict[str, Any]] = {} if saved is None else dict(saved["runs"])
-    _save(out, asked, runs)  # the folder is this study's from now on, so an interrupted first size resumes
+    _save(out, asked, runs, members)  # the folder is this study's from now on: an interrupted first size resumes
     start = time.perf_counter()
     for n in members:
         for s in seeds:
@@ -92,17 +96,17 @@ def platoons(out: Path, members: Sequence[int], seeds: Sequence[int], scale=None
             runs[key] = _measure(folder, results)
             say(f"[N = {n}, seed {s}] DAgger {100 * runs[key]['table2']['paper']['dagger']:.1f} % (paper protocol), "
                 f"step {runs[key]['step_ms']:.3f} ms, {runs[key]['novice_parameters']} weights")
-            _save(out, asked, runs)
+            _save(out, asked, runs, members)
     largest = members[-1]
     for n in members[:-1]:  # each smaller size's DAgger novice slid along the largest platoon, not retrained
-        for s in seeds:
-            if "slid" not in runs[f"{n}/{s}"]:
+        for s in sorted(int(k.split("/")[1]) for k in runs if k.startswith(f"{n}/")):
+            if f"{largest}/{s}" in runs and runs[f"{n}/{s}"].get("slid", {}).get("onto") != largest:
                 runs[f"{n}/{s}"]["slid"] = _slid(out / f"N{n}" / f"seed_{s}", out / f"N{largest}" / f"seed_{s}",
                                                  largest)
                 say(f"[N = {n}, seed {s}] slid along {largest}: "
                     f"{100 * runs[f'{n}/{s}']['slid']['accuracy']:.1f} % of its lab-tier runs")
-                _save(out, asked, runs)
-    result = _save(out, asked, runs)
+                _save(out, asked, runs, members)
+    result = _save(out, asked, runs, members)
     result["wall_s"] = time.perf_counter() - start
     plot_platoons(result, out / "platoons.png")
     return result
@@ -141,7 +145,7 @@ def _slid(trained: Path, larger: Path, members: int) -> dict[str, Any]:
     scores, located = zip(*(novice.verdict(run) for run in runs))
     predicted = [decide(s, novice.classes_) for s in scores]
     result = score(truth, predicted, novice.classes_)
-    return {"accuracy": result["accuracy"], "per_class": result["per_class"],
+    return {"onto": members, "accuracy": result["accuracy"], "per_class": result["per_class"],
             "positions": score_positions(truth, [fault_member(r.meta["fault"]) for r in runs], predicted, located,
                                          novice.classes_)["cells"]}
 
@@ -166,9 +170,10 @@ def linear_fit(x: Sequence[float], y: Sequence[float]) -> dict[str, float]:
     return {"slope": float(slope), "intercept": float(intercept), "max_relative_residual": float(residual.max())}
 
 
-def _summary(runs: dict[str, dict[str, Any]]) -> dict[str, Any]:
-    """Per N: mean and range over the seeds of every followed figure; pooled per-position cells; the fits."""
-    sizes = sorted({int(k.split("/")[0]) for k in runs})
+def _summary(runs: dict[str, dict[str, Any]], members: Sequence[int]) -> dict[str, Any]:
+    """Per N of ``members`` with a finished reproduction: mean and range over its seeds of every followed figure;
+    pooled per-position cells; the novices slid along the largest N; the lines fitted against N."""
+    sizes = sorted({int(k.split("/")[0]) for k in runs} & set(members))
     per_n: dict[str, Any] = {}
     for n in sizes:
         mine = [r for k, r in runs.items() if int(k.split("/")[0]) == n]
@@ -190,9 +195,10 @@ def _summary(runs: dict[str, dict[str, Any]]) -> dict[str, Any]:
                          **{k: statistics.median(r[k] for r in mine)
                             for k in ("novice_parameters", "expert_parameters", "step_ms", "train_s", "networks")}}
         per_n[str(n)]["step_ms_per_member"] = per_n[str(n)]["step_ms"] / n
-        slid = {k: r["slid"]["accuracy"] for k, r in runs.items() if int(k.split("/")[0]) == n and "slid" in r}
+        largest = max(sizes)
+        slid = {k: r["slid"]["accuracy"] for k, r in runs.items() if int(k.split("/")[0]) == n
+                and r.get("slid", {}).get("onto") == largest and f"{largest}/{k.split('/')[1]}" in runs}
         if slid:
-            largest = max(sizes)
             gaps = [a - runs[f"{largest}/{k.split('/')[1]}"]["table2"]["paper"]["dagger"] for k, a in slid.items()]
             per_n[str(n)]["slid"] = {"onto": largest, "accuracy": _spread(list(slid.values())),
                                      "minus_native": {"mean": float(np.mean(gaps)), "worst": float(np.min(gaps))}}
@@ -209,9 +215,10 @@ def _spread(values: Sequence[float]) -> dict[str, float]:
     return {"mean": float(np.mean(values)), "min": float(np.min(values)), "max": float(np.max(values))}
 
 
-def _save(out: Path, asked: dict[str, Any], runs: dict[str, Any]) -> dict[str, Any]:
-    result = {"kind": "qbot_lab.platoons", "asked": asked, "runs": runs,
-              "summary": _summary(runs) if runs else None}
+def _save(out: Path, asked: dict[str, Any], runs: dict[str, Any], members: Sequence[int]) -> dict[str, Any]:
+    done = [k for k in runs if int(k.split("/")[0]) in members]
+    result = {"kind": "qbot_lab.platoons", "asked": asked, "members": list(members), "runs": runs,
+              "summary": _summary(runs, members) if done else None}
     write_bytes(out / _FILE, json.dumps(result, indent=1).encode())
     return result
 
