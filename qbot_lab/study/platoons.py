@@ -192,8 +192,9 @@ def _summary(runs: dict[str, dict[str, Any]], members: Sequence[int]) -> dict[st
                                      if c["total"]) for field in ("class_correct", "located")}
                  for method, cells in pooled.items()}
         per_n[str(n)] = {"seeds": len(mine), "accuracy": accuracy, "positions": pooled, "worst_position": worst,
-                         **{k: statistics.median(r[k] for r in mine)
-                            for k in ("novice_parameters", "expert_parameters", "step_ms", "train_s", "networks")}}
+                         **{k: statistics.median(r[k] for r in mine) for k in ("step_ms", "train_s")},
+                         **{k: int(statistics.median(r[k] for r in mine))
+                            for k in ("novice_parameters", "expert_parameters", "networks")}}
         per_n[str(n)]["step_ms_per_member"] = per_n[str(n)]["step_ms"] / n
         largest = max(sizes)
         slid = {k: r["slid"]["accuracy"] for k, r in runs.items() if int(k.split("/")[0]) == n
