@@ -121,6 +121,7 @@ def test_the_robustness_suite_scores_each_seeds_models_on_shared_points(suite, m
         robustness(out, [0, 1], TINY, per_class=2, seed=3, workers=1, suite=SUITE)
 
 
+@pytest.mark.paper  # two more reproductions: out of the default suite's 15 minutes (run with pytest -m paper)
 def test_platoons_of_three_and_four_with_positions_sizes_times_and_a_slid_novice(suite, tmp_path):
     from qbot_lab.study.platoons import format_platoons, platoons
 
