@@ -68,8 +68,9 @@ def closed_loop(model: Path, out: Path, per_class: int = 40, seed: int = 0, hold
         parts = {(name, label): read_json(out / "parts" / f"{name}-{label}.json") for name in DRIVERS
                  for label in classes if (out / "parts" / f"{name}-{label}.json").is_file()}
         parts = {key: saved for key, saved in parts.items() if saved.get("settings") == settings}
-        tasks = [(name, label, config, make_driver(name, model, config.sim.sample_time, hold, config.platoon.robots,
-                                                   latch), loop_seeds(seed, label, per_class),
+        drivers = {name: make_driver(name, model, config.sim.sample_time, hold, config.platoon.robots, latch)
+                   for name in DRIVERS if any((name, label) not in parts for label in classes)}  # each read once
+        tasks = [(name, label, config, drivers[name], loop_seeds(seed, label, per_class),
                   1 if executor is not None else threads, window, settings)
                  for name in DRIVERS for label in classes if (name, label) not in parts]
         for name, label, saved in engine.map_unordered(_loop_part, tasks):

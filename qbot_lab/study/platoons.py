@@ -119,16 +119,16 @@ def _measure(folder: Path, results: dict[str, Any]) -> dict[str, Any]:
 
     model = load_model(folder / "model")
     log = json.loads((folder / "model" / "log.json").read_text(encoding="utf-8"))
-    lab = Dataset(folder / "data" / "lab")
+    first = Dataset(folder / "data" / "lab").run(0)
     methods = results["protocols"]["paper"]["methods"]
     return {"table2": {name: {m: v["accuracy"] for m, v in entry["methods"].items()}
                        for name, entry in results["protocols"].items()},
             "positions": {m: methods[m]["positions"]["cells"] for m in LOCATING if "positions" in methods[m]},
             "novice_parameters": model["dagger"].parameter_count, "networks": len(model["dagger"].specs),
             "expert_parameters": model["transmissibility_extended"].parameter_count,
-            "step_ms": step_time(model["dagger"], lab.run(0)),
+            "step_ms": step_time(model["dagger"], first),
             "train_s": sum(s for e in log["epochs"] for s in e.get("timings_s", {}).values()),
-            "robots": lab.run(0).robots}
+            "robots": first.robots}
 
 
 def _slid(trained: Path, larger: Path, members: int) -> dict[str, Any]:
