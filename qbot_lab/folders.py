@@ -1,16 +1,17 @@
 """Resumable output folders: a long job (a dataset, a reproduction, a sweep, a closed-loop study) keeps what it was
 asked for in one JSON file of its folder, so that the same command resumes it and any other is refused with one
-line instead of mixing two jobs' results."""
+line instead of mixing two jobs' results; and the JSON files such folders hold, read with one clear error."""
 
 from __future__ import annotations
 
 import json
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
 from qbot_lab.errors import QbotLabError
 
-__all__ = ["claim_folder", "read_json", "as_json"]
+__all__ = ["claim_folder", "read_json", "read_kind", "as_json"]
 
 
 def as_json(value: Any) -> Any:
@@ -24,6 +25,23 @@ def read_json(path: Path, error: type[QbotLabError] = QbotLabError) -> Any:
         return json.loads(Path(path).read_text(encoding="utf-8"))
     except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
         raise error(f"{path} is unreadable ({exc})") from None
+
+
+def read_kind(path: Path, kind: str, parse: Callable[[dict], Any], what: str,
+              error: type[QbotLabError] = QbotLabError) -> Any | None:
+    """``parse`` of the JSON object in ``path`` whose ``kind`` is ``kind`` (a file of a model folder), or None where
+    there is no such file; raises ``error`` naming it as ``what`` when it is unreadable, of another kind, or lacks
+    what ``parse`` reads."""
+    path = Path(path)
+    if not path.is_file():
+        return None
+    data = read_json(path, error)
+    try:
+        if not isinstance(data, dict) or data.get("kind") != kind:
+            raise KeyError("kind")
+        return parse(data)
+    except (KeyError, TypeError, ValueError, AttributeError, QbotLabError) as exc:
+        raise error(f"{path} is not {what} (corrupt, or lacks {exc})") from None
 
 
 def claim_folder(out: Path, marker: str, asked: Any, kind: str, error: type[QbotLabError] = QbotLabError,

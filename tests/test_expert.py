@@ -37,6 +37,20 @@ def test_extended_expert_classifies_held_out_runs(data):
 
 
 @pytest.mark.slow
+def test_a_fault_that_begins_mid_run_is_classified_from_its_onset(data, config):
+    from qbot_lab.sim.experiment import simulate
+
+    _, train, _ = data
+    expert = extended_expert(CLASSES).fit(train)
+    (run,) = simulate(config.replace(fault={"name": "delay", "onset": 25.0, "delay": {"links": [1]}}), [5])
+    onset = int(round(25.0 / (run.t[1] - run.t[0])))
+    assert np.array_equal(expert.run_scores(run, since=0), expert.run_scores(run))
+    since = expert.run_scores(run, since=onset)
+    assert expert.classes_[int(np.argmin(since))] == "delay", since
+    assert expert.locate(run, since=onset) == 2
+
+
+@pytest.mark.slow
 def test_papers_expert_is_weaker_as_theory_says(data):
     """With one operator per class over mixed locations, qbot2's speed from qbot1's and qbot3's is the same
     transmissibility for a motor fault in qbot2 and FDI on link 1 (see expert.py): near chance."""

@@ -6,6 +6,7 @@ import dataclasses
 import functools
 import importlib.util
 import json
+import shutil
 
 import numpy as np
 import pytest
@@ -164,6 +165,41 @@ def test_a_latched_decision_is_kept_once_held_and_an_unlatched_one_follows_the_c
     assert held[-1] == (Decision("motor", 2) if latch else Decision("fdi", 2))
 
 
+class _Judged(_Scripted):
+    """A scripted classifier whose residual pattern, judged by an unknown answer, is in after 8 samples."""
+
+    def __init__(self, script, pattern, rejector, runs=1):
+        super().__init__(script, runs)
+        self.pattern, self.rejector, self.k = pattern, rejector, 0
+
+    def step_runs(self, v, yaw_rate, gyro=None, seq=None):
+        self.k += 1
+        return super().step_runs(v, yaw_rate, gyro, seq)
+
+    @property
+    def evidence_ready(self):
+        return np.array([self.k >= 8])
+
+    @property
+    def unknown(self):
+        return self.evidence_ready & (self.rejector.answers(["motor"], np.array([self.pattern])) == ["unknown"])
+
+
+@pytest.mark.parametrize("pattern, answer", [([0.0, 2.0], "motor"), ([3.0, -1.0], "unknown")])
+def test_a_driver_with_an_unknown_answer_waits_for_its_evidence_then_judges_it(pattern, answer):
+    from qbot_lab.diagnosis.open_set import fit_rejector
+
+    rng = np.random.default_rng(2)
+    rejector = fit_rejector(["motor"] * 200, np.array([0.0, 2.0]) + rng.normal(0, 0.2, (200, 2)), alpha=0.05)
+    driver = ClassifierDriver(functools.partial(_Judged, [0] * 20, pattern, rejector), "judged", 0.1, hold=0.5)
+    driver.reset(1)
+    observation = Observation(time=0.0, v=np.zeros((1, 3)), yaw_rate=np.zeros((1, 3)), v_ref=np.zeros(1),
+                              received=np.zeros((1, 3)), pose=np.zeros((1, 3, 3)))
+    held = [driver.decide(observation)[0] for _ in range(20)]
+    assert held[6] == Decision("none") and held[7] == Decision(answer, 2)  # the window full, the evidence too
+    assert held[-1] == Decision(answer, 2)
+
+
 @pytest.mark.slow
 def test_closed_loop_runs_are_bit_identical_across_workers(model):
     novice = Novice.load(model)
@@ -196,12 +232,37 @@ def test_in_the_loop_training_drove_its_rollouts_with_the_novice(model):
 
 
 @pytest.mark.slow
-def test_the_closed_loop_command_writes_its_results(model, tmp_path):
-    out = tmp_path / "closed"
-    assert main(["closed-loop", "--model", str(model), "--per-class", "2", "--no-video", "--out", str(out)]) == 0
+def test_the_closed_loop_command_writes_its_results(model, tmp_path, capsys):
+    shutil.copytree(model, tmp_path / "model")
+    model, out = tmp_path / "model", tmp_path / "closed"
+    # detectors and the online unknown answer: bad settings write nothing
+    assert main(["detect", "--model", str(model), "--runs", "10", "--unknown", "1.5"]) == 2
+    assert main(["detect", "--model", str(model), "--runs", "10", "--unknown", "0.2", "--unknown-per-class",
+                 "3"]) == 2
+    assert "at least 4" in capsys.readouterr().err and not (model / "detection.json").exists()
+    # a tiny model's calibrated alarm misses its faults: a threshold below it, and the unknown answer judged on
+    # the 2 s after each alarm of runs of the known classes
+    from qbot_lab.diagnosis.detection import Detector, calibration_runs
+    from qbot_lab.diagnosis.models import load_model, write_detection
+    from qbot_lab.diagnosis.novice.online import calibrate_online_rejector
+    from qbot_lab.diagnosis.open_set import read_rejectors, write_rejectors
+
+    loaded = load_model(model)
+    known = [run for label in loaded.classes_ for run in calibration_runs(loaded.config, label, 5)]
+    detectors = {key: Detector(1.5, 5, 0.1, 10, 20.0, 1.5, 1.0, 0.1) for key in ("novice_d0", "dagger")}
+    rejectors = {key: calibrate_online_rejector(loaded[key], known, detectors[key], 20, 0.2) for key in detectors}
+    write_detection(model, detectors, {"tier": "training"})
+    write_rejectors(model, rejectors, {"alpha": 0.2, "evidence": 20})
+    assert read_rejectors(model) == (rejectors, {"alpha": 0.2, "evidence": 20})
+    for zoo, message in (("gremlins", "unknown zoo class 'gremlins'"), ("fdi", "one of the model's classes")):
+        assert main(["closed-loop", "--model", str(model), "--zoo", zoo, "--no-video", "--out", str(out)]) == 2
+        assert message in capsys.readouterr().err and not out.exists()
+    argv = ["closed-loop", "--model", str(model), "--per-class", "2", "--zoo", "random_speed", "--no-video"]
+    assert main([*argv, "--out", str(out)]) == 0
     result = json.loads((out / "closed_loop.json").read_text())
     assert set(result["drivers"]) == {"none", "oracle", "novice_d0", "dagger"}
-    assert result["classes"][-1] == "none"  # healthy platoons too: every mitigation there is a false one
+    assert result["classes"] == ["motor", "fdi", "delay", "random_speed", "none"]  # healthy platoons last: every
+    # mitigation there is a false one; for a fault the model does not know, only unknown is right
     for name, driver in result["drivers"].items():
         assert set(driver) == set(result["classes"])
         for scores in driver.values():
@@ -212,11 +273,14 @@ def test_the_closed_loop_command_writes_its_results(model, tmp_path):
             assert driver["none"]["mitigated"] == 0 and driver["none"]["correct_decisions"] == 1.0
     assert (out / "spacing.png").stat().st_size > 0
     if importlib.util.find_spec("distributed"):  # the same batches as tasks of a local Dask cluster: the same scores
-        assert main(["closed-loop", "--model", str(model), "--per-class", "2", "--no-video", "--workers", "2",
-                     "--executor", "dask", "--out", str(tmp_path / "dask")]) == 0
+        assert main([*argv, "--workers", "2", "--executor", "dask", "--out", str(tmp_path / "dask")]) == 0
         assert json.loads((tmp_path / "dask" / "closed_loop.json").read_text()) == result
-    # the same folder asked otherwise is refused before anything runs
+    # the same folder asked otherwise is refused before anything runs, as is a corrupt calibration
     assert main(["closed-loop", "--model", str(model), "--per-class", "3", "--no-video", "--out", str(out)]) == 2
+    (model / "unknown.json").write_text('{"kind": "qbot_lab.unknown", "methods": {}}')
+    assert main([*argv, "--out", str(tmp_path / "corrupt")]) == 2
+    assert "unknown.json is not an unknown-answer file" in capsys.readouterr().err
+    assert not (tmp_path / "corrupt").exists()
 
 
 @pytest.mark.slow

@@ -12,6 +12,7 @@ from qbot_lab.cli import main
 from qbot_lab.data.dataset import Dataset, DatasetSpec, generate
 from qbot_lab.data.executors import InlineExecutor
 from qbot_lab.diagnosis.models import load_model
+from qbot_lab.diagnosis.novice.online import OnlineClassifier, calibrate_online_rejector, online_patterns
 from qbot_lab.diagnosis.open_set import UNKNOWN, Rejector, check_alpha, fit_rejector, patterns
 from qbot_lab.diagnosis.training.config import TrainingConfig
 from qbot_lab.diagnosis.training.dagger import train
@@ -81,6 +82,35 @@ def test_open_set_scores_every_method_against_the_zoo(trained, capsys):
     assert "unknown (AUROC)" in capsys.readouterr().out
     before = (out / "open_set.json").read_bytes()
     assert main(argv) == 0 and (out / "open_set.json").read_bytes() == before  # the runs are kept, same answer
+
+
+@pytest.mark.slow
+def test_the_online_pattern_of_a_whole_run_is_its_per_run_pattern(trained):
+    novice = load_model(trained / "model")["dagger"]
+    runs = list(Dataset(trained / "d0"))
+    decided, online = online_patterns(novice, runs, evidence=runs[0].samples - novice.params.window)
+    per_run, offline = patterns(novice, runs)
+    healthy = len(novice.detectors)  # every robot's relative healthy norm: the same means
+    assert np.allclose(online[:, -healthy:], offline[:, -healthy:], atol=1e-5)
+    # located where those means are largest; the per-run pattern locates on every sample, first windows included
+    same = [novice.locate(run) == novice.detector_targets[int(np.argmax(row[-healthy:]))]
+            for run, row in zip(runs, online)]
+    assert sum(same) >= 0.75 * len(runs)
+    assert np.allclose(online[same], offline[same], atol=1e-5)
+    assert [d for d, s in zip(decided, same) if s] == [d for d, s in zip(per_run, same) if s]
+    _, early = online_patterns(novice, runs, evidence=20)  # what a closed-loop driver judges: 2 s of evidence
+    assert early.shape == online.shape and not np.allclose(early, online)
+    # the online answer, run by run, is the rejector's on those patterns, judged once the evidence is in
+    rejector = calibrate_online_rejector(novice, runs, evidence=20, alpha=0.2)
+    answers = rejector.answers(*online_patterns(novice, runs, evidence=20))
+    stream = OnlineClassifier(novice, 3, rejector=rejector, evidence=20)
+    steps = [stream.step(runs[0].v[:, k], runs[0].yaw_rate[:, k], runs[0].gyro[:, k], runs[0].msg_seq[:, k])
+             for k in range(runs[0].samples)]
+    assert [s.unknown for s in steps[: novice.params.window + 19]] == [False] * (novice.params.window + 19)
+    assert steps[-1].unknown == (answers[0] == UNKNOWN) and {s.unknown for s in steps[novice.params.window + 19:]} \
+        == {answers[0] == UNKNOWN}
+    with pytest.raises(QbotLabError, match="evidence"):
+        OnlineClassifier(novice, 3, rejector=rejector)
 
 
 @pytest.mark.parametrize("extra, message", [

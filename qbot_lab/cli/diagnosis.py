@@ -62,6 +62,14 @@ def register(commands) -> None:
     detect.add_argument("--commission", type=Path,
                         help="a dataset of 10 healthy runs of the robots themselves (the lab tier): "
                              "calibrated again on them alone, reported as a row of its own")
+    detect.add_argument("--unknown", type=float, metavar="ALPHA",
+                        help="also calibrate the online novices' unknown answer (unknown.json) to answer unknown on "
+                             "this share of known faults, in (0, 1), on training-tier runs of the known classes")
+    detect.add_argument("--unknown-per-class", type=int, default=100,
+                        help="with --unknown: training-tier runs per known class it is calibrated on (default 100)")
+    detect.add_argument("--evidence", type=float, default=2.0,
+                        help="with --unknown: seconds after the alarm the online answer judges (default 2, the "
+                             "closed loop's hold)")
     detect.set_defaults(handler=detect_command)
 
     add = commands.add_parser("add-class", help="add a fault class to a trained model by continuing DAgger")
@@ -136,8 +144,11 @@ def train_command(args: argparse.Namespace) -> None:
 
 
 def detect_command(args: argparse.Namespace) -> None:
-    from qbot_lab.diagnosis.detection import calibrate_methods, check_rate, healthy_runs
+    from qbot_lab.diagnosis.detection import calibrate_methods, calibration_runs, check_rate, healthy_runs
     from qbot_lab.diagnosis.models import load_model, write_detection
+    from qbot_lab.diagnosis.novice.online import calibrate_online_rejector
+    from qbot_lab.diagnosis.open_set import UNKNOWN_FILE, check_alpha, write_rejectors
+    from qbot_lab.study.open_set import smallest_calibration
 
     check_rate(args.rate)
     if args.hold < 1:
@@ -152,13 +163,33 @@ def detect_command(args: argparse.Namespace) -> None:
         if len(lab) != 10 or any(run.label != "none" for run in lab):
             raise QbotLabError(f"--commission takes 10 healthy runs (class none); {args.commission} holds "
                                f"{len(lab)} runs of {', '.join(sorted({run.label for run in lab}))}")
+    if args.unknown is not None:
+        check_alpha(args.unknown)
+        evidence = int(round(args.evidence / model.config.sim.sample_time))
+        if not args.evidence > 0 or args.unknown_per_class < smallest_calibration(args.unknown):
+            raise QbotLabError(f"--evidence must be above 0 s and --unknown-per-class at least "
+                               f"{smallest_calibration(args.unknown)} for alpha {args.unknown:g}")
     runs = healthy_runs(model.config, args.runs, args.seed)
     detectors = calibrate_methods(model.classifiers, runs, args.rate, args.hold)
     if args.commission is not None:
         commissioned = calibrate_methods(model.classifiers, lab, args.rate, args.hold)
+    rejectors = {}
+    if args.unknown is not None:
+        known = [run for label in model.classes_
+                 for run in calibration_runs(model.config, label, args.unknown_per_class, args.seed)]
+        rejectors = {method: calibrate_online_rejector(model[method], known, detectors[method], evidence,
+                                                       args.unknown) for method in ("novice_d0", "dagger")}
     about = {"tier": "training", "runs": len(runs), "seed": args.seed, "rate_per_hour": args.rate,
              "hold": args.hold, "commission": str(args.commission) if commissioned else None}
     write_detection(args.model, detectors, about, commissioned)
+    if rejectors:
+        write_rejectors(args.model, rejectors, {"tier": "training", "alpha": args.unknown, "evidence": evidence,
+                                                "per_class": args.unknown_per_class, "seed": args.seed})
+        print(f"wrote {args.model / UNKNOWN_FILE}: unknown on {args.unknown:g} of known faults, judged on the "
+              f"{evidence} samples after the alarm")
+    elif (args.model / UNKNOWN_FILE).exists():  # judged on the alarms of the detectors just replaced
+        (args.model / UNKNOWN_FILE).unlink()
+        print(f"removed {args.model / UNKNOWN_FILE}: calibrated on the detectors replaced (add --unknown)")
     for name, found in (("training tier", detectors), ("commissioned", commissioned or {})):
         for method, detector in found.items():
             print(f"{name:>13} {method:<26} threshold {detector.threshold:7.3f}  (healthy maxima: largest "

@@ -92,6 +92,9 @@ def register(commands) -> None:
     loop.add_argument("--no-latch", action="store_true",
                       help="let a held fault decision change again (default: kept once held, as its policy changes "
                            "what the classifier sees)")
+    loop.add_argument("--zoo", default="",
+                      help="comma-separated fault-zoo classes the model does not know, run beside its own (the "
+                           "right decision for them is unknown: qbot-lab detect --unknown; default none)")
     loop.add_argument("--no-video", action="store_true", help="skip the example video")
     loop.add_argument("--workers", type=int, default=os.cpu_count() or 1,
                       help="MuJoCo threads here, or Dask workers of a local cluster (default: all cores)")
@@ -250,7 +253,8 @@ def closed_loop_command(args: argparse.Namespace) -> None:
         raise QbotLabError(f"--workers must be at least 1, got {args.workers}")
     engine = make_executor(args.executor, args.workers, args.scheduler) if args.executor == "dask" else None
     closed_loop(args.model, args.out, per_class=args.per_class, seed=args.seed, hold=args.hold,
-                latch=not args.no_latch, threads=args.workers, progress=print, executor=engine)
+                latch=not args.no_latch, threads=args.workers, progress=print, executor=engine,
+                zoo=[name for name in args.zoo.split(",") if name])
     if not args.no_video:
         from qbot_lab.viz.loop_video import example_video
 

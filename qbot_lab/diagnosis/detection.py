@@ -29,9 +29,9 @@ import numpy as np
 from qbot_lab.errors import QbotLabError
 from qbot_lab.runs import Run
 
-__all__ = ["Detector", "statistic", "held", "calibrate", "first_alarm", "site_decisions", "diagnose",
-           "score_detection", "format_detection", "plot_roc", "healthy_runs", "calibrate_methods", "DETECTING",
-           "DEFAULT_RATE", "DEFAULT_HOLD", "check_rate"]
+__all__ = ["Detector", "statistic", "held", "calibrate", "first_alarm", "site_decisions", "since_alarm", "diagnose",
+           "score_detection", "format_detection", "plot_roc", "healthy_runs", "calibration_runs", "calibrate_methods",
+           "DETECTING", "DEFAULT_RATE", "DEFAULT_HOLD", "check_rate"]
 
 #: False alarms per hour of platoon operation the threshold is calibrated to, unless told otherwise.
 DEFAULT_RATE = 0.1
@@ -154,24 +154,36 @@ class _Evidence:
     def __init__(self, classifier: Any, run: Run):
         self.classifier, self.run = classifier, run
         self.values = statistic(classifier, run)
+        self._decided: dict[int, str] = {}
 
     @functools.cached_property
     def sites(self) -> tuple[np.ndarray, np.ndarray]:
         return site_decisions(self.classifier, self.run)
 
-    @functools.cached_property
-    def decided(self) -> str:
+    def decided(self, alarm: int) -> str:
+        """The class decided on the run from ``alarm`` on (:func:`since_alarm`), once per start sample."""
         from qbot_lab.diagnosis.scoring import decide
 
-        return decide(self.classifier.run_scores(self.run), self.classifier.classes_)
+        start = since_alarm(self.classifier, self.run, alarm)
+        if start not in self._decided:
+            self._decided[start] = decide(self.classifier.run_scores(self.run, since=start), self.classifier.classes_)
+        return self._decided[start]
 
     def verdict(self, detector: Detector) -> dict[str, Any]:
         """:func:`diagnose`'s answer for ``detector``."""
         alarm = detector.alarm(self.values)
         if alarm is None:
             return {"alarm": None, "alarm_s": None, "class": "healthy", "member": None}
-        return {"alarm": alarm, "alarm_s": float(self.run.t[alarm]), "class": self.decided,
+        return {"alarm": alarm, "alarm_s": float(self.run.t[alarm]), "class": self.decided(alarm),
                 "member": located_member(self.sites[1][alarm:])}
+
+
+def since_alarm(classifier: Any, run: Run, alarm: int) -> int:
+    """The sample a detected run is classified from (the windows that begin there or later): its alarm, so that
+    the healthy stretch before a fault's onset does not enter the class (a delay that begins mid-run looks
+    healthy, not delayed, before it); earlier only where fewer than two of the classifier's windows follow."""
+    window = classifier.window if hasattr(classifier, "window") else classifier.params.window
+    return max(0, min(alarm, run.samples - 2 * window))
 
 
 def located_member(robots: np.ndarray) -> int | None:
@@ -182,7 +194,8 @@ def located_member(robots: np.ndarray) -> int | None:
 
 def diagnose(classifier: Any, detector: Detector, run: Run) -> dict[str, Any]:
     """Healthy or faulty, and since when: the first alarm (its sample and time in s; None: healthy throughout),
-    then the class (the classifier's per-run decision) and the member most samples after the alarm locate it
+    then the class (the classifier's per-run decision on the run from the alarm on, :func:`since_alarm`) and the
+    member most samples after the alarm locate it
     at."""
     return _Evidence(classifier, run).verdict(detector)
 
@@ -316,13 +329,18 @@ CALIBRATION_SEED = 7_000_003
 
 def healthy_runs(config: Any, count: int, seed: int = 0, threads: int = 2) -> list[Run]:
     """``count`` healthy runs of ``config``'s tier and platform, with run seeds of their own."""
+    if isinstance(count, bool) or not isinstance(count, int) or count < 10:
+        raise QbotLabError(f"calibrating takes at least 10 healthy runs, got {count!r}")
+    return calibration_runs(config, "none", count, seed, threads)
+
+
+def calibration_runs(config: Any, label: str, count: int, seed: int = 0, threads: int = 2) -> list[Run]:
+    """``count`` runs of class ``label`` of ``config``'s tier and platform, with run seeds of their own."""
     from qbot_lab.data.dataset import run_seed
     from qbot_lab.data.platforms import platform_of, simulator
 
-    if isinstance(count, bool) or not isinstance(count, int) or count < 10:
-        raise QbotLabError(f"calibrating takes at least 10 healthy runs, got {count!r}")
-    seeds = [run_seed(CALIBRATION_SEED + seed, "none", i) for i in range(count)]
-    return simulator(platform_of(config), threads)(config.replace(fault={"name": "none"}), seeds)
+    seeds = [run_seed(CALIBRATION_SEED + seed, label, i) for i in range(count)]
+    return simulator(platform_of(config), threads)(config.replace(fault={"name": label}), seeds)
 
 
 def calibrate_methods(classifiers: dict[str, Any], runs: Sequence[Run], rate: float = DEFAULT_RATE,

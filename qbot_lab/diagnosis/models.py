@@ -1,7 +1,8 @@
 """A trained model folder (``qbot-lab train``): its format, its experts and novices loaded safely, and scoring.
 
 A model folder holds ``expert.json`` (both experts' taps, the D0 experiment's configuration and platform),
-``detection.json`` where a detector has been calibrated for it (``qbot-lab detect``), ``novice_d0.{pt,json}``,
+``detection.json`` where a detector has been calibrated for it (``qbot-lab detect``), ``unknown.json`` where
+the novices' online unknown answer has been too (``qbot-lab detect --unknown``), ``novice_d0.{pt,json}``,
 ``round-NNN.{pt,json}`` per DAgger epoch, ``dagger.{pt,json}`` (the final DAgger novice; ``novice.{pt,json}`` in
 folders of earlier versions), ``aggregate-NNN.json`` (which rollout samples each epoch added), ``log.json`` and
 ``dagger.png``. Checkpoints are ``state_dict`` plus JSON, loaded with ``weights_only=True``."""
@@ -16,7 +17,9 @@ from typing import Any
 from qbot_lab.data.platforms import config_from_mapping
 from qbot_lab.diagnosis.expert.classifier import TransmissibilityExpert
 from qbot_lab.diagnosis.novice.causal import CheckpointError, Novice
+from qbot_lab.diagnosis.open_set import read_rejectors
 from qbot_lab.diagnosis.scoring import decide, score, score_positions
+from qbot_lab.folders import read_kind
 from qbot_lab.runs import UNLABELLED, Run, fault_member, write_bytes
 
 __all__ = ["Model", "load_model", "check_compatible", "current_keys", "evaluate_model", "experiment_config",
@@ -91,9 +94,12 @@ class Model(Mapping):
     """
 
     def __init__(self, classifiers: dict[str, Any], config: Any, folder: Path | None = None,
-                 detectors: dict[str, Any] | None = None, commissioned: dict[str, Any] | None = None):
+                 detectors: dict[str, Any] | None = None, commissioned: dict[str, Any] | None = None,
+                 rejectors: dict[str, Any] | None = None, evidence: int = 0):
         self.classifiers, self.config, self.folder = dict(classifiers), config, folder
         self.detectors, self.commissioned = dict(detectors or {}), dict(commissioned or {})
+        #: the novices' online unknown answers (``qbot-lab detect --unknown``) and the samples they judge
+        self.rejectors, self.evidence = dict(rejectors or {}), int(evidence)
         self.log: dict[str, Any] | None = None
 
     def __getitem__(self, method: str):
@@ -132,7 +138,7 @@ class Model(Mapping):
         """An online classifier of ``method`` (a novice) for live samples: ``step(v, yaw_rate)`` per sample, each
         of shape (robots,), or (runs, robots) with ``runs`` > 1, returns the decision so far
         (:class:`~qbot_lab.diagnosis.novice.online.OnlineClassifier`), with the model's calibrated detector where
-        it has one (``decision.detected``)."""
+        it has one (``decision.detected``) and its unknown answer where it has one (``decision.unknown``)."""
         from qbot_lab.diagnosis.novice.online import OnlineClassifier
 
         novice = self._method(method)
@@ -140,7 +146,9 @@ class Model(Mapping):
             raise CheckpointError(f"{method} is an offline expert: only the novices classify online")
         platoon = self.config.platoon  # the testbed's robots, or the CAV platoon's vehicles
         robots = platoon.robots if hasattr(platoon, "robots") else len(platoon.models)
-        return OnlineClassifier(novice, robots=robots, runs=runs, detector=self.detectors.get(method))
+        rejector = self.rejectors.get(method)
+        return OnlineClassifier(novice, robots=robots, runs=runs, detector=self.detectors.get(method),
+                                rejector=rejector, evidence=self.evidence if rejector is not None else 0)
 
     def evaluate(self, runs: Sequence[Run]) -> dict[str, Any]:
         """Every classifier on labelled ``runs``, as :func:`evaluate_model`."""
@@ -198,8 +206,9 @@ def load_model(folder: Path) -> Model:
         "dagger": Novice.load(folder, "dagger"),
     }
     detectors, commissioned = read_detection(folder)
+    rejectors, about = read_rejectors(folder)
     return Model(classifiers, config_from_mapping(saved["experiment"], saved.get("platform", "qbot")), folder,
-                 detectors, commissioned)
+                 detectors, commissioned, rejectors, int(about.get("evidence", 0)))
 
 
 #: A model folder's calibrated detectors (``qbot-lab detect``).
@@ -221,17 +230,11 @@ def read_detection(folder: Path) -> tuple[dict[str, Any], dict[str, Any]]:
     """The detectors of ``detection.json`` (empty where the model has none): calibrated, commissioned."""
     from qbot_lab.diagnosis.detection import Detector
 
-    path = Path(folder) / DETECTION_FILE
-    if not path.is_file():
-        return {}, {}
-    try:
-        data = json.loads(path.read_text(encoding="utf-8"))
-        if data.get("kind") != "qbot_lab.detection":
-            raise KeyError("kind")
-        return ({k: Detector.from_json(v) for k, v in data["methods"].items()},
-                {k: Detector.from_json(v) for k, v in data.get("commissioned", {}).items()})
-    except (json.JSONDecodeError, UnicodeDecodeError, KeyError, TypeError, AttributeError) as exc:
-        raise CheckpointError(f"{path} is not a detector file (corrupt, or lacks {exc})") from None
+    found = read_kind(Path(folder) / DETECTION_FILE, "qbot_lab.detection", lambda data: (
+        {k: Detector.from_json(v) for k, v in data["methods"].items()},
+        {k: Detector.from_json(v) for k, v in data.get("commissioned", {}).items()}), "a detector file",
+        CheckpointError)
+    return found if found is not None else ({}, {})
 
 
 def evaluate_model(model: Model | Path, runs: Sequence[Run]) -> dict[str, Any]:

@@ -19,18 +19,22 @@ the known classes (commissioning): on another tier than its calibration runs' th
 
 from __future__ import annotations
 
+import json
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from qbot_lab.diagnosis.scoring import decide
 from qbot_lab.errors import QbotLabError
-from qbot_lab.runs import Run
+from qbot_lab.folders import read_kind
+from qbot_lab.runs import Run, write_bytes
 
-__all__ = ["UNKNOWN", "DEFAULT_ALPHA", "check_alpha", "patterns", "Rejector", "calibrate_rejector",
-           "fit_rejector"]
+__all__ = ["UNKNOWN", "DEFAULT_ALPHA", "check_alpha", "patterns", "residual_pattern", "Rejector",
+           "calibrate_rejector", "fit_rejector", "UNKNOWN_FILE",
+           "write_rejectors", "read_rejectors"]
 
 #: The answer for a run that fits none of the known classes.
 UNKNOWN = "unknown"
@@ -72,9 +76,14 @@ def _pattern(classifier: Any, run: Run) -> tuple[str, np.ndarray]:
         window = classifier.params.window
         healthy = np.array([norms[d][window:].mean() / level
                             for d, level in zip(classifier.detectors, classifier.detector_levels_)])
-    # a class closed on this run (a gated hypothesis) has an infinite norm: held at a large finite one
-    row = np.log(np.clip(np.r_[scores, healthy], 1e-12, 1e6))
-    return decide(scores, classifier.classes_), row
+    return decide(scores, classifier.classes_), residual_pattern(scores, healthy)
+
+
+def residual_pattern(scores: np.ndarray, healthy: np.ndarray) -> np.ndarray:
+    """The log residual pattern of mean class norms ``scores`` at the located robot and every robot's mean healthy
+    norm relative to its level ``healthy``; a class closed on the run (a gated hypothesis, an infinite norm) is
+    held at a large finite one."""
+    return np.log(np.clip(np.r_[scores, healthy], 1e-12, 1e6))
 
 
 def _transmissibility(classifier: Any) -> bool:
@@ -193,3 +202,26 @@ def _gaussians(decided: Sequence[str], evidence: np.ndarray, alpha: float, ridge
         means[label] = rows.mean(axis=0).tolist()
         precisions[label] = np.linalg.inv(covariance + ridge * np.eye(rows.shape[1])).tolist()
     return Rejector({}, alpha, means, precisions)
+
+
+#: A model folder's unknown answer for its online novices (``qbot-lab detect --unknown``).
+UNKNOWN_FILE = "unknown.json"
+
+
+def write_rejectors(folder: Path, rejectors: dict[str, Rejector], about: dict[str, Any]) -> None:
+    """Write ``unknown.json`` into a model folder: the online unknown answer per novice and how it was
+    calibrated (``about``: its ``evidence`` in samples, the runs, alpha)."""
+    data = {"kind": "qbot_lab.unknown", "schema_version": 1, "calibration": about,
+            "methods": {key: rejector.to_json() for key, rejector in rejectors.items()}}
+    write_bytes(Path(folder) / UNKNOWN_FILE, json.dumps(data, indent=1).encode())
+
+
+def read_rejectors(folder: Path) -> tuple[dict[str, Rejector], dict[str, Any]]:
+    """The online unknown answers of a model folder's ``unknown.json`` (empty where it has none) and how they were
+    calibrated."""
+    def parse(data: dict) -> tuple[dict[str, Rejector], dict[str, Any]]:
+        about = dict(data["calibration"], evidence=int(data["calibration"]["evidence"]))
+        return {key: Rejector.from_json(value) for key, value in data["methods"].items()}, about
+
+    found = read_kind(Path(folder) / UNKNOWN_FILE, "qbot_lab.unknown", parse, "an unknown-answer file")
+    return found if found is not None else ({}, {})

@@ -21,7 +21,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from qbot_lab.errors import QbotLabError
-from qbot_lab.loop.policies import Decision
+from qbot_lab.loop.policies import Decision, RangeOnly
 from qbot_lab.sim.experiment import Observation
 
 __all__ = ["Driver", "NoMitigation", "Oracle", "ClassifierDriver", "HOLD"]
@@ -88,7 +88,9 @@ class ClassifierDriver(Driver):
         (:class:`~qbot_lab.diagnosis.novice.online.OnlineClassifier`): ``step_runs(v, yaw_rate, gyro, seq=...)``
         (the loop feeds the encoders' and the gyros' yaw rates and the followers' message sequence numbers),
         ``classes``, ``window`` (samples); with a ``detector``, its ``alarms``, and a run's decisions act only
-        once it has raised one. It is called at
+        once it has raised one; with a ``rejector`` (an online unknown answer), its ``evidence_ready`` and
+        ``unknown``, and a fault decision waits for the evidence, then is ``unknown`` (every follower on range)
+        where the answer says so. It is called at
         every :meth:`reset`, so a novice in training is used with its weights of the moment.
     name : str
         The driver's name in results (``novice_d0``, ``dagger``).
@@ -124,10 +126,14 @@ class ClassifierDriver(Driver):
         if self._k < self._online.window:  # the first residual window is not full yet
             return self._held
         classes = self._online.classes
+        # with an unknown answer, a fault decision waits for the evidence it judges
+        judged = getattr(self._online, "rejector", None) is not None
+        ready, unknown = (self._online.evidence_ready, self._online.unknown) if judged else (None, None)
         for run in np.flatnonzero(self._streak >= self.hold):
-            if (self.latch and self._held[run].label != "none") or (detected is not None and not detected[run]):
+            if (self.latch and self._held[run].label != "none") or (detected is not None and not detected[run]) \
+                    or (judged and not ready[run]):
                 continue
-            decided = Decision(classes[index[run]], int(robot[run]))
+            decided = Decision(RangeOnly.fault if judged and unknown[run] else classes[index[run]], int(robot[run]))
             if decided != self._held[run]:
                 self._held = list(self._held)
                 self._held[run] = decided

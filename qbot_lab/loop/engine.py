@@ -84,10 +84,11 @@ def spacing_errors(batch: LoopRuns) -> tuple[np.ndarray, np.ndarray]:
     return centre - spacing * batch.gap_scale[:, None, :], centre - 2 * batch.base_radius
 
 
-def loop_scores(batch: LoopRuns, window: int) -> dict[str, float]:
-    """The five scores of one class under one driver (see the module's docstring)."""
+def loop_scores(batch: LoopRuns, window: int, truth: str | None = None) -> dict[str, float]:
+    """The five scores of one class under one driver (see the module's docstring); ``truth``: the decision that is
+    right (default: the runs' class; ``unknown`` for a fault the driver's classifier was not trained on)."""
     error, bumper = spacing_errors(batch)
-    truth = batch.runs[0].label
+    truth = batch.runs[0].label if truth is None else truth
     held = np.array([[d.label == truth for d in row] for row in batch.decisions])  # (samples, runs)
     acted = np.array([[d.label != "none" for d in row] for row in batch.decisions])
     return {"spacing_rms": float(np.sqrt(np.mean(error**2))), "closest": float(bumper.min()),

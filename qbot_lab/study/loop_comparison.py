@@ -7,13 +7,14 @@ from __future__ import annotations
 
 import functools
 import json
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from pathlib import Path
 
 import numpy as np
 
 from qbot_lab.loop.engine import loop_scores, loop_seeds, run_closed_loop, spacing_errors
 from qbot_lab.loop.drivers import ClassifierDriver, Driver, NoMitigation, Oracle
+from qbot_lab.diagnosis.open_set import UNKNOWN
 from qbot_lab.errors import QbotLabError
 from qbot_lab.folders import claim_folder, read_json
 from qbot_lab.runs import write_bytes
@@ -35,34 +36,44 @@ def make_driver(name: str, model: Path, sample_time: float, hold: float, robots:
     if name == "oracle":
         return Oracle()
     from qbot_lab.diagnosis.models import read_detection
+    from qbot_lab.diagnosis.open_set import read_rejectors
 
     novice = Novice.load(model, "novice_d0" if name == "novice_d0" else "dagger")
     detector = read_detection(model)[0].get(name)  # with one calibrated, the driver acts on detected faults alone
-    return ClassifierDriver(functools.partial(OnlineClassifier, novice, robots, detector=detector), name,
-                            sample_time, hold, latch)
+    rejectors, about = read_rejectors(model)  # with one calibrated, it may answer unknown
+    rejector = rejectors.get(name)
+    return ClassifierDriver(functools.partial(OnlineClassifier, novice, robots, detector=detector, rejector=rejector,
+                                              evidence=int(about["evidence"]) if rejector else 0),
+                            name, sample_time, hold, latch)
 
 
 def closed_loop(model: Path, out: Path, per_class: int = 40, seed: int = 0, hold: float = 2.0, latch: bool = True,
-                threads: int = 2, progress: Callable[[str], None] | None = None, executor=None) -> dict:
-    """Every class of ``model`` and healthy runs under each of :data:`DRIVERS`, ``per_class`` held-out runs each;
-    writes ``closed_loop.json`` and ``spacing.png`` into ``out``. Each (driver, class) batch runs here on
-    ``threads`` MuJoCo threads, or as a task of ``executor`` (:mod:`qbot_lab.data.executors`; the same results),
+                threads: int = 2, progress: Callable[[str], None] | None = None, executor=None,
+                zoo: Sequence[str] = ()) -> dict:
+    """Every class of ``model``, the fault-zoo classes ``zoo`` it does not know (for them the right decision is
+    ``unknown``) and healthy runs under each of :data:`DRIVERS`, ``per_class`` held-out runs each; writes
+    ``closed_loop.json`` and ``spacing.png`` into ``out``. Each (driver, class) batch runs here on ``threads``
+    MuJoCo threads, or as a task of ``executor`` (:mod:`qbot_lab.data.executors`; the same results),
     and is kept in ``out/parts`` as it finishes, so an interrupted call resumes; ``out/asked.json`` holds the
     settings, and a folder asked otherwise is refused."""
     from qbot_lab.data.executors import InlineExecutor
-    from qbot_lab.diagnosis.models import experiment_config
+    from qbot_lab.diagnosis.models import experiment_config, read_detection
+    from qbot_lab.diagnosis.open_set import read_rejectors
     from qbot_lab.diagnosis.novice.causal import Novice
 
     say = progress or (lambda text: None)
     out, model = Path(out), Path(model)
     config = experiment_config(model)
     novice = Novice.load(model, "dagger")
-    classes, window = list(novice.classes_) + ["none"], novice.params.window  # the healthy runs last
-    settings = {"per_class": per_class, "seed": seed, "hold_s": hold, "latch": latch}
+    check_zoo(zoo, novice.classes_)
+    read_detection(model), read_rejectors(model)  # a corrupt calibration is refused before the folder is claimed
+    classes, window = [*novice.classes_, *zoo, "none"], novice.params.window  # the healthy runs last
+    settings = {"per_class": per_class, "seed": seed, "hold_s": hold, "latch": latch, **({"zoo": list(zoo)} if zoo
+                                                                                          else {})}
     asked = {**settings, "model": str(model.resolve())}
     with executor if executor is not None else InlineExecutor() as engine:  # reached before anything is written
         if claim_folder(out, "asked.json", asked, "closed-loop study", QbotLabError,
-                        differs="another model, per-class count, seed, hold or latch") is None:
+                        differs="another model, per-class count, seed, hold, latch or zoo") is None:
             write_bytes(out / "asked.json", json.dumps({"asked": asked}).encode())
         (out / "parts").mkdir(exist_ok=True)
         parts = {(name, label): read_json(out / "parts" / f"{name}-{label}.json") for name in DRIVERS
@@ -71,7 +82,7 @@ def closed_loop(model: Path, out: Path, per_class: int = 40, seed: int = 0, hold
         drivers = {name: make_driver(name, model, config.sim.sample_time, hold, config.platoon.robots, latch)
                    for name in DRIVERS if any((name, label) not in parts for label in classes)}  # each read once
         tasks = [(name, label, config, drivers[name], loop_seeds(seed, label, per_class),
-                  1 if executor is not None else threads, window, settings)
+                  1 if executor is not None else threads, window, settings, UNKNOWN if label in zoo else label)
                  for name in DRIVERS for label in classes if (name, label) not in parts]
         for name, label, saved in engine.map_unordered(_loop_part, tasks):
             write_bytes(out / "parts" / f"{name}-{label}.json", json.dumps(saved).encode())
@@ -88,12 +99,23 @@ def closed_loop(model: Path, out: Path, per_class: int = 40, seed: int = 0, hold
     return results
 
 
+def check_zoo(zoo: Sequence[str], known: Sequence[str]) -> None:
+    """Refuse a zoo class that is no fault class of the testbed, or one the model knows."""
+    from qbot_lab.sim.faults import fault_names
+
+    for name in zoo:
+        if name not in fault_names() or name == "none":
+            raise QbotLabError(f"unknown zoo class {name!r}; the testbed's faults: {', '.join(fault_names())}")
+        if name in known:
+            raise QbotLabError(f"{name!r} is one of the model's classes, not unknown to it")
+
+
 def _loop_part(task) -> tuple[str, str, dict]:
     """One (driver, class) batch of the closed loop (an executor's task): its scores and spacing error."""
-    name, label, config, driver, seeds, threads, window, settings = task
+    name, label, config, driver, seeds, threads, window, settings, right = task
     batch = run_closed_loop(config.replace(fault={"name": label}), seeds, driver, threads)
     error, _ = spacing_errors(batch)
-    return name, label, {"settings": settings, "scores": loop_scores(batch, window),
+    return name, label, {"settings": settings, "scores": loop_scores(batch, window, right),
                          "rms_over_time": np.sqrt(np.mean(error**2, axis=(0, 1))).tolist()}
 
 

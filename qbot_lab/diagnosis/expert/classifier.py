@@ -271,20 +271,22 @@ class TransmissibilityExpert:
             rows.append(np.min(norms, axis=0) if candidates else np.full(run.samples, np.inf))
         return np.stack(rows)
 
-    def locate(self, run: Run) -> int | None:
-        """The robot the fault is located at (None without detectors)."""
+    def locate(self, run: Run, since: int = 0) -> int | None:
+        """The robot the fault is located at (None without detectors), from the windows that begin at sample
+        ``since`` or later."""
         if not self.detectors_:
             return None
-        return self.detectors_[int(np.argmax(np.nanmean(self.anomaly(run), axis=1)))].target
+        return self.detectors_[int(np.argmax(np.nanmean(self.anomaly(run)[:, since:], axis=1)))].target
 
-    def run_scores(self, run: Run) -> np.ndarray:
-        """Per class, the mean residual norm over the run at the located robot: the per-run decision's basis."""
-        return self.verdict(run)[0]
+    def run_scores(self, run: Run, since: int = 0) -> np.ndarray:
+        """Per class, the mean residual norm over the run at the located robot: the per-run decision's basis;
+        with ``since``, over the windows that begin at that sample or later."""
+        return self.verdict(run, since)[0]
 
-    def verdict(self, run: Run) -> tuple[np.ndarray, int | None]:
+    def verdict(self, run: Run, since: int = 0) -> tuple[np.ndarray, int | None]:
         """The per-run decision's basis (:meth:`run_scores`) and the robot it is located at (:meth:`locate`)."""
-        target = self.locate(run)
-        return np.nanmean(self.class_norms(run, target, per_sample=False), axis=1), target
+        target = self.locate(run, since)
+        return np.nanmean(self.class_norms(run, target, per_sample=False)[:, since:], axis=1), target
 
     def located_norms(self, run: Run) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Per sample, the class norms at the robot located on the window k .. k + w (classes, N), that robot

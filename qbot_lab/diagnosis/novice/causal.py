@@ -301,10 +301,11 @@ class Novice:
         run's :meth:`group_norms` ``norms`` where given)."""
         return np.argmin(self.class_norms(run, per_sample=True, norms=norms), axis=0)
 
-    def run_scores(self, run: Run, norms: dict[Site, np.ndarray] | None = None) -> np.ndarray:
+    def run_scores(self, run: Run, norms: dict[Site, np.ndarray] | None = None, since: int = 0) -> np.ndarray:
         """Per class, the mean norm over the run (located once per run): the per-run decision's basis (from
-        the run's :meth:`group_norms` ``norms`` where given)."""
-        return self._run_scores(run, self.group_norms(run) if norms is None else norms)
+        the run's :meth:`group_norms` ``norms`` where given); with ``since``, over the run from that sample on
+        (located there, the norms of the windows that begin there or later)."""
+        return self._run_scores(run, self.group_norms(run) if norms is None else norms, since)
 
     def locate(self, run: Run, norms: dict[Site, np.ndarray] | None = None) -> int | None:
         """The robot the per-run decision is located at: the detector's whose mean norm over the run, relative
@@ -321,8 +322,9 @@ class Novice:
         norms = self.group_norms(run)
         return self._run_scores(run, norms), self.locate(run, norms)
 
-    def _run_scores(self, run: Run, norms: dict[Site, np.ndarray]) -> np.ndarray:
-        located = self._located_class_norms(self._gated(run, norms, per_sample=False), per_sample=False)
+    def _run_scores(self, run: Run, norms: dict[Site, np.ndarray], since: int = 0) -> np.ndarray:
+        gated = self._gated(run, norms, per_sample=False)
+        located = self._located_class_norms({site: norm[since:] for site, norm in gated.items()}, per_sample=False)
         return located[:, self.params.window :].mean(axis=1)
 
     def predict(self, runs: Sequence[Run]) -> list[str]:

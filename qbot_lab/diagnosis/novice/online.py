@@ -7,28 +7,35 @@ future sample. Its decisions equal :meth:`qbot_lab.diagnosis.novice.causal.Novic
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
 from qbot_lab.diagnosis.expert.classifier import Site
+from qbot_lab.diagnosis.open_set import DEFAULT_ALPHA, UNKNOWN, Rejector, check_alpha, fit_rejector, residual_pattern
+from qbot_lab.diagnosis.operators.fir import check_runs
 from qbot_lab.diagnosis.operators.holds import HoldReader
 from qbot_lab.errors import QbotLabError
 from qbot_lab.diagnosis.novice.causal import Novice
+from qbot_lab.runs import Run
 
-__all__ = ["OnlineDecision", "OnlineClassifier", "step_times"]
+__all__ = ["OnlineDecision", "OnlineClassifier", "online_patterns", "calibrate_online_rejector", "step_times"]
 
 
 @dataclass(frozen=True)
 class OnlineDecision:
-    """One step's output: the decided class, its index, every class's residual norm, the located robot, and,
-    with a calibrated detector, whether a fault has been detected by now (None without one)."""
+    """One step's output: the decided class, its index, every class's residual norm, the located robot, with a
+    calibrated detector whether a fault has been detected by now, and with an unknown answer whether the fault
+    fits none of the known classes (each None without one)."""
 
     label: str
     index: int
     norms: np.ndarray
     robot: int
     detected: bool | None = None
+    unknown: bool | None = None
 
 
 class OnlineClassifier:
@@ -53,10 +60,20 @@ class OnlineClassifier:
     detector : Detector, optional
         A calibrated detector (:mod:`qbot_lab.diagnosis.detection`): each step then says whether a fault has been
         detected, at the sample :func:`~qbot_lab.diagnosis.detection.first_alarm` finds on the whole run.
+    rejector : Rejector, optional
+        The online unknown answer (:func:`calibrate_online_rejector`): once a run's
+        ``evidence`` samples are in, :attr:`unknown` says whether its residual pattern fits none of the known
+        classes (``unknown@member``).
+    evidence : int
+        Samples a run's residual pattern (:meth:`patterns`, what the unknown answer judges) is averaged over: those
+        from its alarm on (from the first full window, without a detector); 0: none kept.
     """
 
-    def __init__(self, novice: Novice, robots: int = 3, runs: int = 1, detector=None):
-        self.detector = detector
+    def __init__(self, novice: Novice, robots: int = 3, runs: int = 1, detector=None, rejector=None,
+                 evidence: int = 0):
+        if rejector is not None and evidence < 1:
+            raise QbotLabError("an online unknown answer needs the evidence samples it was calibrated on")
+        self.detector, self.rejector, self.evidence = detector, rejector, int(evidence)
         net = novice.net
         self.classes = novice.classes_
         self.window, self.robots, self.runs = novice.params.window, robots, runs
@@ -163,6 +180,10 @@ class OnlineClassifier:
         self._k = 0
         self._above = np.zeros(self.runs, dtype=int)  # samples in a row the statistic has held the threshold
         self._alarm = np.full(self.runs, -1)  # the sample of each run's first alarm, -1 before it
+        self._evidence_sums = np.zeros_like(self._norms)  # each norm's sum over the evidence samples so far
+        self._evidence_count = np.zeros(self.runs, dtype=int)
+        self._unknown = np.zeros(self.runs, dtype=bool)  # each run's answer, judged once its evidence is in
+        self._judged = np.zeros(self.runs, dtype=bool)
 
     def step(self, v: np.ndarray, yaw_rate: np.ndarray, gyro: np.ndarray | None = None,
              seq: np.ndarray | None = None) -> OnlineDecision:
@@ -177,7 +198,39 @@ class OnlineClassifier:
         class_norms = self._norms.reshape(-1)[self._class_rows[:, located]]
         index = int(np.argmin(class_norms))
         detected = None if self.detector is None else bool(self._alarm[0] >= 0)
-        return OnlineDecision(self.classes[index], index, class_norms, int(self._targets[located]), detected)
+        unknown = None if self.rejector is None else bool(self.unknown[0])
+        return OnlineDecision(self.classes[index], index, class_norms, int(self._targets[located]), detected,
+                              unknown)
+
+    @property
+    def evidence_ready(self) -> np.ndarray:
+        """Per run, whether its residual pattern holds all its :attr:`evidence` samples (then it is fixed)."""
+        return self._evidence_count >= max(self.evidence, 1)
+
+    @property
+    def unknown(self) -> np.ndarray:
+        """Per run, whether the unknown answer judged its evidence to fit none of the known classes (False before
+        its evidence is in, and without a rejector); judged once per run, the pattern being fixed from then."""
+        if self.rejector is not None:
+            fresh = self.evidence_ready & ~self._judged
+            if fresh.any():
+                decided, rows = self.patterns()
+                answers = self.rejector.answers([decided[r] for r in np.flatnonzero(fresh)], rows[fresh])
+                self._unknown[fresh] = [answer == UNKNOWN for answer in answers]
+                self._judged |= fresh
+        return self._unknown.copy()
+
+    def patterns(self) -> tuple[list[str], np.ndarray]:
+        """Per run, the class decided on its evidence samples and its residual pattern there, (runs, classes +
+        robots): :func:`qbot_lab.diagnosis.open_set.residual_pattern` of the mean class norms at the robot whose
+        mean relative healthy norm is largest and of every robot's, as the per-run pattern is of the whole run."""
+        with np.errstate(invalid="ignore", divide="ignore"):
+            means = self._evidence_sums / self._evidence_count
+        anomaly = means[self._detector_rows] / self._levels
+        located = np.argmax(anomaly, axis=0)
+        scores = means[self._class_rows[:, located], self._columns]  # (classes, runs)
+        decided = [self.classes[i] for i in np.argmin(scores, axis=0)]
+        return decided, np.stack([residual_pattern(scores[:, r], anomaly[:, r]) for r in range(self.runs)])
 
     @property
     def alarms(self) -> np.ndarray:
@@ -247,6 +300,11 @@ class OnlineClassifier:
             self._above = np.where(above, self._above + 1, 0)
             self._alarm = np.where((self._alarm < 0) & (self._above >= self.detector.hold), self._k - 1,
                                    self._alarm)
+        if self.evidence:
+            started = self._alarm >= 0 if self.detector is not None else np.full(self.runs, self._k > self.window)
+            counted = started & (self._evidence_count < self.evidence)
+            self._evidence_sums[:, counted] += self._norms[:, counted]
+            self._evidence_count += counted
 
     def _realigned_norms(self) -> None:
         """The delay-aware networks' norms (into the norms of this step): per lag, the residual against the
@@ -269,6 +327,37 @@ class OnlineClassifier:
         np.min(self._lag_sums, axis=1, out=self._lag_norms)
         np.sqrt(self._lag_norms, out=self._lag_norms)
         self._sums[self._realigned] = self._lag_norms
+
+
+def online_patterns(novice: Novice, runs: Sequence[Run], detector: Any = None,
+                    evidence: int = 20) -> tuple[list[str], np.ndarray]:
+    """``runs`` streamed through the novice's online classifier, all together: per run whose ``evidence`` samples
+    after its alarm (after its first full window, without a ``detector``) come before its end, the class decided
+    on them and its residual pattern there (:meth:`OnlineClassifier.patterns`), what the closed loop's drivers
+    judge; the other runs are left out."""
+    samples = check_runs(runs)
+    online = OnlineClassifier(novice, runs[0].robots, runs=len(runs), detector=detector, evidence=evidence)
+    v, yaw = np.stack([r.v for r in runs]), np.stack([r.yaw_rate for r in runs])
+    gyro = np.stack([r.gyro for r in runs]) if all(r.gyro is not None for r in runs) else None
+    seq = np.stack([r.msg_seq for r in runs])
+    for k in range(samples):
+        online.step_runs(v[:, :, k], yaw[:, :, k], None if gyro is None else gyro[:, :, k], seq=seq[:, :, k])
+    decided, rows = online.patterns()
+    ready = online.evidence_ready
+    return [label for label, keep in zip(decided, ready) if keep], rows[ready]
+
+
+def calibrate_online_rejector(novice: Novice, runs: Sequence[Run], detector: Any = None, evidence: int = 20,
+                              alpha: float = DEFAULT_ALPHA, folds: int = 5) -> Rejector:
+    """The online unknown answer of ``novice``: :func:`~qbot_lab.diagnosis.open_set.fit_rejector` on the
+    :func:`online_patterns` of held-out runs of its known classes (their labels are not read), so that it is
+    calibrated on the evidence it judges."""
+    check_alpha(alpha)
+    decided, evidence_rows = online_patterns(novice, runs, detector, evidence)
+    if len(decided) < folds:
+        raise QbotLabError(f"calibrating the online unknown answer needs at least {folds} known runs detected "
+                           f"{evidence} samples before their end, got {len(decided)}")
+    return fit_rejector(decided, evidence_rows, alpha, folds=folds)
 
 
 def step_times(novice: Novice, run) -> np.ndarray:
