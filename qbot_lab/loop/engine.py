@@ -13,7 +13,8 @@ Scores per class and driver, over runs, followers and samples:
 - ``closest``: the smallest bumper-to-bumper gap in m (centre distance minus two base radii);
 - ``collisions``: runs in which any two neighbours touched (a bumper gap at or below 0);
 - ``correct_decisions``: the share of samples, from the first full residual window on, at which the held
-  decision is the run's true class (``none`` never decides a fault; ``oracle`` is right by construction);
+  decision is the run's true class, or ``unknown`` for a fault the classifier was not trained on (``none``
+  never decides a fault; ``oracle`` is right by construction, naming even such a fault);
 - ``mitigated``: runs in which the driver ordered a mitigation at any sample (on healthy runs, each one a
   platoon slowed or widened for nothing).
 """

@@ -82,7 +82,8 @@ def closed_loop(model: Path, out: Path, per_class: int = 40, seed: int = 0, hold
         drivers = {name: make_driver(name, model, config.sim.sample_time, hold, config.platoon.robots, latch)
                    for name in DRIVERS if any((name, label) not in parts for label in classes)}  # each read once
         tasks = [(name, label, config, drivers[name], loop_seeds(seed, label, per_class),
-                  1 if executor is not None else threads, window, settings, UNKNOWN if label in zoo else label)
+                  1 if executor is not None else threads, window, settings,
+                  UNKNOWN if label in zoo and name != "oracle" else label)  # the oracle names even a zoo fault
                  for name in DRIVERS for label in classes if (name, label) not in parts]
         for name, label, saved in engine.map_unordered(_loop_part, tasks):
             write_bytes(out / "parts" / f"{name}-{label}.json", json.dumps(saved).encode())
@@ -120,16 +121,22 @@ def _loop_part(task) -> tuple[str, str, dict]:
 
 
 def plot_spacing(curves: dict, sample_time: float, path: Path) -> None:
-    """Spacing error (RMS over runs and followers) against time, one panel per class, one line per driver."""
+    """Spacing error (RMS over runs and followers) against time, one panel per class (four to a row), one line per
+    driver."""
     from qbot_lab.figures import pyplot, save_png
 
     plt = pyplot()
-    fig, axes = plt.subplots(1, len(curves), figsize=(3.2 * len(curves), 3.0), sharey=True, squeeze=False)
-    for ax, (label, drivers) in zip(axes[0], curves.items()):
+    columns = min(4, len(curves))
+    rows = -(-len(curves) // columns)
+    fig, axes = plt.subplots(rows, columns, figsize=(3.2 * columns, 2.8 * rows), sharey=True, squeeze=False)
+    for ax, (label, drivers) in zip(axes.flat, curves.items()):
         for name, rms in drivers.items():
             ax.plot(np.arange(len(rms)) * sample_time, rms, lw=1.0, label=name)
         ax.set(title="healthy" if label == "none" else f"class {label}", xlabel="time (s)")
-    axes[0, 0].set_ylabel("spacing error, RMS (m)")
-    axes[0, -1].legend(fontsize=7)
+    for ax in axes.flat[len(curves):]:
+        ax.set_axis_off()
+    for row in axes:
+        row[0].set_ylabel("spacing error, RMS (m)")
+    axes.flat[len(curves) - 1].legend(fontsize=7)
     fig.tight_layout()
     save_png(fig, path)
