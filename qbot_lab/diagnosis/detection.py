@@ -195,8 +195,7 @@ def located_member(robots: np.ndarray) -> int | None:
 def diagnose(classifier: Any, detector: Detector, run: Run) -> dict[str, Any]:
     """Healthy or faulty, and since when: the first alarm (its sample and time in s; None: healthy throughout),
     then the class (the classifier's per-run decision on the run from the alarm on, :func:`since_alarm`) and the
-    member most samples after the alarm locate it
-    at."""
+    member most samples after the alarm locate it at."""
     return _Evidence(classifier, run).verdict(detector)
 
 

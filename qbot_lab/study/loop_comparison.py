@@ -14,10 +14,11 @@ import numpy as np
 
 from qbot_lab.loop.engine import loop_scores, loop_seeds, run_closed_loop, spacing_errors
 from qbot_lab.loop.drivers import ClassifierDriver, Driver, NoMitigation, Oracle
-from qbot_lab.diagnosis.open_set import UNKNOWN
+from qbot_lab.diagnosis.open_set import UNKNOWN, read_rejectors
 from qbot_lab.errors import QbotLabError
 from qbot_lab.folders import claim_folder, read_json
 from qbot_lab.runs import write_bytes
+from qbot_lab.study.open_set import check_zoo
 
 __all__ = ["DRIVERS", "make_driver", "closed_loop", "plot_spacing"]
 
@@ -36,7 +37,6 @@ def make_driver(name: str, model: Path, sample_time: float, hold: float, robots:
     if name == "oracle":
         return Oracle()
     from qbot_lab.diagnosis.models import read_detection
-    from qbot_lab.diagnosis.open_set import read_rejectors
 
     novice = Novice.load(model, "novice_d0" if name == "novice_d0" else "dagger")
     detector = read_detection(model)[0].get(name)  # with one calibrated, the driver acts on detected faults alone
@@ -58,18 +58,18 @@ def closed_loop(model: Path, out: Path, per_class: int = 40, seed: int = 0, hold
     settings, and a folder asked otherwise is refused."""
     from qbot_lab.data.executors import InlineExecutor
     from qbot_lab.diagnosis.models import experiment_config, read_detection
-    from qbot_lab.diagnosis.open_set import read_rejectors
     from qbot_lab.diagnosis.novice.causal import Novice
 
     say = progress or (lambda text: None)
     out, model = Path(out), Path(model)
     config = experiment_config(model)
     novice = Novice.load(model, "dagger")
-    check_zoo(zoo, novice.classes_)
+    check_zoo(zoo, novice.classes_, required=False)
     read_detection(model), read_rejectors(model)  # a corrupt calibration is refused before the folder is claimed
     classes, window = [*novice.classes_, *zoo, "none"], novice.params.window  # the healthy runs last
-    settings = {"per_class": per_class, "seed": seed, "hold_s": hold, "latch": latch, **({"zoo": list(zoo)} if zoo
-                                                                                          else {})}
+    settings = {"per_class": per_class, "seed": seed, "hold_s": hold, "latch": latch}
+    if zoo:  # a study without zoo classes is asked as before they existed
+        settings["zoo"] = list(zoo)
     asked = {**settings, "model": str(model.resolve())}
     with executor if executor is not None else InlineExecutor() as engine:  # reached before anything is written
         if claim_folder(out, "asked.json", asked, "closed-loop study", QbotLabError,
@@ -98,17 +98,6 @@ def closed_loop(model: Path, out: Path, per_class: int = 40, seed: int = 0, hold
     write_bytes(out / "closed_loop.json", json.dumps(results, indent=1).encode())
     plot_spacing(curves, config.sim.sample_time, out / "spacing.png")
     return results
-
-
-def check_zoo(zoo: Sequence[str], known: Sequence[str]) -> None:
-    """Refuse a zoo class that is no fault class of the testbed, or one the model knows."""
-    from qbot_lab.sim.faults import fault_names
-
-    for name in zoo:
-        if name not in fault_names() or name == "none":
-            raise QbotLabError(f"unknown zoo class {name!r}; the testbed's faults: {', '.join(fault_names())}")
-        if name in known:
-            raise QbotLabError(f"{name!r} is one of the model's classes, not unknown to it")
 
 
 def _loop_part(task) -> tuple[str, str, dict]:

@@ -21,7 +21,8 @@ from qbot_lab.errors import QbotLabError
 from qbot_lab.figures import pyplot, save_png
 from qbot_lab.runs import Run
 
-__all__ = ["open_set", "score_open_set", "format_open_set", "plot_open_set", "smallest_calibration", "ZOO"]
+__all__ = ["open_set", "score_open_set", "format_open_set", "plot_open_set", "smallest_calibration", "check_zoo",
+           "ZOO"]
 
 #: The fault zoo's classes, scored in this order unless told otherwise.
 ZOO = ("bias", "scaling", "stale", "random_speed", "stop", "replay", "torque")
@@ -44,17 +45,11 @@ def open_set(model: Path, out: Path, zoo: Sequence[str] = ZOO, per_class: int = 
     from qbot_lab.diagnosis.open_set import check_alpha
     from qbot_lab.runs import write_bytes
     from qbot_lab.sim.config import lab_tier
-    from qbot_lab.sim.faults import fault_names
 
     check_alpha(alpha)
     trained = load_model(model)
     known = tuple(trained.classes_)
-    unknown_names = [name for name in zoo if name not in fault_names()]
-    if unknown_names or not zoo:
-        raise QbotLabError(f"unknown zoo class {unknown_names[0]!r}; known: {', '.join(ZOO)}" if unknown_names
-                           else "name at least one zoo class")
-    if set(zoo) & set(known):
-        raise QbotLabError(f"{sorted(set(zoo) & set(known))[0]!r} is one of the model's classes, not unknown to it")
+    check_zoo(zoo, known)
     if per_class < 1 or commission_per_class < 0:
         raise QbotLabError("--per-class must be at least 1 and --commission-per-class at least 0")
     needed = smallest_calibration(alpha)
@@ -90,6 +85,18 @@ def open_set(model: Path, out: Path, zoo: Sequence[str] = ZOO, per_class: int = 
     write_bytes(out / "open_set.md", (format_open_set(result, markdown=True) + "\n").encode())
     plot_open_set(result, out / "open_set.png")
     return result
+
+
+def check_zoo(zoo: Sequence[str], known: Sequence[str], required: bool = True) -> None:
+    """Refuse a zoo class the testbed lacks or the model knows, and, where ``required``, an empty list."""
+    from qbot_lab.sim.faults import fault_names
+
+    unknown_names = [name for name in zoo if name not in fault_names() or name == "none"]
+    if unknown_names or (required and not zoo):
+        raise QbotLabError(f"unknown zoo class {unknown_names[0]!r}; known: {', '.join(ZOO)}" if unknown_names
+                           else "name at least one zoo class")
+    if set(zoo) & set(known):
+        raise QbotLabError(f"{sorted(set(zoo) & set(known))[0]!r} is one of the model's classes, not unknown to it")
 
 
 def smallest_calibration(alpha: float) -> int:
