@@ -9,6 +9,7 @@ folders of earlier versions), ``aggregate-NNN.json`` (which rollout samples each
 
 from __future__ import annotations
 
+import functools
 import json
 from collections.abc import Mapping, Sequence
 from pathlib import Path
@@ -139,6 +140,11 @@ class Model(Mapping):
         of shape (robots,), or (runs, robots) with ``runs`` > 1, returns the decision so far
         (:class:`~qbot_lab.diagnosis.novice.online.OnlineClassifier`), with the model's calibrated detector where
         it has one (``decision.detected``) and its unknown answer where it has one (``decision.unknown``)."""
+        return self.streamer(method)(runs=runs)
+
+    def streamer(self, method: str = "dagger") -> functools.partial:
+        """What :meth:`stream` makes its online classifiers with, ``runs`` left to give: the novice, the platoon's
+        size, its detector and unknown answer (a closed-loop driver's ``online``; it carries no other classifier)."""
         from qbot_lab.diagnosis.novice.online import OnlineClassifier
 
         novice = self._method(method)
@@ -147,8 +153,8 @@ class Model(Mapping):
         platoon = self.config.platoon  # the testbed's robots, or the CAV platoon's vehicles
         robots = platoon.robots if hasattr(platoon, "robots") else len(platoon.models)
         rejector = self.rejectors.get(method)
-        return OnlineClassifier(novice, robots=robots, runs=runs, detector=self.detectors.get(method),
-                                rejector=rejector, evidence=self.evidence if rejector is not None else 0)
+        return functools.partial(OnlineClassifier, novice, robots=robots, detector=self.detectors.get(method),
+                                 rejector=rejector, evidence=self.evidence if rejector is not None else 0)
 
     def evaluate(self, runs: Sequence[Run]) -> dict[str, Any]:
         """Every classifier on labelled ``runs``, as :func:`evaluate_model`."""

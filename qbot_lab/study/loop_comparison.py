@@ -5,20 +5,23 @@ detector acts only on alarms); the results as ``closed_loop.json`` and a figure 
 
 from __future__ import annotations
 
-import functools
 import json
 from collections.abc import Callable, Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from qbot_lab.loop.engine import loop_scores, loop_seeds, run_closed_loop, spacing_errors
 from qbot_lab.loop.drivers import ClassifierDriver, Driver, NoMitigation, Oracle
-from qbot_lab.diagnosis.open_set import UNKNOWN, read_rejectors
+from qbot_lab.diagnosis.open_set import UNKNOWN
 from qbot_lab.errors import QbotLabError
 from qbot_lab.folders import claim_folder, read_json
 from qbot_lab.runs import write_bytes
 from qbot_lab.study.open_set import check_zoo
+
+if TYPE_CHECKING:
+    from qbot_lab.diagnosis.models import Model
 
 __all__ = ["DRIVERS", "make_driver", "closed_loop", "plot_spacing"]
 
@@ -26,25 +29,15 @@ __all__ = ["DRIVERS", "make_driver", "closed_loop", "plot_spacing"]
 DRIVERS = ("none", "oracle", "novice_d0", "dagger")
 
 
-def make_driver(name: str, model: Path, sample_time: float, hold: float, robots: int, latch: bool = True) -> Driver:
-    """Driver ``name`` of :data:`DRIVERS`; the novices are read from the model folder ``model`` (``hold`` and
-    ``latch`` as :class:`~qbot_lab.loop.drivers.ClassifierDriver` takes them)."""
-    from qbot_lab.diagnosis.novice.causal import Novice
-    from qbot_lab.diagnosis.novice.online import OnlineClassifier
-
+def make_driver(name: str, model: Model, hold: float, latch: bool = True) -> Driver:
+    """Driver ``name`` of :data:`DRIVERS`; the novices online as the loaded ``model`` streams them, with its
+    detector and unknown answer where it has them (``hold`` and ``latch`` as
+    :class:`~qbot_lab.loop.drivers.ClassifierDriver` takes them)."""
     if name == "none":
         return NoMitigation()
     if name == "oracle":
         return Oracle()
-    from qbot_lab.diagnosis.models import read_detection
-
-    novice = Novice.load(model, "novice_d0" if name == "novice_d0" else "dagger")
-    detector = read_detection(model)[0].get(name)  # with one calibrated, the driver acts on detected faults alone
-    rejectors, about = read_rejectors(model)  # with one calibrated, it may answer unknown
-    rejector = rejectors.get(name)
-    return ClassifierDriver(functools.partial(OnlineClassifier, novice, robots, detector=detector, rejector=rejector,
-                                              evidence=int(about["evidence"]) if rejector else 0),
-                            name, sample_time, hold, latch)
+    return ClassifierDriver(model.streamer(name), name, model.config.sim.sample_time, hold, latch)
 
 
 def closed_loop(model: Path, out: Path, per_class: int = 40, seed: int = 0, hold: float = 2.0, latch: bool = True,
@@ -57,15 +50,13 @@ def closed_loop(model: Path, out: Path, per_class: int = 40, seed: int = 0, hold
     and is kept in ``out/parts`` as it finishes, so an interrupted call resumes; ``out/asked.json`` holds the
     settings, and a folder asked otherwise is refused."""
     from qbot_lab.data.executors import InlineExecutor
-    from qbot_lab.diagnosis.models import experiment_config, read_detection
-    from qbot_lab.diagnosis.novice.causal import Novice
+    from qbot_lab.diagnosis.models import load_model
 
     say = progress or (lambda text: None)
     out, model = Path(out), Path(model)
-    config = experiment_config(model)
-    novice = Novice.load(model, "dagger")
+    trained = load_model(model)  # its calibrations too: a corrupt one is refused before the folder is claimed
+    config, novice = trained.config, trained["dagger"]
     check_zoo(zoo, novice.classes_, required=False)
-    read_detection(model), read_rejectors(model)  # a corrupt calibration is refused before the folder is claimed
     classes, window = [*novice.classes_, *zoo, "none"], novice.params.window  # the healthy runs last
     settings = {"per_class": per_class, "seed": seed, "hold_s": hold, "latch": latch}
     if zoo:  # a study without zoo classes is asked as before they existed
@@ -79,8 +70,7 @@ def closed_loop(model: Path, out: Path, per_class: int = 40, seed: int = 0, hold
         parts = {(name, label): read_json(out / "parts" / f"{name}-{label}.json") for name in DRIVERS
                  for label in classes if (out / "parts" / f"{name}-{label}.json").is_file()}
         parts = {key: saved for key, saved in parts.items() if saved.get("settings") == settings}
-        drivers = {name: make_driver(name, model, config.sim.sample_time, hold, config.platoon.robots, latch)
-                   for name in DRIVERS if any((name, label) not in parts for label in classes)}  # each read once
+        drivers = {name: make_driver(name, trained, hold, latch) for name in DRIVERS}
         tasks = [(name, label, config, drivers[name], loop_seeds(seed, label, per_class),
                   1 if executor is not None else threads, window, settings,
                   UNKNOWN if label in zoo and name != "oracle" else label)  # the oracle names even a zoo fault

@@ -14,15 +14,14 @@ __all__ = ["example_video"]
 def example_video(model: Path, seed: int, hold: float, path: Path, latch: bool = True) -> str:
     """One motor-fault run (or the model's first fault class) under the DAgger novice of ``model``, written to
     ``path``; returns the codec."""
-    from qbot_lab.diagnosis.models import experiment_config
-    from qbot_lab.diagnosis.novice.causal import Novice
+    from qbot_lab.diagnosis.models import load_model
     from qbot_lab.study import make_driver
     from qbot_lab.viz.render import RunRenderer, write_video
 
-    config = experiment_config(model)
-    classes = Novice.load(model, "dagger").classes_
+    trained = load_model(model)
+    config, classes = trained.config, trained.classes_
     label = "motor" if "motor" in classes else next(c for c in classes if c != "none")
-    driver = make_driver("dagger", model, config.sim.sample_time, hold, config.platoon.robots, latch)
+    driver = make_driver("dagger", trained, hold, latch)
     batch = run_closed_loop(config.replace(fault={"name": label}), loop_seeds(seed, label, 1), driver)
     run = batch.runs[0]
     member = fault_member(run.meta["fault"]) or 1
