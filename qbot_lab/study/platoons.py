@@ -59,9 +59,9 @@ def platoons(out: Path, members: Sequence[int], seeds: Sequence[int], scale=None
     """Run (or finish) the study in ``out`` for platoon sizes ``members`` and training ``seeds`` at ``scale``
     (default: the quick one); returns ``platoons.json``'s content, whose summary covers every reproduction the
     folder holds at those sizes (a later call may add sizes or seeds; finished ones are kept). ``lab_rollouts``,
-    ``workers``,
-    ``executor`` and ``scheduler`` go to every reproduction; ``reuse``: another study's folder (or one laid out
-    as ``N<N>/seed_<S>``) whose reproductions' datasets, where the same, are linked instead of simulated."""
+    ``workers``, ``executor`` and ``scheduler`` go to every reproduction; ``reuse``: another study's folder (or
+    one laid out as ``N<N>/seed_<S>``) whose reproductions' datasets, where the same, are linked instead of
+    simulated."""
     from dataclasses import asdict
 
     from qbot_lab.sim.config import MAX_ROBOTS
@@ -175,6 +175,7 @@ def _summary(runs: dict[str, dict[str, Any]], members: Sequence[int]) -> dict[st
     pooled per-position cells; the novices slid along the largest N; the lines fitted against N."""
     sizes = sorted({int(k.split("/")[0]) for k in runs} & set(members))
     per_n: dict[str, Any] = {}
+    largest = max(sizes)
     for n in sizes:
         mine = [r for k, r in runs.items() if int(k.split("/")[0]) == n]
         accuracy = {name: {m: _spread([r["table2"][name][m] for r in mine]) for m in mine[0]["table2"][name]}
@@ -196,7 +197,6 @@ def _summary(runs: dict[str, dict[str, Any]], members: Sequence[int]) -> dict[st
                          **{k: int(statistics.median(r[k] for r in mine))
                             for k in ("novice_parameters", "expert_parameters", "networks")}}
         per_n[str(n)]["step_ms_per_member"] = per_n[str(n)]["step_ms"] / n
-        largest = max(sizes)
         slid = {k: r["slid"]["accuracy"] for k, r in runs.items() if int(k.split("/")[0]) == n
                 and r.get("slid", {}).get("onto") == largest and f"{largest}/{k.split('/')[1]}" in runs}
         if slid:
