@@ -3,6 +3,7 @@ per-position scores of a run's class and member."""
 
 from __future__ import annotations
 
+import numpy as np
 import pytest
 
 from qbot_lab.cli import main
@@ -104,3 +105,21 @@ def test_the_viewer_labels_every_robot_of_a_long_platoon():
     labelled = {umsgpack.unpackb(c)["path"] for c in scene_commands(run)
                 if umsgpack.unpackb(c).get("type") == "set_object" and "label" in umsgpack.unpackb(c)["path"]}
     assert labelled == {f"/meshcat/platoon/qbot{i}/label" for i in range(1, 8)}
+
+
+def test_a_slid_novice_steps_online_reading_each_shared_network_once():
+    from qbot_lab.diagnosis.novice.causal import Novice, NoviceParams, OperatorSpec
+    from qbot_lab.diagnosis.novice.online import OnlineClassifier
+    from qbot_lab.diagnosis.novice.sliding import slide
+
+    specs = [OperatorSpec(f"{label}@{t}", label, t, f"v{t}", (f"v{t - 1}", f"w{t}"), 1.0)
+             for label in ("motor", "healthy") for t in (2, 3)]
+    novice = Novice(specs, ["motor"], NoviceParams(history=4, hidden=(8, 8)))
+    novice.detector_levels_ = [0.5, 0.7]
+    slid = slide(novice, 5)
+    online = OnlineClassifier(slid, 5)
+    assert sorted((b.copies, b.distinct) for b in online._blocks) == [(1, 2), (3, 2)]  # @3's networks: 3 copies
+    assert sum(w.nbytes for w in online._weights) == sum(w.numel() * 4 for w in novice.net.weights)
+    run = simulate(with_members(ExperimentConfig(), 5).replace(sim={"duration": 3.0}), [1])[0]
+    streamed = [online.step(run.v[:, k], run.yaw_rate[:, k], run.gyro[:, k]).index for k in range(run.samples)]
+    assert np.array_equal(streamed, slid.decisions(run))

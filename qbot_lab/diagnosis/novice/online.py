@@ -47,7 +47,8 @@ class OnlineClassifier:
     into the first layer) into preallocated layer buffers, and keeps the last ``window + 1`` squared residuals in
     a ring (per lag, for a delay-aware network, beside a ring of its past estimates): no array is allocated per
     step but the small decision it returns. Runs stepped together share every matrix product (the weights are
-    read once per step for all of them).
+    read once per step for all of them), and so do networks that are copies of one another (a novice slid along
+    a longer platoon): a step reads each distinct network's weights once, however many members use it.
 
     Parameters
     ----------
@@ -86,23 +87,25 @@ class OnlineClassifier:
         mean, std = net.x_mean.numpy().astype(np.float64), net.x_std.numpy().astype(np.float64)
         biases[0] = biases[0] - (mean / std) @ weights[0]
         weights[0] = weights[0] / std.transpose(0, 2, 1)
-        self._linear = None
+        linear_path = None
         if net.linear is not None:  # the linear path, folded alike; its constant joins the last layer's bias
             linear = net.linear.detach().numpy().astype(np.float64)
             biases[-1] = biases[-1] - (mean / std) @ linear
-            self._linear = (linear / std.transpose(0, 2, 1)).astype(f32)
-        self._weights = [w.astype(f32) for w in weights]
-        self._biases = [b.astype(f32) for b in biases]
+            linear_path = (linear / std.transpose(0, 2, 1)).astype(f32)
+        weights, biases = [w.astype(f32) for w in weights], [b.astype(f32) for b in biases]
+        order, self._blocks = _shared_blocks(weights, biases, linear_path)
+        self._weights = [w for block in self._blocks for w in block.weights]  # what a step reads, once each
+        specs = [novice.specs[g] for g in order]  # the networks from here on: copies side by side, by block
         # per (network, run), flattened: every per-network array below is 1-D, as contiguous as for one run
-        self._y_mean = np.repeat(net.y_mean.numpy()[:, 0, 0].astype(np.float64), runs)
-        self._y_std = np.repeat(net.y_std.numpy()[:, 0, 0].astype(np.float64), runs)
+        self._y_mean = np.repeat(net.y_mean.numpy()[order, 0, 0].astype(np.float64), runs)
+        self._y_std = np.repeat(net.y_std.numpy()[order, 0, 0].astype(np.float64), runs)
         # the channels: speeds, encoders' and gyro's yaw rates, held speeds (row "h1" unused: qbot1 holds none)
         index = {f"{kind}{i + 1}": k * robots + i for k, kind in enumerate("vwgh") for i in range(robots)}
         self.needs_gyro = any(name[0] == "g" for spec in novice.specs for name in (spec.output, *spec.inputs))
         #: whether :meth:`step` needs the message sequence numbers (the model reads held speeds)
         self.needs_seq = any(name[0] == "h" for spec in novice.specs for name in spec.inputs) or bool(novice.gates)
-        inputs = np.array([[index[name] for name in spec.inputs] for spec in novice.specs])
-        outputs = np.array([index[spec.output] for spec in novice.specs])
+        inputs = np.array([[index[name] for name in spec.inputs] for spec in specs])
+        outputs = np.array([index[spec.output] for spec in specs])
         networks = len(outputs)
         self._outputs = (outputs[:, None] * runs + np.arange(runs)).ravel()  # into the latest sample, flattened
         # ring[c, p, r] and ring[c, p + span, r] both hold run r's sample written at phase p: the samples that
@@ -111,9 +114,10 @@ class OnlineClassifier:
         self._gather = base[:, None, :] * runs + np.arange(runs)[None, :, None]  # at phase 0; phase p adds p * runs
         self._index = np.zeros_like(self._gather)
         self._x = np.zeros((networks, runs, base.shape[1]), dtype=f32)
-        self._layers = [np.zeros((networks, runs, w.shape[2]), dtype=f32) for w in self._weights]
-        self._last_layer = self._layers[-1].reshape(-1)  # the estimates, scaled
-        self._linear_out = np.zeros_like(self._layers[-1])
+        last_layer = np.zeros((networks, runs, 1), dtype=f32)
+        for block in self._blocks:
+            block.bind(self._x, last_layer, runs)
+        self._last_layer = last_layer.reshape(-1)  # the estimates, scaled
         self._estimate = np.zeros(networks * runs)
         self._observed = np.zeros(networks * runs)
         self._residual = np.zeros(networks * runs)
@@ -121,8 +125,8 @@ class OnlineClassifier:
         self._sums_by_run = self._sums.reshape(networks, runs)
         groups = list(dict.fromkeys(spec.site for spec in novice.specs))
         self._group_of = np.zeros((len(groups), networks))
-        for g, (spec, weight) in enumerate(zip(novice.specs, novice.weights)):
-            self._group_of[groups.index(spec.site), g] = weight
+        for g, source in enumerate(order):
+            self._group_of[groups.index(specs[g].site), g] = novice.weights[source]
         self._norms = np.zeros((len(groups) + 1, runs))  # and a last row, infinite: a class that never
         self._norms[-1] = np.inf  # enters a robot (the CAV platoon's motor fault, but at vehicle 2)
         self._group_norms = self._norms[:-1]
@@ -138,7 +142,7 @@ class OnlineClassifier:
         self._latest_flat = self._latest.reshape(-1)
         self._squares = np.zeros((networks * runs, self.window + 1))
         self._columns = np.arange(runs)
-        self._init_realigned(novice.specs, runs)
+        self._init_realigned(specs, runs)
         self._holds = HoldReader((robots - 1, runs))
         self._excess = np.zeros((self.window + 1, robots - 1, runs))  # the window's excess ages, a ring
         gated = list(novice.gates.items())  # a gated hypothesis' row, its link (0-based) and its gate
@@ -265,19 +269,10 @@ class OnlineClassifier:
             self._excess[self._k % (self.window + 1)] = self._holds.excess
         self._ring[:, phase] = latest
         self._ring[:, phase + span] = latest
-        h = self._x
         np.add(self._gather, phase * self.runs, out=self._index)
-        np.take(self._ring_flat, self._index, out=h, mode="clip")  # "raise" would buffer
-        last = len(self._weights) - 1
-        for i, (w, b, out) in enumerate(zip(self._weights, self._biases, self._layers)):
-            np.matmul(h, w, out=out)
-            np.add(out, b, out=out)
-            if i < last:
-                np.tanh(out, out=out)
-            h = out
-        if self._linear is not None:
-            np.matmul(self._x, self._linear, out=self._linear_out)
-            np.add(h, self._linear_out, out=h)
+        np.take(self._ring_flat, self._index, out=self._x, mode="clip")  # "raise" would buffer
+        for block in self._blocks:
+            block.forward()
         estimate, residual = self._estimate, self._residual
         np.multiply(self._last_layer, self._y_std, out=estimate)
         np.add(estimate, self._y_mean, out=estimate)
@@ -327,6 +322,60 @@ class OnlineClassifier:
         np.min(self._lag_sums, axis=1, out=self._lag_norms)
         np.sqrt(self._lag_norms, out=self._lag_norms)
         self._sums[self._realigned] = self._lag_norms
+
+
+class _Block:
+    """Networks that share their weights ``copies`` times over (a novice slid along a platoon: :mod:`.sliding`).
+    Each layer is one stacked product whose weights are broadcast over the copies (a stride-0 view): every copy
+    is its own small product, but they read the same weights while they sit in the cache, so a step reads each
+    distinct weight from memory once however many members use it. ``start``: its first network in the
+    classifier's order, from which its ``distinct * copies`` networks lie side by side, copies of one together."""
+
+    def __init__(self, start: int, copies: int, weights: list, biases: list, linear):
+        self.start, self.copies, self.distinct = start, copies, len(weights[0])
+        self.weights = weights  # the distinct networks' arrays, (distinct, fan in, fan out)
+        shape = (self.distinct, copies)
+        self._weights = [np.broadcast_to(w[:, None], shape + w.shape[1:]) for w in weights]
+        self._biases = [b[:, None] for b in biases]
+        self._linear = None if linear is None else np.broadcast_to(linear[:, None], shape + linear.shape[1:])
+
+    def bind(self, x: np.ndarray, last_layer: np.ndarray, runs: int) -> None:
+        """Take views of the classifier's input windows (networks, runs, F) and scaled estimates (networks, runs,
+        1), and make the layer buffers the step writes into."""
+        shape, end = (self.distinct, self.copies, runs), self.start + self.distinct * self.copies
+        self.x = x[self.start : end].reshape(shape + x.shape[2:])
+        hidden = [np.zeros(shape + (w.shape[2],), dtype=np.float32) for w in self.weights[:-1]]
+        self.layers = [*hidden, last_layer[self.start : end].reshape(shape + (1,))]
+        self.linear_out = None if self._linear is None else np.zeros_like(self.layers[-1])
+
+    def forward(self) -> None:
+        """Every layer in place, tanh between them; the linear path added to the last."""
+        h, last = self.x, len(self._weights) - 1
+        for i, (w, b, out) in enumerate(zip(self._weights, self._biases, self.layers)):
+            np.matmul(h, w, out=out)
+            np.add(out, b, out=out)
+            if i < last:
+                np.tanh(out, out=out)
+            h = out
+        if self._linear is not None:
+            np.matmul(self.x, self._linear, out=self.linear_out)
+            np.add(h, self.linear_out, out=h)
+
+
+def _shared_blocks(weights: list, biases: list, linear) -> tuple[list[int], list[_Block]]:
+    """The networks' order for stepping (each distinct network's copies side by side, grouped by how many copies
+    they have) and its blocks. Networks are copies when every folded weight is bit-equal."""
+    layers = [*weights, *biases, *([] if linear is None else [linear])]
+    copies: dict[bytes, list[int]] = {}
+    for g in range(len(weights[0])):
+        copies.setdefault(b"".join(a[g].tobytes() for a in layers), []).append(g)
+    order, blocks = [], []
+    for count in sorted({len(group) for group in copies.values()}):
+        first = [group[0] for group in copies.values() if len(group) == count]
+        blocks.append(_Block(len(order), count, [w[first] for w in weights], [b[first] for b in biases],
+                             None if linear is None else linear[first]))
+        order += [g for group in copies.values() if len(group) == count for g in group]
+    return order, blocks
 
 
 def online_patterns(novice: Novice, runs: Sequence[Run], detector: Any = None,
