@@ -126,6 +126,11 @@ def test_cav_dataset_expert_and_the_section_7_example(tmp_path):
 
 @pytest.mark.parametrize("change, message", [({"fault": {"name": "gremlin"}}, "unknown fault"),
                                              ({"fault": {"motor_vehicle": 3}}, "model-2"),
+                                             ({"fault": {"motor_vehicle": [2, 4]}}, "model-2"),
+                                             ({"fault": {"motor_vehicle": "any"}}, "list of vehicles"),
+                                             ({"platoon": {"models": [1, 1, 1]}, "fault": {"motor_vehicle": "all"}},
+                                              "no such vehicle"),
+                                             ({"platoon": {"models": [1] * 101}}, "3 to 100"),
                                              ({"fault": {"fdi_senders": [5]}}, "no follower"),
                                              ({"reference": {"amplitude": float("nan")}}, "finite")])
 def test_bad_cav_configuration_is_refused(change, message):
@@ -265,3 +270,28 @@ def test_a_cav_fault_changes_nothing_before_its_onset(name):
 def test_bad_cav_onsets_are_refused(onset, message):
     with pytest.raises(ConfigError, match=message):
         CAVConfig().replace(sim={"duration": 30.0}, fault={"name": "fdi", "onset": onset})
+
+
+def test_a_long_cav_platoon_places_each_fault_at_any_member():
+    from qbot_lab.cav.config import platoon_models, with_members
+    from qbot_lab.runs import fault_member
+
+    assert platoon_models(5) == (1, 2, 1, 3, 2) and platoon_models(20)[:10] == platoon_models(10)
+    twenty = with_members(CAVConfig(), 20).replace(sim={"duration": 10.0})
+    models = twenty.platoon.models
+    assert twenty.fault.motor_vehicle == tuple(k for k in range(2, 21) if models[k - 1] == 2)
+    assert twenty.fault.fdi_senders == twenty.fault.delay_senders == tuple(range(1, 20))
+    struck, seeds = {}, list(range(12))
+    healthy = simulate(twenty.replace(fault={"name": "none"}), seeds)
+    for label in ("motor", "fdi"):
+        runs = simulate(twenty.replace(fault={"name": label}), seeds)
+        struck[label] = {fault_member(run.meta["fault"]) for run in runs}
+        for run, base in zip(runs, healthy):  # upstream of the fault the platoon is as the healthy one
+            k = fault_member(run.meta["fault"])
+            moved = np.abs(run.v[k - 1] - base.v[k - 1]).max() / np.abs(base.v[k - 1]).max()
+            assert np.array_equal(run.v[: k - 1], base.v[: k - 1]) and moved > 1e-3, (label, k, moved)
+            if label == "motor":
+                assert models[k - 1] == 2
+    assert len(struck["motor"]) >= 3 and len(struck["fdi"]) >= 8  # drawn along the platoon, not at one member
+    with pytest.raises(ConfigError, match="3 to 100"):
+        platoon_models(101)

@@ -16,7 +16,10 @@ from qbot_lab.config import (check_choices, check_positive, check_range, from_ma
                              to_mapping)
 from qbot_lab.errors import ConfigError
 
-__all__ = ["CAVConfig"]
+__all__ = ["CAVConfig", "MAX_VEHICLES", "platoon_models", "with_members"]
+
+#: The longest CAV platoon a configuration may hold (simulated highway platoons reach 20-50 vehicles).
+MAX_VEHICLES = 100
 
 
 @dataclass(frozen=True)
@@ -55,8 +58,9 @@ class CAVPlatoonConfig:
     spacing: float = 20.0
 
     def __post_init__(self) -> None:
-        if len(self.models) < 3 or any(m not in (1, 2, 3) for m in self.models):
-            raise ConfigError(f"platoon.models must list at least 3 models, each 1, 2 or 3; got {list(self.models)}")
+        if not 3 <= len(self.models) <= MAX_VEHICLES or any(m not in (1, 2, 3) for m in self.models):
+            raise ConfigError(f"platoon.models must list 3 to {MAX_VEHICLES} models, each 1, 2 or 3; got "
+                              f"{list(self.models)}")
         check_positive("platoon.spacing", self.spacing)
 
 
@@ -65,9 +69,10 @@ class CAVFaultConfig:
     """The fault of a run.
 
     ``motor_vehicle``: the vehicle whose motor constant becomes ``motor_loss * C + delta`` (4.1), ``delta``
-    band-limited with maximum ``motor_amplitude * C`` (must be a model-2 vehicle). ``fdi_senders``,
-    ``delay_senders``: vehicles whose V2V message to their follower may be corrupted (4.2) or delayed (4.3), one
-    drawn per run. ``fdi_amplitude`` in m/s, ``delay`` in s, ``frequency`` (Hz) of the fault signals.
+    band-limited with maximum ``motor_amplitude * C`` (a model-2 vehicle; a list of them: one drawn per run;
+    ``"all"``: every model-2 follower). ``fdi_senders``, ``delay_senders``: vehicles whose V2V message to their
+    follower may be corrupted (4.2) or delayed (4.3), one drawn per run (``"all"``: every vehicle with a
+    follower). ``fdi_amplitude`` in m/s, ``delay`` in s, ``frequency`` (Hz) of the fault signals.
     ``switching``: ``switching_sequence`` classes for ``switching_segment`` s each (Section 7: 50 s).
     ``onset``: when the fault begins (s), one value or a ``[low, high]`` range drawn per run (default 0: from the
     start, as in the paper); before it the run is healthy.
@@ -76,13 +81,13 @@ class CAVFaultConfig:
     name: str = "none"
     frequency: tuple[float, float] = (0.02, 1.0)
     onset: tuple[float, float] | float = field(default=(0.0, 0.0), metadata={"omit_default": True})
-    motor_vehicle: int = 2
+    motor_vehicle: int | tuple[int, ...] | str = 2
     motor_loss: float = 0.8
     motor_amplitude: float = 0.5
     fdi_amplitude: float = 3.0
-    fdi_senders: tuple[int, ...] = (2, 3, 4)
+    fdi_senders: tuple[int, ...] | str = (2, 3, 4)
     delay: tuple[float, float] = (1.0, 3.0)
-    delay_senders: tuple[int, ...] = (2, 3, 4)
+    delay_senders: tuple[int, ...] | str = (2, 3, 4)
     switching_sequence: tuple[str, ...] = ("motor", "fdi", "delay")
     switching_segment: float = 50.0
 
@@ -99,13 +104,23 @@ class CAVFaultConfig:
             check_positive(f"fault.{name}", getattr(self, name))
         if self.motor_amplitude >= self.motor_loss:
             raise ConfigError("fault.motor_amplitude must stay below fault.motor_loss (the motor would reverse)")
-        check_choices("fault.fdi_senders", self.fdi_senders)
-        check_choices("fault.delay_senders", self.delay_senders)
+        for name in ("motor_vehicle", "fdi_senders", "delay_senders"):
+            value = getattr(self, name)
+            if isinstance(value, (list, tuple)):
+                object.__setattr__(self, name, tuple(value))
+                check_choices(f"fault.{name}", tuple(value))
+            elif value != "all" and not (name == "motor_vehicle" and type(value) is int):
+                raise ConfigError(f"fault.{name} must be a list of vehicles or \"all\", got {value!r}")
         segments = [c for c in fault_names() if c not in ("none", "switching")]
         bad = [c for c in self.switching_sequence if c not in segments]
         if bad or not self.switching_sequence:
             raise ConfigError(f"fault.switching_sequence must list {', '.join(segments)}; got {bad or '[]'}")
 
+
+    @property
+    def motor_vehicles(self) -> tuple[int, ...]:
+        """The vehicles a motor fault may strike (one drawn per run where there are several)."""
+        return (self.motor_vehicle,) if type(self.motor_vehicle) is int else self.motor_vehicle
 
     @property
     def draws_onset(self) -> bool:
@@ -123,10 +138,18 @@ class CAVConfig:
     fault: CAVFaultConfig = field(default_factory=CAVFaultConfig)
 
     def __post_init__(self) -> None:
-        n, fault = len(self.platoon.models), self.fault
-        if not 1 <= fault.motor_vehicle <= n or self.platoon.models[fault.motor_vehicle - 1] != 2:
-            raise ConfigError(f"fault.motor_vehicle {fault.motor_vehicle} must be a model-2 (electric powertrain) "
-                              f"vehicle of the platoon {list(self.platoon.models)}")
+        n, fault, models = len(self.platoon.models), self.fault, self.platoon.models
+        everywhere = {"motor_vehicle": tuple(k for k in range(2, n + 1) if models[k - 1] == 2),
+                      "fdi_senders": tuple(range(1, n)), "delay_senders": tuple(range(1, n))}
+        for name, members in everywhere.items():  # "all" stands for every member of this platoon
+            if getattr(fault, name) == "all":
+                if not members:
+                    raise ConfigError(f"fault.{name} = \"all\": the platoon {list(models)} has no such vehicle")
+                object.__setattr__(fault, name, members)
+        for k in fault.motor_vehicles:
+            if not 1 <= k <= n or models[k - 1] != 2:
+                raise ConfigError(f"fault.motor_vehicle {k} must be a model-2 (electric powertrain) vehicle of the "
+                                  f"platoon {list(models)}")
         for name in ("fdi_senders", "delay_senders"):
             if max(getattr(fault, name)) >= n:
                 raise ConfigError(f"fault.{name} names vehicle {max(getattr(fault, name))}, which has no follower "
@@ -141,3 +164,22 @@ class CAVConfig:
     def replace(self, **sections: Mapping[str, Any]) -> CAVConfig:
         """A copy with some values changed, e.g. ``cfg.replace(fault={"name": "fdi"})``."""
         return from_mapping(merge(to_mapping(self), sections), CAVConfig)
+
+
+def platoon_models(vehicles: int) -> tuple[int, ...]:
+    """Vehicle models by position for a platoon of ``vehicles``: the paper's five (1, 2, 1, 3, 2), then each
+    further vehicle's drawn from the paper's three models by a fixed generator, so that a longer platoon extends a
+    shorter one and one size always gives the same platoon."""
+    import numpy as np
+
+    if isinstance(vehicles, bool) or not isinstance(vehicles, int) or not 3 <= vehicles <= MAX_VEHICLES:
+        raise ConfigError(f"a CAV platoon has 3 to {MAX_VEHICLES} vehicles, got {vehicles!r}")
+    drawn = np.random.default_rng(5).integers(1, 4, size=max(vehicles - 5, 0))
+    return ((1, 2, 1, 3, 2) + tuple(int(m) for m in drawn))[:vehicles]
+
+
+def with_members(config: CAVConfig, vehicles: int) -> CAVConfig:
+    """``config`` with a platoon of :func:`platoon_models` ``(vehicles)``, every fault class placeable at any
+    follower (the motor fault at any model-2 follower) or link, one drawn per run."""
+    return config.replace(platoon={"models": list(platoon_models(vehicles))},
+                          fault={"motor_vehicle": "all", "fdi_senders": "all", "delay_senders": "all"})

@@ -8,8 +8,9 @@ all runs of a batch in one array. The faults act as the paper writes them, throu
 * ``delay`` (4.3), a true delay: vehicle k receives ``v_{k-1}(t - tau)`` (tau constant per run), written as the
   input ``d_k = v_{k-1}(t - tau) - v_{k-1}(t)``, the delayed speed taken from the run's own history (held over a
   step; zero before t = tau: the platoon starts at rest);
-* ``motor`` (4.1): vehicle 2's motor constant becomes ``C~(t) = 0.8 C + delta_C(t)`` in both the torque and the
-  back-EMF (the bond graph's gyrator), i.e. A changes by ``(C~(t) - C) dA/dC`` in its block.
+* ``motor`` (4.1): the struck vehicle's motor constant (vehicle 2's in the paper) becomes
+  ``C~(t) = 0.8 C + delta_C(t)`` in both the torque and the back-EMF (the bond graph's gyrator), i.e. A changes by
+  ``(C~(t) - C) dA/dC`` in its block.
 
 Speeds are recorded every ``sim.sample_time``; positions are integrated from them for replays; yaw rates are zero
 (the platoon drives straight). Run seeds split into the same named streams as the testbed's. Each fault class
@@ -63,7 +64,8 @@ def simulate(config: CAVConfig, seeds: Sequence[int]) -> list[Run]:
 
     # per run and step: the additive link input (FDI), the delayed link, the motor-constant deviation
     inputs = FaultInputs(link_add=np.zeros((runs, steps + 1)), link_vehicle=np.zeros((runs, steps + 1), dtype=int),
-                         delay_steps=np.zeros((runs, steps + 1), dtype=int), motor=np.zeros((runs, steps + 1)))
+                         delay_steps=np.zeros((runs, steps + 1), dtype=int), motor=np.zeros((runs, steps + 1)),
+                         motor_vehicle=np.zeros((runs, steps + 1), dtype=int))
     b_link = np.vstack([np.zeros(len(b_vstar))] + [B[:, sys.input_labels.index(f"d{k}")] if k > 1 else
                                                    np.zeros(len(b_vstar)) for k in range(1, n + 1)])
     for r, segments in enumerate(faults):
@@ -71,18 +73,23 @@ def simulate(config: CAVConfig, seeds: Sequence[int]) -> list[Run]:
             get_fault(seg["name"]).act(seg, t_steps, inputs, r, platoon)
     link_add, link_vehicle, delay_steps, motor = inputs.link_add, inputs.link_vehicle, inputs.delay_steps, \
         inputs.motor
-    motor_block = platoon.blocks[config.fault.motor_vehicle - 1]
-    dA = platoon.vehicles[config.fault.motor_vehicle - 1].dA_dC
 
     # time-major copies, so each step reads contiguous memory
     vstar_t, add_t, vehicle_t = np.ascontiguousarray(vstar.T), np.ascontiguousarray(link_add.T), \
         np.ascontiguousarray(link_vehicle.T)
     lag_t, motor_t = np.ascontiguousarray(delay_steps.T), np.ascontiguousarray(motor.T)
+    struck_t = np.ascontiguousarray(inputs.motor_vehicle.T)
     # States are rows (states, runs), and A is applied entry by entry: elementwise arithmetic gives every run the
     # same bits whatever else is in the batch (a BLAS product does not), and A is sparse (block bidiagonal).
     entries = [(i, j, float(A[i, j])) for i in range(A.shape[0]) for j in range(A.shape[1]) if A[i, j] != 0.0]
-    motor_entries = [(motor_block.start + i, motor_block.start + j, float(dA[i, j]))
-                     for i in range(3) for j in range(3) if dA[i, j] != 0.0]
+    struck = sorted(set(np.unique(inputs.motor_vehicle)) - {0})  # the vehicles some run's motor fault strikes
+
+    def motor_entries(k: int) -> list[tuple[int, int, float]]:
+        block, dA = platoon.blocks[k - 1], platoon.vehicles[k - 1].dA_dC
+        return [(block.start + i, block.start + j, float(dA[i, j])) for i in range(3) for j in range(3)
+                if dA[i, j] != 0.0]
+
+    motor_blocks = [(k, motor_entries(k)) for k in struck]
     speed_index = [int(np.flatnonzero(row)[0]) for row in speed_of]  # each vehicle's speed state
     x = np.zeros((A.shape[0], runs))
     history = np.zeros((steps + 1, n, runs))  # every vehicle's speed at every step, for delayed links
@@ -90,13 +97,15 @@ def simulate(config: CAVConfig, seeds: Sequence[int]) -> list[Run]:
     any_motor, any_delay = bool(motor.any()), bool(delay_steps.any())
 
     def derivative(state, base, dm, delayed, sender_state, delaying):
-        """x' of every run at one RK4 stage (inputs held over the step), shape (states, runs)."""
+        """x' of every run at one RK4 stage (inputs held over the step), shape (states, runs); ``dm``: per struck
+        vehicle, each run's motor-constant deviation there."""
         dx = base.copy()
         for i, j, a in entries:
             dx[i] += a * state[j]
         if any_motor:
-            for i, j, a in motor_entries:
-                dx[i] += dm * (a * state[j])
+            for (_, block), deviation in zip(motor_blocks, dm):
+                for i, j, a in block:
+                    dx[i] += deviation * (a * state[j])
         if any_delay:  # the link input that replaces the sender's speed by its delayed value
             dx += (delayed - state[sender_state, rows]) * delaying
         return dx
@@ -110,7 +119,8 @@ def simulate(config: CAVConfig, seeds: Sequence[int]) -> list[Run]:
             past, sender = n_step - lag, np.maximum(vehicle_t[n_step] - 2, 0)  # 0-based sender of the link
             delayed = np.where(past >= 0, history[np.maximum(past, 0), sender, rows], 0.0)
             sender_state, delaying = np.asarray(speed_index)[sender], (lag > 0) * b
-        stage = (base, motor_t[n_step], delayed, sender_state, delaying)
+        dm = [np.where(struck_t[n_step] == k, motor_t[n_step], 0.0) for k, _ in motor_blocks] if any_motor else None
+        stage = (base, dm, delayed, sender_state, delaying)
         k1 = derivative(x, *stage)
         k2 = derivative(x + 0.5 * h * k1, *stage)
         k3 = derivative(x + 0.5 * h * k2, *stage)

@@ -1,4 +1,4 @@
-"""``qbot-lab cav ...``: the paper's five-vehicle linear CAV platoon."""
+"""``qbot-lab cav ...``: the paper's linear CAV platoon (five vehicles, or any number with ``--members``)."""
 
 from __future__ import annotations
 
@@ -23,6 +23,9 @@ def register(commands) -> None:
     cav_data.add_argument("--duration", type=duration,
                           help="run length in s (default: the configuration's, 50 s, the paper's)")
     cav_data.add_argument("--config", type=Path, help="TOML file with CAV configuration overrides")
+    cav_data.add_argument("--members", type=int,
+                          help="vehicles in the platoon (3-100; default: the configuration's, the paper's five): "
+                               "the paper's five models, then drawn ones, each fault drawn at any member")
     cav_data.set_defaults(handler=cav_dataset)
     cav_ops = cav_commands.add_parser("operators", help="model-based transmissibility vs identified FIR operator")
     cav_ops.add_argument("--runs", type=int, default=200, help="noise-free FDI runs to identify from (default 200)")
@@ -41,13 +44,17 @@ def cav_dataset(args: argparse.Namespace) -> None:
     from qbot_lab.data.executors import make_executor
 
     config = cav_config(args.config)
+    if args.members is not None:
+        from qbot_lab.cav.config import with_members
+
+        config = with_members(config, args.members)
     if args.duration is not None:
         config = config.replace(sim={"duration": args.duration})
     spec = DatasetSpec(config=config, per_class=args.per_class, seed=args.seed, classes=args.classes)
     wall = generate_dataset(args.out, spec, make_executor("process", args.workers), 500, "cav dataset")
     runs = args.per_class * len(spec.classes)
     print(f"{runs} CAV runs ({', '.join(spec.classes)} x {args.per_class}) in {args.out}: {wall:.1f} s "
-          f"({runs / wall:.0f} runs/s)")
+          f"({runs / wall:.1f} runs/s)")
 
 
 def cav_operators(args: argparse.Namespace) -> None:

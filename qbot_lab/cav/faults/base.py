@@ -20,12 +20,14 @@ _REGISTRY: dict[str, CAVFault] = {}
 class FaultInputs:
     """Per run and integration step, what the faults change, each of shape (runs, steps + 1): the additive input
     on a link (``link_add``, m/s), the 1-based receiver of a faulty link (``link_vehicle``, 0 for none), the
-    link's delay in steps (``delay_steps``) and the motor constant's deviation (``motor``, V s/rad)."""
+    link's delay in steps (``delay_steps``), the motor constant's deviation (``motor``, V s/rad) and the 1-based
+    vehicle it strikes (``motor_vehicle``, 0 for none)."""
 
     link_add: np.ndarray
     link_vehicle: np.ndarray
     delay_steps: np.ndarray
     motor: np.ndarray
+    motor_vehicle: np.ndarray
 
 
 class CAVFault:
