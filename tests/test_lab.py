@@ -238,9 +238,9 @@ def test_training_takes_its_rollouts_from_the_tier_it_is_told():
     from qbot_lab.errors import QbotLabError
 
     lab = load_training_config("lab")  # the packaged preset, by name
-    assert lab.rollout_tier == "lab" and load_training_config("quick").rollout_tier == "design"
+    assert lab.rollout_tier == "lab" and load_training_config("quick").rollout_tier == "mixed"
     config = ExperimentConfig().replace(sim={"duration": 20.0})
-    assert rollout_config(config, load_training_config("quick")) is config
+    assert rollout_config(config, TrainingConfig()) is config  # the design tier
     moved = rollout_config(config, lab)
     assert moved.lab.enabled and moved.sim.duration == 20.0
     with pytest.raises(QbotLabError, match="rollout_tier"):

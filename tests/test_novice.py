@@ -279,13 +279,16 @@ def test_a_training_started_from_another_s_d0_stage_equals_one_from_scratch(trai
     from qbot_lab.diagnosis.training.dagger import start_from
 
     root, d0, _ = trained
-    lab = dataclasses.replace(TINY, rollout_tier="lab")
-    scratch = train(d0, config, tmp_path / "scratch", lab).log
+    quick = dataclasses.replace(TINY, rollout_tier="mixed", beta=1.0, beta_decay=1.0)  # as training/quick.toml
+    scratch = train(d0, config, tmp_path / "scratch", quick).log
     start_from(root / "model", tmp_path / "seeded")
     messages = []
-    seeded = train(d0, config, tmp_path / "seeded", lab, progress=messages.append).log
+    seeded = train(d0, config, tmp_path / "seeded", quick, progress=messages.append).log
     assert "resuming after epoch 0" in messages and not any("choosing" in m for m in messages)  # no expert fit
     for name in ("expert.json", "novice_d0.pt", "dagger.pt", "round-001.pt", "aggregate-001.json"):
         assert (tmp_path / "scratch" / name).read_bytes() == (tmp_path / "seeded" / name).read_bytes(), name
     assert seeded["epochs"][0]["copied_from"] == "model" and seeded["expert_orders"] == scratch["expert_orders"]
     assert "expert_fit" not in seeded["breakdown_s"]  # the copied stage is not this training's time
+    for rollout in json.loads((tmp_path / "seeded" / "aggregate-001.json").read_text()):
+        taken = rollout["samples"]  # beta = 1: every sample both decide, agreeing or not: one unbroken stretch
+        assert len(taken) > d0[0].samples // 2 and taken == list(range(taken[0], taken[0] + len(taken)))

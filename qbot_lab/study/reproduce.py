@@ -1,18 +1,21 @@
 """The paper's experimental result (Section 9, Table 2, Figs. 8-12) reproduced on the simulated testbed.
 
 The paper trained every classifier on its simulation and scored them on runs recorded from the real robots.
-Here the design tier plays the simulation and the lab tier (``presets/lab.toml``) the robots: every fit (D0,
-the validation runs, DAgger's rollouts, the experts' and the baselines' fits) comes from the design tier, and
-two sets of held-out runs, from seeds of their own, score the same classifiers under two protocols:
+Here the design tier plays the simulation and the lab tier (``presets/lab.toml``) the robots: every labelled fit
+(D0, the validation runs, the experts' and the baselines' fits) comes from the design tier; DAgger's rollouts,
+labelled by the expert alone from their measured speeds, come from the tier the training names (the quick
+preset: a randomised tier, the design tier and the lab tier at 0.5-2 times its departures; the paper preset: the
+design tier); and two sets of held-out runs, from seeds of their own, score the same classifiers under two
+protocols:
 
 - ``paper``: 40 lab-tier runs per class (the paper's protocol, and the default table);
 - ``same``: 40 design-tier runs per class (trained and scored on one simulator).
 
-A second model, trained the same way but with DAgger's rollouts from the lab tier (``rollout_tier = "lab"``:
-the expert labels them from their measured outputs alone), shows what DAgger does where it has something to
-correct; its novices before and after DAgger are scored under both protocols too. It is this project's addition,
-not the paper's, and it doubles DAgger's rollouts: the quick scale trains it unless told not to, the paper scale
-only when asked (``lab_rollouts``), and a later call that asks for it adds it to the same folder.
+A second model, trained the same way but with DAgger's rollouts from the lab tier alone (``rollout_tier =
+"lab"``), shows what the rollouts' tier does; its novices before and after DAgger are scored under both protocols
+too. It is this project's addition, not the paper's, and it doubles DAgger's rollouts: the quick scale trains it
+unless told not to, the paper scale only when asked (``lab_rollouts``), and a later call that asks for it adds it
+to the same folder.
 
 One call runs every stage in turn, each reading the previous stages' files, and records each stage as it
 finishes, so an interrupted reproduction resumes from the first unfinished stage (and the dataset and training
@@ -22,7 +25,7 @@ stages resume inside themselves)::
     DIR/data/train           training runs (D0), design tier
     DIR/data/test, data/lab  held-out runs of the design and of the lab tier, from seeds disjoint from D0's
     DIR/model/               experts, novice before and after DAgger, DAgger log and plot (qbot-lab train)
-    DIR/model_lab/           the same with DAgger's rollouts from the lab tier (it starts from model/'s D0 stage;
+    DIR/model_lab/           the same with DAgger's rollouts from the lab tier alone (it starts from model/'s D0 stage;
                              with two workers or more, both train at once: diagnosis/training/side_by_side.py); made
                              only with lab_rollouts (by default at the quick scale)
     DIR/evaluation.json      per protocol: every method's per-class k/n, confusion, per-run decisions and norms
@@ -237,8 +240,8 @@ def reproduce(out: Path, scale: Scale | str = "quick", seed: int = 0, workers: i
 
             return list(Dataset(data[name]))
 
-        # model folder: its DAgger rollouts' tier (model: the training's, by default the design tier's); model_lab has
-        # model's D0 and settings but the rollouts, so it starts from model's D0 stage
+        # model folder: its DAgger rollouts' tier (model: the training's own, the quick preset's randomised tier);
+        # model_lab has model's D0 and settings but the rollouts, so it starts from model's D0 stage
         tiers = {"model": settings.rollout_tier, "model_lab": "lab"}
         if "model_lab" not in stages.done:
             if not lab_rollouts:

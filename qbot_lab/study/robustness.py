@@ -1,14 +1,14 @@
 """Whether the online novices keep their expert's robustness: the robustness suite, over several training seeds.
 
 Each training seed gets its own reproduction (``DIR/seed_S``, :func:`qbot_lab.study.reproduce.reproduce` at the
-quick scale with the training settings asked for: D0, the design-rollout and the lab-rollout models, Table 2
+quick scale with the training settings asked for: D0, the main and the lab-rollout models, Table 2
 under both protocols). Every seed's models are then scored on the same held-out points beyond the lab tier:
 
 - ``lab.scale``: every lab departure multiplied (1: the lab tier);
 - ``fault.scale``: the motor-noise and FDI amplitudes multiplied, on the lab tier (the delay class unchanged);
 - ``channel.scale``: the radio's isolated losses and bad spells made that many times likelier, on the lab tier.
 
-Four methods each: the extended expert, the design-rollout model's D0 and DAgger novices, and the lab-rollout
+Four methods each: the extended expert, the main model's D0 and DAgger novices, and the lab-rollout
 model's DAgger novice. The headline is, per point, the DAgger novice's accuracy minus its own expert's and minus
 its own D0 novice's, the mean and the worst over the seeds. The folder::
 
@@ -99,7 +99,7 @@ def robustness(out: Path, seeds: Sequence[int], scale=None, per_class: int = 20,
     sizes and training (:class:`~qbot_lab.study.reproduce.Scale`; default: the quick scale); ``per_class``: held-out
     runs per class and point, from dataset seeds derived from ``seed`` and checked disjoint from every seed's D0;
     ``suite``: the axes and values (default :data:`SUITE`); without ``lab_rollouts`` no lab-rollout model is
-    trained or scored (a cause measured on the design-rollout model alone costs half the training); ``reuse``:
+    trained or scored (a cause measured on the main model alone costs half the training); ``reuse``:
     another suite's folder whose points' and seeds' datasets, where the same, are linked instead of simulated."""
     from qbot_lab.data.dataset import Dataset, DatasetSpec, generate
     from qbot_lab.data.executors import make_executor
