@@ -116,7 +116,6 @@ class CAVFaultConfig:
         if bad or not self.switching_sequence:
             raise ConfigError(f"fault.switching_sequence must list {', '.join(segments)}; got {bad or '[]'}")
 
-
     @property
     def motor_vehicles(self) -> tuple[int, ...]:
         """The vehicles a motor fault may strike (one drawn per run where there are several)."""
