@@ -8,6 +8,7 @@ reverse the motor), the delay range (1-3 s, as the QBot experiment's) and the fa
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
@@ -137,14 +138,16 @@ class CAVConfig:
     fault: CAVFaultConfig = field(default_factory=CAVFaultConfig)
 
     def __post_init__(self) -> None:
-        n, fault, models = len(self.platoon.models), self.fault, self.platoon.models
+        n, models = len(self.platoon.models), self.platoon.models
         everywhere = {"motor_vehicle": tuple(k for k in range(2, n + 1) if models[k - 1] == 2),
                       "fdi_senders": tuple(range(1, n)), "delay_senders": tuple(range(1, n))}
-        for name, members in everywhere.items():  # "all" stands for every member of this platoon
-            if getattr(fault, name) == "all":
-                if not members:
-                    raise ConfigError(f"fault.{name} = \"all\": the platoon {list(models)} has no such vehicle")
-                object.__setattr__(fault, name, members)
+        placed = {name: members for name, members in everywhere.items() if getattr(self.fault, name) == "all"}
+        for name, members in placed.items():  # "all" stands for every member of this platoon
+            if not members:
+                raise ConfigError(f"fault.{name} = \"all\": the platoon {list(models)} has no such vehicle")
+        if placed:  # a section of its own: the one passed in may serve another platoon
+            object.__setattr__(self, "fault", dataclasses.replace(self.fault, **placed))
+        fault = self.fault
         for k in fault.motor_vehicles:
             if not 1 <= k <= n or models[k - 1] != 2:
                 raise ConfigError(f"fault.motor_vehicle {k} must be a model-2 (electric powertrain) vehicle of the "
