@@ -41,7 +41,7 @@ def main() -> None:
     report("trained at N", {n: [(Novice.load(m, "dagger"), m.parent) for m in models]
                             for n, models in trained.items()}, args.repeats)
     base = [(Novice.load(m, "dagger"), m) for m in trained[smallest]]
-    report(f"trained at N = {smallest}, slid", {n: [(slide(novice, n), f"{args.study}/N{n}/{m.parent.name}")
+    report(f"trained at N = {smallest}, slid", {n: [(slide(novice, n), args.study / f"N{n}" / m.parent.name)
                                                    for novice, m in base] for n in trained}, args.repeats)
 
 
@@ -50,8 +50,8 @@ def report(title: str, novices: dict[int, list], repeats: int) -> None:
     sizes, medians = [], []
     print(title)
     for n, entries in novices.items():
-        times = [step_time(novice, Dataset(Path(folder) / "data" / "lab").run(0), repeats)
-                 for novice, folder in entries if (Path(folder) / "data" / "lab").is_dir()]
+        times = [step_time(novice, Dataset(folder / "data" / "lab").run(0), repeats)
+                 for novice, folder in entries if (folder / "data" / "lab").is_dir()]
         if not times:
             continue
         novice = entries[0][0]

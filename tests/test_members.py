@@ -76,16 +76,24 @@ def test_the_platoons_study_refuses_bad_sizes_in_one_line(tmp_path, capsys):
         assert len(err) == 1 and message in err[0] and not (tmp_path / "p").exists(), (members, err)
 
 
-def test_a_slid_novice_gives_each_new_follower_the_last_trained_members_networks():
-    import torch
-
+def _three_robot_novice(hidden: tuple[int, ...]):
+    """An untrained novice of a motor and a healthy network at followers 2 and 3, each reading its predecessor's
+    speed and its own yaw rate."""
     from qbot_lab.diagnosis.novice.causal import Novice, NoviceParams, OperatorSpec
-    from qbot_lab.diagnosis.novice.sliding import slide
 
     specs = [OperatorSpec(f"{label}@{t}", label, t, f"v{t}", (f"v{t - 1}", f"w{t}"), 1.0)
              for label in ("motor", "healthy") for t in (2, 3)]
-    novice = Novice(specs, ["motor"], NoviceParams(history=4, hidden=(8,)))
+    novice = Novice(specs, ["motor"], NoviceParams(history=4, hidden=hidden))
     novice.detector_levels_ = [0.5, 0.7]
+    return novice
+
+
+def test_a_slid_novice_gives_each_new_follower_the_last_trained_members_networks():
+    import torch
+
+    from qbot_lab.diagnosis.novice.sliding import slide
+
+    novice = _three_robot_novice(hidden=(8,))
     slid = slide(novice, 5)
     assert [(s.label, s.target, s.output, s.inputs) for s in slid.specs if s.label == "motor"] == [
         ("motor", 2, "v2", ("v1", "w2")), ("motor", 3, "v3", ("v2", "w3")), ("motor", 4, "v4", ("v3", "w4")),
@@ -108,14 +116,10 @@ def test_the_viewer_labels_every_robot_of_a_long_platoon():
 
 
 def test_a_slid_novice_steps_online_reading_each_shared_network_once():
-    from qbot_lab.diagnosis.novice.causal import Novice, NoviceParams, OperatorSpec
     from qbot_lab.diagnosis.novice.online import OnlineClassifier
     from qbot_lab.diagnosis.novice.sliding import slide
 
-    specs = [OperatorSpec(f"{label}@{t}", label, t, f"v{t}", (f"v{t - 1}", f"w{t}"), 1.0)
-             for label in ("motor", "healthy") for t in (2, 3)]
-    novice = Novice(specs, ["motor"], NoviceParams(history=4, hidden=(8, 8)))
-    novice.detector_levels_ = [0.5, 0.7]
+    novice = _three_robot_novice(hidden=(8, 8))
     slid = slide(novice, 5)
     online = OnlineClassifier(slid, 5)
     assert sorted((b.copies, b.distinct) for b in online._blocks) == [(1, 2), (3, 2)]  # @3's networks: 3 copies
