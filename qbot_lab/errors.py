@@ -1,6 +1,6 @@
 """Errors that reach the user as one line and exit code 2."""
 
-__all__ = ["QbotLabError", "ConfigError", "AssetError", "RunFileError", "SimulationError"]
+__all__ = ["QbotLabError", "ConfigError", "AssetError", "RunFileError", "SimulationError", "UnstableFitError"]
 
 
 class QbotLabError(Exception):
@@ -21,3 +21,7 @@ class RunFileError(QbotLabError):
 
 class SimulationError(QbotLabError, RuntimeError):
     """MuJoCo warned, or the state became non-finite: the run is not trustworthy."""
+
+
+class UnstableFitError(QbotLabError):
+    """An identified operator came out unstable on its training runs: a lower order may fit where this one cannot."""

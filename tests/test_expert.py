@@ -142,3 +142,36 @@ def test_the_order_search_reads_a_fixed_sample_of_a_large_d0():
     # evenly spread through each class, first and last included, in D0's order
     assert [r.index for r in sample if r.label == "motor"] == [0, 9, 18]
     assert [r.index for r in sample if r.label == "delay"] == [2, 11, 20]
+
+
+def test_a_rational_order_unstable_on_all_training_runs_gives_way_to_the_next_best():
+    from types import SimpleNamespace
+
+    from qbot_lab.diagnosis.expert.fitting import _fit_rational
+    from qbot_lab.diagnosis.expert.selection import select
+    from qbot_lab.errors import UnstableFitError
+
+    classes = ["motor", "fdi", "delay"]
+    train = [SimpleNamespace(label=label) for label in classes * 4]
+    fit, held = train[:9], train[9:]
+
+    class Fake:  # order n's validation margin grows with n; order 8 is unstable on all of train, 9 on anything
+        def __init__(self, rational, lag_weight=1.0, **_):
+            self.n, self.classes_ = rational, classes
+
+        def fit(self, runs):
+            if self.n == 9 or (self.n == 8 and len(runs) == len(train)):
+                raise UnstableFitError(f"unstable denominator (na={self.n})")
+            return self
+
+        def run_scores(self, run):
+            return np.where(np.array(classes) == run.label, 1.0, 1.0 + self.n)
+
+    make = lambda c, **kw: Fake(**kw)  # noqa: E731
+    best, rows = select({f"n={n}": (lambda n=n: Fake(n)) for n in (4, 8, 9)}, fit, held, classes)
+    assert best == "n=8" and "error" in rows[2] and "accuracy" not in rows[2]
+    settings, rows, expert, _ = _fit_rational(make, classes, 10, 50, 100, ("v1",), (4, 8, 9), fit, held, train)
+    assert expert.n == 4 and settings["rational"] == 4 and settings["rational_refused"] == [8]
+    assert any(row["candidate"] == "rational n=8 on all training runs" for row in rows)
+    with pytest.raises(UnstableFitError, match="every rational order"):
+        _fit_rational(make, classes, 10, 50, 100, ("v1",), (8, 9), fit, held, train)

@@ -82,6 +82,16 @@ def register(commands) -> None:
     add.set_defaults(handler=add_class_command)
 
 
+def _validation_line(row: dict, worst: bool = True) -> str:
+    """One validation row of :func:`~qbot_lab.diagnosis.expert.selection.select`: its accuracy and margins, or
+    why it was refused."""
+    if "error" in row:
+        return f"  {row['candidate']:<36} refused: {row['error']}"
+    line = f"  {row['candidate']:<36} accuracy {100 * row['accuracy']:5.1f} %   mean log-margin "
+    line += f"{row['mean_margin']:+.2f}"
+    return line + (f", worst {row['worst_margin']:+.2f}" if worst else "")
+
+
 def expert_command(args: argparse.Namespace) -> None:
     import json
 
@@ -103,12 +113,10 @@ def expert_command(args: argparse.Namespace) -> None:
     print(f"training runs {len(train)} ({args.train}), held-out runs {len(test)} ({args.test}), window {args.window}")
     print("\neach addition of the extended expert, on validation runs held out of the training set:")
     for row in results["ablation_on_validation"]:
-        print(f"  {row['candidate']:<36} accuracy {100 * row['accuracy']:5.1f} %   mean log-margin "
-              f"{row['mean_margin']:+.2f}")
+        print(_validation_line(row, worst=False))
     for row in results["order_search"]["transmissibility_extended"]:
         if row["candidate"].startswith("rational"):
-            print(f"  {row['candidate']:<36} accuracy {100 * row['accuracy']:5.1f} %   mean log-margin "
-                  f"{row['mean_margin']:+.2f}, worst {row['worst_margin']:+.2f}")
+            print(_validation_line(row))
     orders = ", ".join(f"{k}: " + " ".join(f"{name}={value}" for name, value in v.items() if name != "healthy_relation")
                        for k, v in results["orders"].items())
     print(f"orders chosen by validation: {orders}\n")

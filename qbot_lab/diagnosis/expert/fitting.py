@@ -10,11 +10,11 @@ import numpy as np
 
 from qbot_lab.diagnosis.expert.classifier import LAG_WEIGHTS, extended_expert, fault_targets, paper_expert
 from qbot_lab.diagnosis.scoring import score
-from qbot_lab.diagnosis.expert.selection import search_sample, select, validation_split
+from qbot_lab.diagnosis.expert.selection import ranked, search_sample, select, validation_split
 from qbot_lab.diagnosis.training.config import TrainingConfig
 from qbot_lab.diagnosis.operators.fir import check_runs
 from qbot_lab.data.platforms import platform_of_run
-from qbot_lab.errors import QbotLabError
+from qbot_lab.errors import QbotLabError, UnstableFitError
 from qbot_lab.runs import Run
 
 __all__ = ["fit_experts", "evaluate_experts", "reversed_detectors"]
@@ -103,33 +103,53 @@ def fit_experts(train: Sequence[Run], classes: Sequence[str], window: int = 100,
                 for d, r in platform.order_grid}
         best, order_rows[key] = select(grid, fit, held, classes)
         d, r = (int(part.split("=")[1]) for part in best.split())
-        chosen[key], extra = {"d": d, "r": r}, {}
+        chosen[key] = {"d": d, "r": r}
         if key == "transmissibility_extended" and platform.rational_orders:
-            extra, rows = _rational_settings(make, classes, d, r, window, platform.healthy_relation,
-                                             platform.rational_orders, fit, held)
+            extra, rows, experts[key], fit_s[key] = _fit_rational(make, classes, d, r, window,
+                                                                  platform.healthy_relation,
+                                                                  platform.rational_orders, fit, held, train)
             chosen[key].update(extra)
             order_rows[key] += rows
-        start = time.perf_counter()
-        experts[key] = make(classes, d=d, r=r, window=window, **extra).fit(train)
-        fit_s[key] = time.perf_counter() - start
+        else:
+            start = time.perf_counter()
+            experts[key] = make(classes, d=d, r=r, window=window).fit(train)
+            fit_s[key] = time.perf_counter() - start
     return {"experts": experts, "orders": chosen, "order_search": order_rows, "ablation": ablation_rows,
             "validation_runs": len(held), "fit_s": fit_s}
 
 
-def _rational_settings(make, classes: Sequence[str], d: int, r: int, window: int, healthy: Sequence[str],
-                       orders: Sequence[int], fit: Sequence[Run], held: Sequence[Run]) -> tuple[dict, list[dict]]:
+def _fit_rational(make, classes: Sequence[str], d: int, r: int, window: int, healthy: Sequence[str],
+                  orders: Sequence[int], fit: Sequence[Run], held: Sequence[Run],
+                  train: Sequence[Run]) -> tuple[dict, list[dict], Any, float]:
     """The rational hypotheses' order (highest validation accuracy, then mean margin), then the lag-aware
     hypothesis' weight (highest accuracy, then worst margin: the weight moves the boundary between the delay
-    and the other classes), with the detectors' FIR orders ``d``, ``r`` fixed. Returns them and the rows."""
+    and the other classes), with the detectors' FIR orders ``d``, ``r`` fixed; then the expert fitted on all
+    ``train`` runs. An order stable on the validation split can come out unstable on all runs: the next order
+    in the validation ranking is taken, and ``rational_refused`` lists those passed over. Returns the settings,
+    the rows, the expert and its fit's seconds."""
     def candidate(**kw):
         return lambda: make(classes, d=d, r=r, window=window, healthy_relation=healthy, **kw)
 
-    best, rows = select({f"rational n={n}": candidate(rational=n) for n in orders}, fit, held, classes)
-    n = int(best.split("=")[1])
-    best, weighed = select({f"rational n={n} lag weight {w:g}": candidate(rational=n, lag_weight=w)
-                            for w in LAG_WEIGHTS}, fit, held, classes, tie="worst")
-    settings = {"rational": n, "healthy_relation": list(healthy), "lag_weight": float(best.split()[-1])}
-    return settings, rows + weighed
+    _, rows = select({f"rational n={n}": candidate(rational=n) for n in orders}, fit, held, classes)
+    refused: list[int] = []
+    for name in ranked(rows):
+        n = int(name.split("=")[1])
+        best, weighed = select({f"rational n={n} lag weight {w:g}": candidate(rational=n, lag_weight=w)
+                                for w in LAG_WEIGHTS}, fit, held, classes, tie="worst")
+        rows += weighed
+        settings = {"rational": n, "healthy_relation": list(healthy), "lag_weight": float(best.split()[-1])}
+        start = time.perf_counter()
+        try:
+            expert = make(classes, d=d, r=r, window=window, **settings).fit(train)
+        except UnstableFitError as error:
+            refused.append(n)
+            rows.append({"candidate": f"rational n={n} on all training runs", "error": str(error)})
+            continue
+        if refused:
+            settings["rational_refused"] = refused
+        return settings, rows, expert, time.perf_counter() - start
+    raise UnstableFitError(f"every rational order ({', '.join(map(str, orders))}) identified an unstable operator "
+                           "on all training runs")
 
 
 def evaluate_experts(train: Sequence[Run], test: Sequence[Run], window: int = 100,

@@ -8,9 +8,10 @@ from typing import Any
 import numpy as np
 
 from qbot_lab.diagnosis.scoring import decide, score
+from qbot_lab.errors import UnstableFitError
 from qbot_lab.runs import Run
 
-__all__ = ["search_sample", "validation_split", "margin", "select"]
+__all__ = ["search_sample", "validation_split", "margin", "select", "ranked"]
 
 
 def search_sample(runs: Sequence[Run], per_class: int) -> list[Run]:
@@ -69,16 +70,32 @@ def select(
     """Fit every candidate expert on ``fit_runs``, score it on ``validation_runs``; the best has the highest
     accuracy, then the highest mean margin (``tie="mean"``) or the highest worst margin (``tie="worst"``: for a
     setting that moves a boundary between classes, where the mean gains on one side what it loses on the
-    other). Returns its name and a row per candidate."""
+    other). A candidate whose fit is unstable gets a row with its ``error`` and is never chosen. Returns the
+    best's name and a row per candidate."""
     rows = []
     truth = [run.label for run in validation_runs]
     for name, make in candidates.items():
-        expert = make().fit(fit_runs)
+        try:
+            expert = make().fit(fit_runs)
+        except UnstableFitError as error:
+            rows.append({"candidate": name, "error": str(error)})
+            continue
         scores = [expert.run_scores(run) for run in validation_runs]
         predicted = [decide(s, expert.classes_) for s in scores]
         result = score(truth, predicted, classes)
         margins = [margin(s, expert.classes_.index(t)) for s, t in zip(scores, truth)]
         rows.append({"candidate": name, "accuracy": result["accuracy"], "mean_margin": float(np.mean(margins)),
                      "worst_margin": float(np.min(margins)), "per_class": result["per_class"]})
-    best = max(rows, key=lambda row: (row["accuracy"], row[f"{tie}_margin"]))
-    return best["candidate"], rows
+    order = ranked(rows, tie)
+    if not order:
+        raise UnstableFitError(f"every candidate ({', '.join(candidates)}) identified an unstable operator: "
+                               f"{rows[-1]['error']}")
+    return order[0], rows
+
+
+def ranked(rows: Sequence[dict[str, Any]], tie: str = "mean") -> list[str]:
+    """The fitted candidates of :func:`select`'s rows, best first (its order: accuracy, then the ``tie`` margin;
+    the first listed wins a tie)."""
+    fitted = [row for row in rows if "error" not in row]
+    return [row["candidate"] for row in sorted(fitted, key=lambda row: (row["accuracy"], row[f"{tie}_margin"]),
+                                               reverse=True)]

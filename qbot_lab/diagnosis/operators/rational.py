@@ -23,7 +23,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from qbot_lab.diagnosis.operators.fir import check_runs, searched_lags, shift, signal, windowed_norm
-from qbot_lab.errors import QbotLabError
+from qbot_lab.errors import QbotLabError, UnstableFitError
 from qbot_lab.runs import Run
 
 __all__ = ["RationalTransmissibility"]
@@ -92,7 +92,7 @@ class RationalTransmissibility:
         self.a_ = np.concatenate([[1.0], theta[: self.na]])
         self.b_ = theta[self.na:].reshape(len(self.inputs), self.nb + 1)
         if self.na and np.max(np.abs(np.roots(self.a_))) >= 1.0:
-            raise QbotLabError(f"the rational operator {self.output} from {', '.join(self.inputs)} identified an "
+            raise UnstableFitError(f"the rational operator {self.output} from {', '.join(self.inputs)} identified an "
                                f"unstable denominator (na={self.na}); choose a lower order")
         return self
 
