@@ -1,5 +1,6 @@
 """The fault zoo's signatures: each message attack falsifies what its link sends as documented (read off the
-messages the channel carried), the torque loss turns its robot, and the zoo leaves the configurations of runs
+messages the channel carried), the torque loss turns its robot, an encoder's lost counts make its robot run
+faster than it measures, and the zoo leaves the configurations of runs
 without it as they were."""
 
 from __future__ import annotations
@@ -83,6 +84,26 @@ def test_torque_loss_turns_its_robot_and_leaves_the_messages(config):
     assert np.abs(run.yaw_rate[:2]).max() < 2 * np.abs(healthy.yaw_rate[:2]).max() + 1e-3
 
 
+def true_speed(run, robot: int) -> np.ndarray:
+    """The robot's (0-based) forward speed from its true poses, m/s (K - 1)."""
+    step = np.diff(run.pose[robot, :, :2], axis=0) / np.diff(run.t)[:, None]
+    heading = run.pose[robot, 1:, 2]
+    return step[:, 0] * np.cos(heading) + step[:, 1] * np.sin(heading)
+
+
+def test_an_encoder_losing_counts_hides_a_faster_turning_robot(config):
+    fault, sent, measured, run = sent_and_measured(config, "encoder", {"robots": [3], "loss": [0.2, 0.2]})
+    _, _, _, healthy = sent_and_measured(config, "none")
+    np.testing.assert_array_equal(sent, measured)
+    np.testing.assert_array_equal(run.v[:2], healthy.v[:2])  # the robots ahead are untouched
+    travelled = [np.abs(true_speed(r, 2)).sum() / np.abs(r.v[2, 1:]).sum() for r in (run, healthy)]
+    # the loop drives the miscounted wheel 1 / 0.8 as fast: the robot goes (1 + 1.25) / 2 as far as it measures
+    assert abs(travelled[0] - 1.125) < 0.02 and abs(travelled[1] - 1.0) < 0.02, travelled
+    turning, calm = np.abs(run.gyro[2]).max(), np.abs(healthy.gyro[2]).max()
+    assert turning > 5 * calm, f"the fast wheel turns qbot3: {turning:.3f} against {calm:.3f} rad/s healthy"
+    assert fault["wheel"] in ("left", "right") and fault["loss"] == 0.2
+
+
 def test_an_onset_holds_an_attack_back(config):
     fault, sent, measured, run = sent_and_measured(config.replace(fault={"onset": 9.0}), "bias")
     link, k0 = fault["link"] - 1, int(np.searchsorted(run.t, 9.0 - 1e-9))
@@ -111,6 +132,8 @@ def to_fault_mapping(config) -> dict:
     ({"name": "stale", "stale": {"start": [10.0, 60.0]}}, "fault.stale.start"),
     ({"name": "bias", "bias": {"links": [3]}}, "fault.bias.links"),
     ({"name": "torque", "torque": {"robots": [4]}}, "fault.torque.robots"),
+    ({"name": "encoder", "encoder": {"loss": [0.5, 1.0]}}, "fault.encoder.loss"),
+    ({"name": "encoder", "encoder": {"robots": [0]}}, "fault.encoder.robots"),
     ({"name": "scaling", "scaling": {"factor": [float("nan"), 1.0]}}, "fault.scaling.factor"),
 ])
 def test_bad_zoo_settings_are_refused(config, fault, match):

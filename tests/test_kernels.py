@@ -15,18 +15,24 @@ from qbot_lab.sim.testbed import Testbed as Platoon  # (not collected as a test 
 
 
 def drive_both(config: ExperimentConfig, samples: int, runs: int = 3):
-    """The same commands (speeds, turn rates, motor-fault offsets, changing every tick) through the compiled
-    and the numpy wheel loop; returns each testbed's measurements and final state."""
+    """The same commands (speeds, turn rates, motor-fault offsets, changing every tick, and encoders that lose
+    counts from a third and again from two thirds of the way) through the compiled and the numpy wheel loop;
+    returns each testbed's measurements and final state."""
     rng = np.random.default_rng(5)
     ticks = config.ticks_per_sample
     commands = [(rng.uniform(-0.3, 0.8, (ticks, runs, 3)), rng.uniform(-1, 1, (ticks, runs, 3)),
                  rng.normal(0, 0.1, (ticks, runs, 3, 2))) for _ in range(samples)]
     mass = 1 + 0.1 * rng.uniform(-1, 1, (runs, 3))
+    encoders = {k: rng.uniform(0.7, 1.0, (runs, 3, 2)) for k in (samples // 3, 2 * samples // 3)}
     results = []
     for compiled, threads in ((False, 1), (True, 2)):
         testbed = Platoon(config, runs=runs, threads=threads, compiled=compiled)
         testbed.set_tolerances(mass, np.ones((runs, 3, 2)), np.ones((runs, 3, 2)))
-        measurements = [testbed.reset()] + [testbed.advance(*c) for c in commands]
+        measurements = [testbed.reset()]
+        for k, c in enumerate(commands):
+            if k in encoders:
+                testbed.scale_encoders(encoders[k])
+            measurements.append(testbed.advance(*c))
         results.append((measurements, testbed._qpos.copy(), testbed._qvel.copy()))
     return results
 
@@ -95,10 +101,12 @@ def test_a_blown_up_state_is_refused(tmp_path, monkeypatch):
 
 def test_compiled_lab_tier_loop_gives_the_numpy_loops_bits():
     """The lab's drive train in the callback: encoders every sensor packet, late and across the gear gap, the
-    battery's sag, friction and dead band (and, without them, no band at all)."""
-    lab = load_config("lab").replace(sim={"duration": 8.0}, fault={"name": "motor"})
-    for departures in ({}, {"drive_friction": 0.0, "dead_zone": 0.0, "backlash": 0.0}):
-        config = lab.replace(lab=departures)
+    battery's sag, friction and dead band (and, without them, no band at all); a motor fault, and an encoder
+    that loses counts from 3 s on."""
+    lab = load_config("lab").replace(sim={"duration": 8.0})
+    for departures, fault in (({}, {"name": "motor"}), ({}, {"name": "encoder", "onset": 3.0}),
+                              ({"drive_friction": 0.0, "dead_zone": 0.0, "backlash": 0.0}, {"name": "motor"})):
+        config = lab.replace(lab=departures, fault=fault)
         records = []
         for compiled in (False, True):
             experiment = Experiment(config, runs=2, threads=2 if compiled else 1, compiled=compiled)

@@ -114,9 +114,10 @@ class DiscardStale(Policy):
 @dataclass
 class SlowAndWiden(Policy):
     """A noisy motor: the faulty robot is told, every follower holds its gap from range, widened by
-    ``gap_scale``, and the leader slows to ``speed_scale`` of its reference."""
+    ``gap_scale``, and the leader slows to ``speed_scale`` of its reference. A robot's other physical faults (a
+    weakened motor, an encoder that loses counts) get the same answer."""
 
-    fault: ClassVar[str] = "motor"
+    fault: str = "motor"
     gap_scale: float = 1.3
     speed_scale: float = 0.6
 
@@ -145,15 +146,10 @@ class RangeOnly(Policy):
         plan.follow_range[run, 1:] = True
 
 
-class TorqueSlowAndWiden(SlowAndWiden):
-    """A weakened motor: as for a noisy one, the robot is told, gaps widen, the leader slows."""
-
-    fault = "torque"
-
-
-#: The fault zoo's message attacks, each answered as false data is.
+#: The fault zoo's message attacks, each answered as false data is, and its physical faults, answered as a motor's.
 _ATTACKS = ("bias", "scaling", "stale", "random_speed", "stop", "replay")
+_PHYSICAL = ("torque", "encoder")
 
 for _policy in (Healthy(), DistrustLink(), DiscardStale(), SlowAndWiden(), DosStale(), RangeOnly(),
-                TorqueSlowAndWiden(), *(DistrustLink(attack) for attack in _ATTACKS)):
+                *(SlowAndWiden(fault) for fault in _PHYSICAL), *(DistrustLink(attack) for attack in _ATTACKS)):
     register_policy(_policy)

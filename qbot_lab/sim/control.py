@@ -19,6 +19,7 @@ __all__ = [
     "RAD_PER_COUNT",
     "wheel_setpoints",
     "encoder_counts",
+    "encoder_reading",
     "counts_to_speed",
     "WheelSpeedPI",
 ]
@@ -52,6 +53,13 @@ def encoder_counts(wheel_angle: np.ndarray, out: np.ndarray | None = None) -> np
     into ``out`` if given."""
     counts = np.multiply(wheel_angle, COUNTS_PER_RAD, out=out)
     return np.floor(counts, out=counts)
+
+
+def encoder_reading(wheel_angle: np.ndarray, gain: np.ndarray, shift: np.ndarray) -> np.ndarray:
+    """The angle in rad a faulty encoder counts for wheel angles in rad: ``gain`` times the angle plus ``shift``
+    (an encoder that loses counts, gain below 1, or miscounts them; the shift keeps its count continuous where
+    the gain changes)."""
+    return wheel_angle * gain + shift
 
 
 def counts_to_speed(delta_counts: np.ndarray, interval: float, out: np.ndarray | None = None) -> np.ndarray:

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from qbot_lab.sim.control import COUNTS_PER_RAD
+from qbot_lab.sim.control import COUNTS_PER_RAD, encoder_reading
 from qbot_lab.sim.lab import LabConfig
 
 __all__ = ["DriveTrain"]
@@ -60,12 +60,16 @@ class DriveTrain:
         # at rest, what a command must exceed to move the wheel (None: nothing to exceed)
         self._band = (self.dead_zone + self.friction_volts) if (self.dead_zone or self.friction_volts) else None
 
-    def counts(self, tick: int, angle: np.ndarray, speed: np.ndarray) -> np.ndarray:
+    def counts(self, tick: int, angle: np.ndarray, speed: np.ndarray,
+               encoder: tuple[np.ndarray, np.ndarray] | None = None) -> np.ndarray:
         """Encoder counts the loop reads at ``tick``: the motor-side angle (wheel angle plus backlash play),
-        ``jitter`` s later than the tick, from wheel angles (rad) and speeds (rad/s)."""
+        ``jitter`` s later than the tick, from wheel angles (rad) and speeds (rad/s); through faulty encoders'
+        (gain, shift) where ``encoder`` is given (:func:`~qbot_lab.sim.control.encoder_reading`)."""
         late = angle + speed * self.jitter[tick]
         if self.half_play:  # the motor sits against the side of the gap its voltage pushes it to (mid-gap at 0 V)
             late += self.half_play * np.sign(self.voltage)
+        if encoder is not None:
+            late = encoder_reading(late, *encoder)
         late *= COUNTS_PER_RAD
         return np.floor(late, out=late)
 

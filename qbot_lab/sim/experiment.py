@@ -146,8 +146,9 @@ class Experiment:
         # the motor faults' wheel commands (None when no run of the batch has any)
         self._wheel_offset = wheel.reshape((self.samples - 1, ticks) + wheel.shape[1:]) if wheel.any() else None
         self._payload_offset = np.stack([e.payload_offset for e in effects])
-        self._payload_gain, self._payload_source, self._motor_gain = _departures(effects, self.samples)
-        self._motor_applied = None
+        self._payload_gain, self._payload_source, self._motor_gain, self._encoder_gain = _departures(effects,
+                                                                                                     self.samples)
+        self._motor_applied = self._encoder_applied = None
         wifi = [r["wifi"] for r in rngs]
         self.channel = Channel(cfg.channel, [r["channel"] for r in rngs], self.times,
                                np.stack([e.link_delay for e in effects]), np.stack([e.link_drop for e in effects]),
@@ -210,6 +211,9 @@ class Experiment:
         if self._motor_gain is not None and not np.array_equal(self._motor_gain[..., k], self._motor_applied):
             self._motor_applied = self._motor_gain[..., k]
             self.testbed.scale_motors(self._motor_applied)
+        if self._encoder_gain is not None and not np.array_equal(self._encoder_gain[..., k], self._encoder_applied):
+            self._encoder_applied = self._encoder_gain[..., k]
+            self.testbed.scale_encoders(self._encoder_applied)
         measurement = self.testbed.advance(v, omega, offset)
         self._k += 1
         return self._observe(measurement)
@@ -317,16 +321,18 @@ _TOLERANCES = ("mass", "wheel_radius", "motor_constant")
 
 
 def _departures(effects: list, samples: int) -> tuple[np.ndarray | None, ...]:
-    """The runs' payload gains and sources (runs, links, K) and motor gains (runs, robots, 2, K), each None where
-    no run of the batch departs from 1 or from its own sample (so that a batch without them skips their work)."""
+    """The runs' payload gains and sources (runs, links, K), motor and encoder gains (runs, robots, 2, K), each
+    None where no run of the batch departs from 1 or from its own sample (so that a batch without them skips their
+    work)."""
     gain = np.stack([e.payload_gain for e in effects])
     source = np.stack([e.payload_source for e in effects])
     motor = np.stack([e.motor_gain for e in effects])
+    encoder = np.stack([e.encoder_gain for e in effects])
     own = np.arange(samples)
     if np.any(source > own):
         raise ValueError("a fault's message carries a speed its sender has not measured yet")
     return (gain if np.any(gain != 1.0) else None, source if np.any(source != own) else None,
-            motor if np.any(motor != 1.0) else None)
+            motor if np.any(motor != 1.0) else None, encoder if np.any(encoder != 1.0) else None)
 
 
 def _draw_tolerances(rng: np.random.Generator, config: ExperimentConfig) -> dict[str, np.ndarray]:

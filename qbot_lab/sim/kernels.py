@@ -37,10 +37,11 @@ __all__ = ["HEADER", "WheelKernel", "data_offsets", "planar_poses", "sample_meas
 # userdata layout (float64): the header, then blocks of one entry per wheel, then the sample's set-points
 # (ticks x wheels) and, in the lab tier, each tick's loop jitter (ticks x robots)
 (_FLAG, _STEP, _TICK0, _SUBSTEPS, _TICKS, _WHEELS, _KP, _KIDT, _TO_COUNTS, _TO_RAD, _NQ, _NV, _NU, _LAB, _HOLD,
- _SENSE_INTERVAL, _FRICTION_VOLTS, _DEAD_ZONE, _HALF_PLAY, _BANDED) = range(20)
-HEADER = 20
-(_QPOS_ADR, _QVEL_ADR, _CTRL_ADR, _HIGH, _LOW, _INTEGRAL, _TICK_COUNTS, _MEASURED, _OFFSET, _BAND) = range(10)
-_BLOCKS = 10
+ _SENSE_INTERVAL, _FRICTION_VOLTS, _DEAD_ZONE, _HALF_PLAY, _BANDED, _ENCODED) = range(21)
+HEADER = 21
+(_QPOS_ADR, _QVEL_ADR, _CTRL_ADR, _HIGH, _LOW, _INTEGRAL, _TICK_COUNTS, _MEASURED, _OFFSET, _BAND, _ENCODER_GAIN,
+ _ENCODER_SHIFT) = range(12)
+_BLOCKS = 12
 _ACTIVE = 334599.0  # the flag's mark while a step runs the loop: no stray value of another model's userdata
 # a sample's measurement per run and robot (sample_measurement): speed, turn rate, pose (x, y, heading), true turn
 # rate, and the heading's arctan2 arguments
@@ -137,6 +138,8 @@ def _callback():
                     angle = angle + qvel[int(u[HEADER + _QVEL_ADR * wheels + w])] * u[jitter + w // 2]
                     if u[_HALF_PLAY] != 0.0:
                         angle = angle + u[_HALF_PLAY] * _sign(ctrl[out])
+                if u[_ENCODED] == 1.0:  # encoder_reading: a faulty encoder's gain and its continuity shift
+                    angle = angle * u[HEADER + _ENCODER_GAIN * wheels + w] + u[HEADER + _ENCODER_SHIFT * wheels + w]
                 counts = math.floor(angle * to_counts)
                 previous = HEADER + _TICK_COUNTS * wheels + w
                 u[measured] = ((counts - u[previous]) * to_rad) / interval
@@ -225,10 +228,18 @@ class WheelKernel:
         for name, values in zip((_QPOS_ADR, _QVEL_ADR, _CTRL_ADR), self._addresses):
             u[:, b[name]] = values
         u[:, b[_HIGH]], u[:, b[_LOW]] = self._limit, -self._limit
-        for name in (_INTEGRAL, _MEASURED, _OFFSET):
+        for name in (_INTEGRAL, _MEASURED, _OFFSET, _ENCODER_SHIFT):
             u[:, b[name]] = 0.0
         u[:, b[_TICK_COUNTS]] = counts.reshape(runs, -1)
-        u[:, b[_BAND]] = self._band
+        u[:, b[_BAND]], u[:, b[_ENCODER_GAIN]] = self._band, 1.0
+
+    def set_encoders(self, gain: np.ndarray, shift: np.ndarray) -> None:
+        """From now on, every encoder reads ``gain`` times its wheel's angle plus ``shift`` (runs, robots, 2; rad):
+        :func:`~qbot_lab.sim.control.encoder_reading`."""
+        runs = len(self.userdata)
+        self.userdata[:, self._block[_ENCODER_GAIN]] = gain.reshape(runs, -1)
+        self.userdata[:, self._block[_ENCODER_SHIFT]] = shift.reshape(runs, -1)
+        self.userdata[:, _ENCODED] = 1.0
 
     def setpoints(self, robots: int) -> np.ndarray:
         """The sample's wheel set-points in rad/s, (ticks, runs, robots, 2): a view of the userdata to write
@@ -277,14 +288,17 @@ def _measurement():
 
     @numba.njit(cache=True, nogil=True, error_model="numpy")
     def measure(qpos, qvel, exact, counts, previous, block, wheel_adr, root_adr, yaw_adr, to_counts, to_rad, interval,
-                half_radius, radius, track):
+                half_radius, radius, track, encoded, gain, shift):
         runs, robots = qpos.shape[0], root_adr.shape[0]
         finite = np.isfinite(qpos).all()
         if exact:
             for i in range(runs):
                 for j in range(robots):
                     for side in range(2):
-                        counts[i, j, side] = np.floor(qpos[i, wheel_adr[j, side]] * to_counts)
+                        angle = qpos[i, wheel_adr[j, side]]
+                        if encoded:
+                            angle = angle * gain[i, j, side] + shift[i, j, side]
+                        counts[i, j, side] = np.floor(angle * to_counts)
         for i in range(runs):
             for j in range(robots):
                 left = ((counts[i, j, 0] - previous[i, j, 0]) * to_rad) / interval
@@ -309,8 +323,8 @@ def _measurement():
 
 
 def sample_measurement(qpos: np.ndarray, qvel: np.ndarray, counts: np.ndarray | None, previous: np.ndarray,
-                       wheel_adr: np.ndarray, root_adr: np.ndarray, yaw_adr: np.ndarray, interval: float, geometry
-                       ) -> tuple[np.ndarray, ...]:
+                       wheel_adr: np.ndarray, root_adr: np.ndarray, yaw_adr: np.ndarray, interval: float, geometry,
+                       encoder: tuple[np.ndarray, np.ndarray] | None = None) -> tuple[np.ndarray, ...]:
     """What the robots measure at a sample, from the batch's ``qpos`` and ``qvel`` (runs, nq / nv).
 
     The encoder ``counts`` (runs, robots, 2: left, right; None: the exact counts of the wheel angles at
@@ -318,15 +332,18 @@ def sample_measurement(qpos: np.ndarray, qvel: np.ndarray, counts: np.ndarray | 
     sample's give the forward speed (m/s) and turn rate (rad/s) over ``interval`` s (as
     :func:`~qbot_lab.sim.control.counts_to_speed` and the forward kinematics); the free joints at ``root_adr``
     (robots,) give the true poses (:func:`planar_poses`), ``qvel`` at ``yaw_adr`` (robots,) the true turn rates.
-    Returns (counts, v, yaw_rate, pose, true_yaw_rate, whether every entry of ``qpos`` is finite).
+    The exact counts are read through faulty encoders' (gain, shift) where ``encoder`` is given. Returns (counts,
+    v, yaw_rate, pose, true_yaw_rate, whether every entry of ``qpos`` is finite).
     """
     r, exact = geometry.wheel_radius, counts is None
     if exact:
         counts = np.empty_like(previous)
     block = np.empty(previous.shape[:2] + (_FIELDS,))  # one array a sample, of which the results are views
+    gain, shift = encoder if encoder is not None else (previous, previous)  # (unread without an encoder fault)
     # (the constants are arguments: numba's disk cache would not see a change to them in another module)
     finite = _measurement()[0](qpos, qvel, exact, counts, previous, block, wheel_adr, root_adr, yaw_adr,
-                               COUNTS_PER_RAD, RAD_PER_COUNT, interval, 0.5 * r, r, geometry.track)
+                               COUNTS_PER_RAD, RAD_PER_COUNT, interval, 0.5 * r, r, geometry.track,
+                               encoder is not None, gain, shift)
     pose = block[..., _POSE : _POSE + 3]
     np.arctan2(block[..., _SIN], block[..., _COS], out=pose[..., 2])  # numpy's: its last bit may differ from libm's
     return counts, block[..., _V], block[..., _YAW_RATE], pose, block[..., _TRUE_YAW_RATE], finite

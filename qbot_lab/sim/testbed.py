@@ -23,7 +23,7 @@ import numpy as np
 
 from qbot_lab.errors import ConfigError, SimulationError
 from qbot_lab.sim.config import ExperimentConfig
-from qbot_lab.sim.control import WheelSpeedPI, counts_to_speed, encoder_counts, wheel_setpoints
+from qbot_lab.sim.control import WheelSpeedPI, counts_to_speed, encoder_counts, encoder_reading, wheel_setpoints
 from qbot_lab.sim.drivetrain import DriveTrain
 from qbot_lab.sim.kernels import WheelKernel, planar_poses, sample_measurement, userdata_size
 from qbot_lab.sim.lab import LabConfig, LabState
@@ -154,6 +154,7 @@ class Testbed:
         self._counts_buffer, self._measured_buffer = np.zeros(shape), np.zeros(shape)
         self._angles = np.zeros(shape)
         self._sample_counts = np.zeros(shape)
+        self._encoder: tuple[np.ndarray, np.ndarray] | None = None  # faulty encoders' (gain, shift), scale_encoders
         self._ticks = 0
         self._period, self._ticks_per_sample = config.controller.period, config.ticks_per_sample  # (read per sample)
         self._nominal = {name: getattr(self.model, name).copy() for name in _TOLERANCED}
@@ -197,6 +198,17 @@ class Testbed:
         :meth:`set_tolerances`, which restores the gains of 1."""
         self._gainprm[:, self._actuators, 1] = self._motor_constants * gain
 
+    def scale_encoders(self, gain: np.ndarray) -> None:
+        """From now on, each wheel's encoder counts ``gain`` (runs, robots, 2) times its wheel's turn (below 1: it
+        loses counts). Its count stays continuous: the shift of :func:`~qbot_lab.sim.control.encoder_reading`
+        takes up the change at the wheels' present angles. :meth:`reset` restores exact encoders."""
+        angle = self._qpos[:, self._wheel_qpos]
+        gain = np.array(gain, dtype=float)
+        old_gain, old_shift = self._encoder if self._encoder is not None else (np.ones_like(gain), np.zeros_like(gain))
+        self._encoder = gain, old_shift + (old_gain - gain) * angle
+        if self._kernel is not None:
+            self._kernel.set_encoders(*self._encoder)
+
     def _check_supply(self) -> None:
         """Refuse a lab dead band at or above the lowest supply a run can have (the battery's low end, or the
         actuators' control range without one): no command could ever move a wheel."""
@@ -238,6 +250,7 @@ class Testbed:
         self.batch.reset()
         self.wheel_loop.reset()
         self._ticks = 0
+        self._encoder = None
         if self._drive is not None:
             self._drive.reset()
             self._measured = np.zeros_like(self._tick_counts)
@@ -293,7 +306,7 @@ class Testbed:
         substeps, step = self.config.substeps, self.batch.step
         for row in setpoint:
             np.take(self._qpos, self._wheel_qpos, axis=1, out=angles)
-            encoder_counts(angles, out=counts)
+            encoder_counts(angles if self._encoder is None else encoder_reading(angles, *self._encoder), out=counts)
             counts_to_speed(np.subtract(counts, self._tick_counts, out=measured), period, out=measured)
             counts, self._tick_counts = self._tick_counts, counts  # the new counts are the next tick's old ones
             self._drive_wheels(self.wheel_loop(row, measured))
@@ -323,15 +336,17 @@ class Testbed:
 
     def _counts(self) -> np.ndarray:
         if self._drive is not None:
-            return self._drive.counts(self._ticks, self._qpos[:, self._wheel_qpos], self._qvel[:, self._wheel_dof])
-        return encoder_counts(self._qpos[:, self._wheel_qpos])
+            return self._drive.counts(self._ticks, self._qpos[:, self._wheel_qpos], self._qvel[:, self._wheel_dof],
+                                      self._encoder)
+        angles = self._qpos[:, self._wheel_qpos]
+        return encoder_counts(angles if self._encoder is None else encoder_reading(angles, *self._encoder))
 
     def _measure(self) -> tuple[Measurement, bool]:
         """The sample's measurement, and whether the state is finite."""
         counts = None if self._drive is None else self._counts()  # None: the exact counts, taken in the kernel
         self._sample_counts, v, yaw_rate, pose, true_yaw_rate, finite = sample_measurement(
             self._qpos, self._qvel, counts, self._sample_counts, self._wheel_qpos, self._root_qpos, self._yaw_dof,
-            self.config.sim.sample_time, self.geometry)
+            self.config.sim.sample_time, self.geometry, self._encoder)
         return Measurement(time=self.time, v=v, yaw_rate=yaw_rate, pose=pose, true_yaw_rate=true_yaw_rate), finite
 
     def ray_distances(self) -> np.ndarray:

@@ -25,7 +25,7 @@ __all__ = ["open_set", "score_open_set", "format_open_set", "plot_open_set", "sm
            "ZOO"]
 
 #: The fault zoo's classes, scored in this order unless told otherwise.
-ZOO = ("bias", "scaling", "stale", "random_speed", "stop", "replay", "torque")
+ZOO = ("bias", "scaling", "stale", "random_speed", "stop", "replay", "torque", "encoder")
 
 
 def open_set(model: Path, out: Path, zoo: Sequence[str] = ZOO, per_class: int = 40, calibration_per_class: int = 100,

@@ -81,6 +81,8 @@ class FaultEffects:
     motor_gain : ndarray, shape (robots, 2, K)
         Multiplies each wheel's (left, right) motor constant from each sample on (1: intact; below 1: a torque
         loss).
+    encoder_gain : ndarray, shape (robots, 2, K)
+        Counts each wheel's encoder reads per true count, from each sample on (1: exact; below 1: lost counts).
     link_delay : ndarray, shape (links, K)
         Extra delay of the message each link sends at each sample, in s.
     link_drop : ndarray of bool, shape (links, K)
@@ -94,6 +96,7 @@ class FaultEffects:
     payload_gain: np.ndarray
     payload_source: np.ndarray
     motor_gain: np.ndarray
+    encoder_gain: np.ndarray
 
     #: Effects on the controller-tick grid (time on their first axis); the others are per message (last axis).
     ON_TICKS: ClassVar[tuple[str, ...]] = ("wheel_offset",)
@@ -110,6 +113,7 @@ class FaultEffects:
             payload_gain=np.ones((links, samples)),
             payload_source=np.tile(np.arange(samples), (links, 1)),
             motor_gain=np.ones((grid.robots, 2, samples)),
+            encoder_gain=np.ones((grid.robots, 2, samples)),
         )
 
     def splice(self, other: FaultEffects, ticks: np.ndarray, sent: np.ndarray) -> None:
