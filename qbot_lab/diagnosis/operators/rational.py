@@ -92,8 +92,8 @@ class RationalTransmissibility:
         self.a_ = np.concatenate([[1.0], theta[: self.na]])
         self.b_ = theta[self.na:].reshape(len(self.inputs), self.nb + 1)
         if self.na and np.max(np.abs(np.roots(self.a_))) >= 1.0:
-            raise UnstableFitError(f"the rational operator {self.output} from {', '.join(self.inputs)} identified an "
-                               f"unstable denominator (na={self.na}); choose a lower order")
+            raise UnstableFitError(f"the rational operator {self.output} from {', '.join(self.inputs)} identified "
+                                   f"an unstable denominator (na={self.na}); choose a lower order")
         return self
 
     def estimate(self, run: Run, lag: int = 0) -> np.ndarray:
