@@ -123,7 +123,7 @@ def _callback():
         kp, kidt, to_counts, to_rad = u[_KP], u[_KIDT], u[_TO_COUNTS], u[_TO_RAD]
         tick = step // substeps
         setpoints = HEADER + _BLOCKS * wheels + tick * wheels
-        lab = u[_LAB] == 1.0
+        lab, encoded = u[_LAB] == 1.0, u[_ENCODED] == 1.0
         # encoders read every HOLD ticks (the design tier: every tick, exactly; the lab's base: late)
         sensed = (int(u[_TICK0]) + tick) % int(u[_HOLD]) == 0
         interval = u[_SENSE_INTERVAL]
@@ -138,7 +138,7 @@ def _callback():
                     angle = angle + qvel[int(u[HEADER + _QVEL_ADR * wheels + w])] * u[jitter + w // 2]
                     if u[_HALF_PLAY] != 0.0:
                         angle = angle + u[_HALF_PLAY] * _sign(ctrl[out])
-                if u[_ENCODED] == 1.0:  # encoder_reading: a faulty encoder's gain and its continuity shift
+                if encoded:  # encoder_reading: a faulty encoder's gain and its continuity shift
                     angle = angle * u[HEADER + _ENCODER_GAIN * wheels + w] + u[HEADER + _ENCODER_SHIFT * wheels + w]
                 counts = math.floor(angle * to_counts)
                 previous = HEADER + _TICK_COUNTS * wheels + w
