@@ -25,9 +25,9 @@ from qbot_lab.signals import band_limited_noise
 if TYPE_CHECKING:
     from qbot_lab.sim.config import ExperimentConfig
 
-__all__ = ["TimeGrid", "FaultEffects", "FaultRealization", "Fault", "LinkAttack", "FaultConfig", "register",
-           "unregister", "fault_names", "fault_settings", "get_fault", "link_name", "check_robots", "check_links",
-           "noise_at", "draw_frequency", "noise", "draw_onset", "from_onset", "first_sample"]
+__all__ = ["TimeGrid", "FaultEffects", "FaultRealization", "Fault", "LinkAttack", "WheelLoss", "FaultConfig",
+           "register", "unregister", "fault_names", "fault_settings", "get_fault", "link_name", "check_robots",
+           "check_links", "check_loss", "noise_at", "draw_frequency", "noise", "draw_onset", "from_onset", "first_sample"]
 
 _REGISTRY: dict[str, type[Fault]] = {}
 
@@ -193,6 +193,36 @@ class LinkAttack(Fault):
         if start is not None and start[1] >= span:
             raise ConfigError(f"fault.{self.name}.start reaches {start[1]} s, not before the end of the {span} s "
                               f"it acts for (the run, or a switching segment)")
+
+
+class WheelLoss(Fault):
+    """A physical fault of the fault zoo on one wheel of one robot: the robot (from its settings' ``robots``), the
+    wheel and the ``loss`` (a fraction, from its settings' range) drawn per run, and the wheel's entry of the
+    :class:`FaultEffects` field ``effect`` set to 1 - ``loss`` (from the run's onset on)."""
+
+    effect: ClassVar[str]
+    table_at_defaults = False
+
+    def realize(self, rng, config, grid):
+        settings = getattr(config.fault, self.name)
+        robot = int(rng.choice(settings.robots))
+        wheel = int(rng.integers(2))
+        loss = float(rng.uniform(*settings.loss))
+        effects = FaultEffects.none(grid)
+        getattr(effects, self.effect)[robot - 1, wheel] = 1.0 - loss
+        params = {"location": f"qbot{robot}", "robot": robot, "wheel": ("left", "right")[wheel], "loss": loss}
+        return FaultRealization(params=params, effects=effects)
+
+    def check(self, config, span):
+        check_robots(f"fault.{self.name}.robots", getattr(config.fault, self.name).robots, config)
+
+
+def check_loss(key: str, loss: tuple[float, float], whole: str) -> None:
+    """Refuse a ``[fault.*]`` ``loss`` range ``key`` that is not a range within [0, 1): at 1 the ``whole`` is
+    lost."""
+    check_range(key, loss)
+    if loss[1] >= 1.0:
+        raise ConfigError(f"{key} must stay below 1 ({whole}), got {list(loss)}")
 
 
 def first_sample(grid: TimeGrid, time: float) -> int:

@@ -7,9 +7,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from qbot_lab.config import check_choices, check_range
-from qbot_lab.errors import ConfigError
-from qbot_lab.sim.faults.base import Fault, FaultEffects, FaultRealization, check_robots, register
+from qbot_lab.config import check_choices
+from qbot_lab.sim.faults.base import WheelLoss, check_loss, register
 
 
 @dataclass(frozen=True)
@@ -28,30 +27,14 @@ class EncoderFaultConfig:
     robots: tuple[int, ...] = (2, 3)
 
     def __post_init__(self) -> None:
-        check_range("fault.encoder.loss", self.loss)
-        if self.loss[1] >= 1.0:
-            raise ConfigError(f"fault.encoder.loss must stay below 1 (an encoder that counts nothing), got "
-                              f"{list(self.loss)}")
+        check_loss("fault.encoder.loss", self.loss, "an encoder that counts nothing")
         check_choices("fault.encoder.robots", self.robots)
 
 
 @register
-class EncoderFault(Fault):
+class EncoderFault(WheelLoss):
     """One wheel's encoder counts 1 - ``loss`` of its turn (:meth:`~qbot_lab.sim.testbed.Testbed.scale_encoders`)."""
 
     name = "encoder"
     Settings = EncoderFaultConfig
-    table_at_defaults = False
-
-    def realize(self, rng, config, grid):
-        settings = config.fault.encoder
-        robot = int(rng.choice(settings.robots))
-        wheel = int(rng.integers(2))
-        loss = float(rng.uniform(*settings.loss))
-        effects = FaultEffects.none(grid)
-        effects.encoder_gain[robot - 1, wheel] = 1.0 - loss
-        params = {"location": f"qbot{robot}", "robot": robot, "wheel": ("left", "right")[wheel], "loss": loss}
-        return FaultRealization(params=params, effects=effects)
-
-    def check(self, config, span):
-        check_robots("fault.encoder.robots", config.fault.encoder.robots, config)
+    effect = "encoder_gain"

@@ -5,9 +5,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from qbot_lab.config import check_choices, check_range
-from qbot_lab.errors import ConfigError
-from qbot_lab.sim.faults.base import Fault, FaultEffects, FaultRealization, check_robots, register
+from qbot_lab.config import check_choices
+from qbot_lab.sim.faults.base import WheelLoss, check_loss, register
 
 
 @dataclass(frozen=True)
@@ -26,30 +25,14 @@ class TorqueFaultConfig:
     robots: tuple[int, ...] = (2, 3)
 
     def __post_init__(self) -> None:
-        check_range("fault.torque.loss", self.loss)
-        if self.loss[1] >= 1.0:
-            raise ConfigError(f"fault.torque.loss must stay below 1 (a wheel with no torque at all), got "
-                              f"{list(self.loss)}")
+        check_loss("fault.torque.loss", self.loss, "a wheel with no torque at all")
         check_choices("fault.torque.robots", self.robots)
 
 
 @register
-class TorqueFault(Fault):
+class TorqueFault(WheelLoss):
     """One wheel's motor constant times 1 - ``loss``: that wheel lags its command until its loop makes up for it."""
 
     name = "torque"
     Settings = TorqueFaultConfig
-    table_at_defaults = False
-
-    def realize(self, rng, config, grid):
-        settings = config.fault.torque
-        robot = int(rng.choice(settings.robots))
-        wheel = int(rng.integers(2))
-        loss = float(rng.uniform(*settings.loss))
-        effects = FaultEffects.none(grid)
-        effects.motor_gain[robot - 1, wheel] = 1.0 - loss
-        params = {"location": f"qbot{robot}", "robot": robot, "wheel": ("left", "right")[wheel], "loss": loss}
-        return FaultRealization(params=params, effects=effects)
-
-    def check(self, config, span):
-        check_robots("fault.torque.robots", config.fault.torque.robots, config)
+    effect = "motor_gain"
