@@ -27,7 +27,8 @@ if TYPE_CHECKING:
 
 __all__ = ["TimeGrid", "FaultEffects", "FaultRealization", "Fault", "LinkAttack", "WheelLoss", "FaultConfig",
            "register", "unregister", "fault_names", "fault_settings", "get_fault", "link_name", "check_robots",
-           "check_links", "check_loss", "noise_at", "draw_frequency", "noise", "draw_onset", "from_onset", "first_sample"]
+           "check_links", "check_loss", "noise_at", "draw_frequency", "noise", "draw_onset", "from_onset",
+           "first_sample"]
 
 _REGISTRY: dict[str, type[Fault]] = {}
 
