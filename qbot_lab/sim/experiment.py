@@ -146,9 +146,12 @@ class Experiment:
         # the motor faults' wheel commands (None when no run of the batch has any)
         self._wheel_offset = wheel.reshape((self.samples - 1, ticks) + wheel.shape[1:]) if wheel.any() else None
         self._payload_offset = np.stack([e.payload_offset for e in effects])
-        self._payload_gain, self._payload_source, self._motor_gain, self._encoder_gain = _departures(effects,
-                                                                                                     self.samples)
-        self._motor_applied = self._encoder_applied = None
+        self._payload_gain, self._payload_source, motor, encoder = _departures(effects, self.samples)
+        # the wheels' gains (runs, robots, 2, K) and the testbed's call that applies them, for the faults that have any
+        self._wheel_gains = [(apply, gains) for apply, gains in ((self.testbed.scale_motors, motor),
+                                                                 (self.testbed.scale_encoders, encoder))
+                             if gains is not None]
+        self._wheel_gains_applied: list[np.ndarray | None] = [None] * len(self._wheel_gains)
         wifi = [r["wifi"] for r in rngs]
         self.channel = Channel(cfg.channel, [r["channel"] for r in rngs], self.times,
                                np.stack([e.link_delay for e in effects]), np.stack([e.link_drop for e in effects]),
@@ -208,12 +211,10 @@ class Experiment:
         omega = 0.0 if omega_des is None else np.broadcast_to(np.asarray(omega_des, dtype=float), self._received.shape)
         self._log["v_des"][:, :, k] = v[0] if v.ndim == 3 else v
         offset = None if self._wheel_offset is None else self._wheel_offset[k]
-        if self._motor_gain is not None and not np.array_equal(self._motor_gain[..., k], self._motor_applied):
-            self._motor_applied = self._motor_gain[..., k]
-            self.testbed.scale_motors(self._motor_applied)
-        if self._encoder_gain is not None and not np.array_equal(self._encoder_gain[..., k], self._encoder_applied):
-            self._encoder_applied = self._encoder_gain[..., k]
-            self.testbed.scale_encoders(self._encoder_applied)
+        for i, (apply, gains) in enumerate(self._wheel_gains):  # applied where they change (an onset)
+            if not np.array_equal(gains[..., k], self._wheel_gains_applied[i]):
+                self._wheel_gains_applied[i] = gains[..., k]
+                apply(gains[..., k])
         measurement = self.testbed.advance(v, omega, offset)
         self._k += 1
         return self._observe(measurement)

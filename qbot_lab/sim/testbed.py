@@ -306,7 +306,7 @@ class Testbed:
         substeps, step = self.config.substeps, self.batch.step
         for row in setpoint:
             np.take(self._qpos, self._wheel_qpos, axis=1, out=angles)
-            encoder_counts(angles if self._encoder is None else encoder_reading(angles, *self._encoder), out=counts)
+            encoder_counts(self._encoder_angles(angles), out=counts)
             counts_to_speed(np.subtract(counts, self._tick_counts, out=measured), period, out=measured)
             counts, self._tick_counts = self._tick_counts, counts  # the new counts are the next tick's old ones
             self._drive_wheels(self.wheel_loop(row, measured))
@@ -338,8 +338,11 @@ class Testbed:
         if self._drive is not None:
             return self._drive.counts(self._ticks, self._qpos[:, self._wheel_qpos], self._qvel[:, self._wheel_dof],
                                       self._encoder)
-        angles = self._qpos[:, self._wheel_qpos]
-        return encoder_counts(angles if self._encoder is None else encoder_reading(angles, *self._encoder))
+        return encoder_counts(self._encoder_angles(self._qpos[:, self._wheel_qpos]))
+
+    def _encoder_angles(self, angles: np.ndarray) -> np.ndarray:
+        """The wheel ``angles`` (rad) as the encoders count them: through :meth:`scale_encoders`' gains, if set."""
+        return angles if self._encoder is None else encoder_reading(angles, *self._encoder)
 
     def _measure(self) -> tuple[Measurement, bool]:
         """The sample's measurement, and whether the state is finite."""
