@@ -16,8 +16,8 @@ from typing import Any
 
 from .errors import ConfigError
 
-__all__ = ["check_bool", "check_finite", "check_positive", "check_non_negative", "check_range", "check_choices",
-           "onset_pair", "is_multiple", "merge", "from_mapping", "to_mapping", "read_toml"]
+__all__ = ["check_bool", "check_finite", "check_positive", "check_non_negative", "check_range", "check_loss",
+           "check_choices", "onset_pair", "is_multiple", "merge", "from_mapping", "to_mapping", "read_toml"]
 
 
 def _is_number(value: object) -> bool:
@@ -70,6 +70,14 @@ def check_range(name: str, value: tuple[float, float], low: float = 0.0, strict:
         raise ConfigError(f"{name} must lie above {low}, got {list(value)!r}")
 
 
+def check_loss(key: str, loss: tuple[float, float], whole: str) -> None:
+    """Refuse a ``[fault.*]`` ``loss`` range ``key`` that is not a range within [0, 1): at 1 the ``whole`` is
+    lost."""
+    check_range(key, loss)
+    if loss[1] >= 1.0:
+        raise ConfigError(f"{key} must stay below 1 ({whole}), got {list(loss)}")
+
+
 def check_choices(name: str, value: tuple[int, ...]) -> None:
     """Refuse an empty list, or one with anything but positive whole numbers (robots, links)."""
     if not value or any(isinstance(v, bool) or not isinstance(v, int) or v < 1 for v in value):
@@ -112,10 +120,17 @@ def _plain(value: Any) -> Any:
         return value.to_mapping()
     if dataclasses.is_dataclass(value) and not isinstance(value, type):
         return {f.name: _plain(getattr(value, f.name)) for f in dataclasses.fields(value)
-                if not (f.metadata.get("omit_default") and getattr(value, f.name) == f.default)}
+                if not (f.metadata.get("omit_default") and _is_default(f, getattr(value, f.name)))}
     if isinstance(value, (list, tuple)):
         return [_plain(v) for v in value]
     return value
+
+
+def _is_default(f: dataclasses.Field, value: Any) -> bool:
+    """Whether ``value`` is field ``f``'s default (its default factory's value, for a table)."""
+    if f.default_factory is not dataclasses.MISSING:
+        return value == f.default_factory()
+    return value == f.default
 
 
 def from_mapping(values: Mapping[str, Any], cls: type, prefix: str = "") -> Any:

@@ -15,6 +15,13 @@ from typing import Any
 
 from qbot_lab.config import (check_choices, check_positive, check_range, from_mapping, is_multiple, merge, onset_pair,
                              to_mapping)
+from qbot_lab.cav.faults.bias import BiasSettings
+from qbot_lab.cav.faults.random_speed import RandomSpeedSettings
+from qbot_lab.cav.faults.replay import ReplaySettings
+from qbot_lab.cav.faults.scaling import ScalingSettings
+from qbot_lab.cav.faults.stale import StaleSettings
+from qbot_lab.cav.faults.stop import StopSettings
+from qbot_lab.cav.faults.torque import TorqueSettings
 from qbot_lab.errors import ConfigError
 
 __all__ = ["CAVConfig", "MAX_VEHICLES", "platoon_models", "with_members"]
@@ -77,6 +84,11 @@ class CAVFaultConfig:
     ``switching``: ``switching_sequence`` classes for ``switching_segment`` s each (Section 7: 50 s).
     ``onset``: when the fault begins (s), one value or a ``[low, high]`` range drawn per run (default 0: from the
     start, as in the paper); before it the run is healthy.
+
+    The fault zoo's classes have a table each (``fault.bias``, ``fault.scaling``, ...; their files in
+    ``cav/faults/`` say what each value means), written out only where it differs from its defaults, so that the
+    configurations of runs written before read the same. Their message attacks strike where FDI may
+    (``fdi_senders``), the torque loss where the motor fault may (``motor_vehicle``).
     """
 
     name: str = "none"
@@ -91,6 +103,13 @@ class CAVFaultConfig:
     delay_senders: tuple[int, ...] | str = (2, 3, 4)
     switching_sequence: tuple[str, ...] = ("motor", "fdi", "delay")
     switching_segment: float = 50.0
+    bias: BiasSettings = field(default_factory=BiasSettings, metadata={"omit_default": True})
+    scaling: ScalingSettings = field(default_factory=ScalingSettings, metadata={"omit_default": True})
+    stale: StaleSettings = field(default_factory=StaleSettings, metadata={"omit_default": True})
+    random_speed: RandomSpeedSettings = field(default_factory=RandomSpeedSettings, metadata={"omit_default": True})
+    stop: StopSettings = field(default_factory=StopSettings, metadata={"omit_default": True})
+    replay: ReplaySettings = field(default_factory=ReplaySettings, metadata={"omit_default": True})
+    torque: TorqueSettings = field(default_factory=TorqueSettings, metadata={"omit_default": True})
 
     def __post_init__(self) -> None:
         from qbot_lab.cav.faults import fault_names, get_fault
@@ -162,6 +181,12 @@ class CAVConfig:
         longest = fault.switching_segment if fault.name == "switching" else self.sim.duration
         if fault.delay[1] >= longest:
             raise ConfigError(f"fault.delay reaches {fault.delay[1]} s, not shorter than {longest} s")
+        used = fault.switching_sequence if fault.name == "switching" else (fault.name,)
+        for name in sorted({"stale", "stop", "replay"} & set(used)):  # the attacks that begin late
+            start = getattr(fault, name).start
+            if start[1] + fault.onset[1] >= longest:
+                raise ConfigError(f"fault.{name}.start reaches {start[1] + fault.onset[1]} s, not before the end of "
+                                  f"the {longest} s it acts for (the run, or a switching segment)")
 
     def replace(self, **sections: Mapping[str, Any]) -> CAVConfig:
         """A copy with some values changed, e.g. ``cfg.replace(fault={"name": "fdi"})``."""

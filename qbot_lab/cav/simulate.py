@@ -8,9 +8,12 @@ all runs of a batch in one array. The faults act as the paper writes them, throu
 * ``delay`` (4.3), a true delay: vehicle k receives ``v_{k-1}(t - tau)`` (tau constant per run), written as the
   input ``d_k = v_{k-1}(t - tau) - v_{k-1}(t)``, the delayed speed taken from the run's own history (held over a
   step; zero before t = tau: the platoon starts at rest);
+* the fault zoo's message attacks likewise: the message reads ``g v_{k-1}(t - tau) + d`` with the attack's gain
+  ``g`` (scaling; 0 for a stop or a random speed), offset ``d`` (bias, random speed) and source ``tau`` (a stale
+  value's or a replayed stretch's age, sent under fresh sequence numbers);
 * ``motor`` (4.1): the struck vehicle's motor constant (vehicle 2's in the paper) becomes
   ``C~(t) = 0.8 C + delta_C(t)`` in both the torque and the back-EMF (the bond graph's gyrator), i.e. A changes by
-  ``(C~(t) - C) dA/dC`` in its block.
+  ``(C~(t) - C) dA/dC`` in its block (the zoo's ``torque``: ``C~ = (1 - loss) C``).
 
 Speeds are recorded every ``sim.sample_time``; positions are integrated from them for replays; yaw rates are zero
 (the platoon drives straight). Run seeds split into the same named streams as the testbed's. Each fault class
@@ -62,10 +65,7 @@ def simulate(config: CAVConfig, seeds: Sequence[int]) -> list[Run]:
         faults.append(get_fault(config.fault.name).segments(config, rng["fault"]))
     vstar = np.stack([r[1] for r in references])  # (runs, steps + 1)
 
-    # per run and step: the additive link input (FDI), the delayed link, the motor-constant deviation
-    inputs = FaultInputs(link_add=np.zeros((runs, steps + 1)), link_vehicle=np.zeros((runs, steps + 1), dtype=int),
-                         delay_steps=np.zeros((runs, steps + 1), dtype=int), motor=np.zeros((runs, steps + 1)),
-                         motor_vehicle=np.zeros((runs, steps + 1), dtype=int))
+    inputs = FaultInputs.none(runs, steps)  # per run and step: what the faults change on the links and motors
     b_link = np.vstack([np.zeros(len(b_vstar))] + [B[:, sys.input_labels.index(f"d{k}")] if k > 1 else
                                                    np.zeros(len(b_vstar)) for k in range(1, n + 1)])
     for r, segments in enumerate(faults):
@@ -77,7 +77,7 @@ def simulate(config: CAVConfig, seeds: Sequence[int]) -> list[Run]:
     # time-major copies, so each step reads contiguous memory
     vstar_t, add_t, vehicle_t = np.ascontiguousarray(vstar.T), np.ascontiguousarray(link_add.T), \
         np.ascontiguousarray(link_vehicle.T)
-    lag_t, motor_t = np.ascontiguousarray(delay_steps.T), np.ascontiguousarray(motor.T)
+    lag_t, motor_t, gain_t = (np.ascontiguousarray(a.T) for a in (delay_steps, motor, inputs.link_gain))
     struck_t = np.ascontiguousarray(inputs.motor_vehicle.T)
     # States are rows (states, runs), and A is applied entry by entry: elementwise arithmetic gives every run the
     # same bits whatever else is in the batch (a BLAS product does not), and A is sparse (block bidiagonal).
@@ -95,8 +95,9 @@ def simulate(config: CAVConfig, seeds: Sequence[int]) -> list[Run]:
     history = np.zeros((steps + 1, n, runs))  # every vehicle's speed at every step, for delayed links
     rows = np.arange(runs)
     any_motor, any_delay = bool(motor.any()), bool(delay_steps.any())
+    any_gain = bool(np.any(inputs.link_gain != 1.0))
 
-    def derivative(state, base, dm, delayed, sender_state, delaying):
+    def derivative(state, base, dm, delayed, sender_state, delaying, late, scaling):
         """x' of every run at one RK4 stage (inputs held over the step), shape (states, runs); ``dm``: per struck
         vehicle, each run's motor-constant deviation there."""
         dx = base.copy()
@@ -108,19 +109,28 @@ def simulate(config: CAVConfig, seeds: Sequence[int]) -> list[Run]:
                     dx[i] += deviation * (a * state[j])
         if any_delay:  # the link input that replaces the sender's speed by its delayed value
             dx += (delayed - state[sender_state, rows]) * delaying
+        if any_gain:  # and the one that scales the speed the message reads (delayed, or the sender's own)
+            dx += (np.where(late, delayed, state[sender_state, rows]) if any_delay else state[sender_state, rows]) \
+                * scaling
         return dx
 
-    delayed = sender_state = delaying = None
+    delayed = sender_state = delaying = late = scaling = None
     for n_step in range(steps):
         history[n_step] = x[speed_index]
         lag, b = lag_t[n_step], b_link[vehicle_t[n_step]].T  # (states, runs)
         base = vstar_t[n_step] * b_vstar[:, None] + add_t[n_step] * b
+        if any_delay or any_gain:
+            sender = np.maximum(vehicle_t[n_step] - 2, 0)  # 0-based sender of the link
+            sender_state = np.asarray(speed_index)[sender]
         if any_delay:
-            past, sender = n_step - lag, np.maximum(vehicle_t[n_step] - 2, 0)  # 0-based sender of the link
+            past = n_step - lag
             delayed = np.where(past >= 0, history[np.maximum(past, 0), sender, rows], 0.0)
-            sender_state, delaying = np.asarray(speed_index)[sender], (lag > 0) * b
+            late = lag > 0
+            delaying = late * b
+        if any_gain:
+            scaling = (gain_t[n_step] - 1.0) * b
         dm = [np.where(struck_t[n_step] == k, motor_t[n_step], 0.0) for k, _ in motor_blocks] if any_motor else None
-        stage = (base, dm, delayed, sender_state, delaying)
+        stage = (base, dm, delayed, sender_state, delaying, late, scaling)
         k1 = derivative(x, *stage)
         k2 = derivative(x + 0.5 * h * k1, *stage)
         k3 = derivative(x + 0.5 * h * k2, *stage)
@@ -135,15 +145,18 @@ def simulate(config: CAVConfig, seeds: Sequence[int]) -> list[Run]:
     for r, seed in enumerate(seeds):
         v = history[r][:, sample]
         received = np.vstack([vstar[r, sample], v[:-1]])  # what each cruise control was told
-        lag = delay_steps[r, sample]
+        lag, gain = delay_steps[r, sample], inputs.link_gain[r, sample]
         for k in range(2, n + 1):
             faulty = link_vehicle[r, sample] == k
             delayed_v = np.where(sample - lag >= 0, history[r, k - 2, np.maximum(sample - lag, 0)], 0.0)
+            source = np.where(lag > 0, delayed_v, received[k - 1])
             received[k - 1] = np.where(faulty & (lag > 0), delayed_v,
                                        received[k - 1] + np.where(faulty, link_add[r, sample], 0.0))
+            if np.any(gain != 1.0):
+                received[k - 1] += np.where(faulty, (gain - 1.0) * source, 0.0)
         msg = np.tile(np.arange(len(sample)), (n - 1, 1)).astype(float)  # the sample each follower holds
         for k in range(2, n + 1):
-            lagged = (lag > 0) & (link_vehicle[r, sample] == k)
+            lagged = (lag > 0) & (link_vehicle[r, sample] == k) & ~inputs.forged[r, sample]
             msg[k - 2] = np.where(lagged, np.maximum(np.floor((sample - lag) / every), -1), msg[k - 2])
         start = (n - 1 - np.arange(n))[:, None] * config.platoon.spacing
         x_pos = start + np.concatenate([np.zeros((n, 1)), np.cumsum(0.5 * (v[:, 1:] + v[:, :-1]), axis=1)

@@ -106,12 +106,14 @@ def register(commands) -> None:
     from qbot_lab.study.open_set import ZOO
 
     opened = commands.add_parser("open-set", help="faults nobody trained for: a model's unknown answer against "
-                                                  "every class of the fault zoo on the lab tier")
+                                                  "every class of the fault zoo on the lab tier (QBot) or its own "
+                                                  "(CAV)")
     opened.add_argument("--model", type=Path, required=True, help="trained model folder (qbot-lab train)")
     opened.add_argument("--train", type=Path,
                         help="the model's D0 dataset: the eight baselines' open-set variants beside its methods")
-    opened.add_argument("--zoo", default=",".join(ZOO),
-                        help=f"comma-separated zoo classes to score (default: all, {','.join(ZOO)})")
+    opened.add_argument("--zoo", default="",
+                        help=f"comma-separated zoo classes to score (default: all the model's platform has; the "
+                             f"QBot's: {','.join(ZOO)}; the CAV platoon lacks encoder)")
     opened.add_argument("--alpha", type=float, default=0.02,
                         help="share of known runs the unknown answer may take (default 0.02)")
     opened.add_argument("--per-class", type=positive_count, default=40,
@@ -122,8 +124,9 @@ def register(commands) -> None:
     opened.add_argument("--commission-per-class", type=int, default=0,
                         help="scoring-tier runs per known class a lab records to recalibrate the answer on its own "
                              "robots (their labels are not read): a second row (default 0: none)")
-    opened.add_argument("--lab-scale", type=float, default=1.0,
-                        help="the scoring tier: the lab preset's departures times this (0: the training tier)")
+    opened.add_argument("--lab-scale", type=float,
+                        help="the scoring tier: the lab preset's departures times this (0: the training tier; "
+                             "default 1, and 0 for a CAV model: the platoon has one tier)")
     opened.add_argument("--seed", type=seed, default=0, help="seed of the runs (default 0)")
     opened.add_argument("--workers", type=int, default=os.cpu_count() or 1, help="parallel workers (default: all)")
     opened.add_argument("--out", type=Path, required=True,
@@ -231,7 +234,8 @@ def open_set_command(args: argparse.Namespace) -> None:
     from qbot_lab.study.open_set import format_open_set, open_set
 
     check_alpha(args.alpha)
-    check_non_negative("--lab-scale", args.lab_scale)
+    if args.lab_scale is not None:
+        check_non_negative("--lab-scale", args.lab_scale)
     if args.workers < 1:
         raise ConfigError(f"--workers must be at least 1, got {args.workers}")
     train = load_datasets([args.train])[0] if args.train else ()

@@ -95,7 +95,7 @@ def fit_baselines(train: Sequence[Run], seed: int = 0) -> dict[str, object]:
     labels, counts = np.unique(y, return_counts=True)
     if counts.min() <= x.shape[1]:
         raise QbotLabError(f"the baselines need more than {x.shape[1]} training runs per class (one per feature, "
-                           f"for QD's covariances); class {labels[np.argmin(counts)]!r} has {counts.min()}")
+                           f"for QD's covariances); class {str(labels[np.argmin(counts)])!r} has {counts.min()}")
     fitted = {}
     for key in BASELINES:
         model = make_baseline(key, seed)

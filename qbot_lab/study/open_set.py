@@ -22,24 +22,34 @@ from qbot_lab.figures import pyplot, save_png
 from qbot_lab.runs import Run
 
 __all__ = ["open_set", "score_open_set", "format_open_set", "plot_open_set", "smallest_calibration", "check_zoo",
-           "ZOO"]
+           "zoo_of", "ZOO"]
 
-#: The fault zoo's classes, scored in this order unless told otherwise.
+#: The fault zoo's classes, scored in this order unless told otherwise (a platform's: :func:`zoo_of`).
 ZOO = ("bias", "scaling", "stale", "random_speed", "stop", "replay", "torque", "encoder")
 
 
-def open_set(model: Path, out: Path, zoo: Sequence[str] = ZOO, per_class: int = 40, calibration_per_class: int = 100,
-             alpha: float = 0.02, seed: int = 0, workers: int = 1, train: Sequence[Run] = (), tier: float = 1.0,
-             commission_per_class: int = 0, baselines: dict[str, Any] | None = None, progress=None) -> dict[str, Any]:
+def zoo_of(platform: str) -> tuple[str, ...]:
+    """The zoo classes ``platform`` simulates (the CAV platoon's: the message attacks and the torque loss)."""
+    from qbot_lab.data.platforms import fault_classes
+
+    return tuple(name for name in ZOO if name in fault_classes(platform))
+
+
+def open_set(model: Path, out: Path, zoo: Sequence[str] | None = None, per_class: int = 40,
+             calibration_per_class: int = 100, alpha: float = 0.02, seed: int = 0, workers: int = 1,
+             train: Sequence[Run] = (), tier: float | None = None, commission_per_class: int = 0,
+             baselines: dict[str, Any] | None = None, progress=None) -> dict[str, Any]:
     """The open-set evaluation of the model in folder ``model``: calibration runs of its training tier
-    (``calibration_per_class`` per known class), ``per_class`` runs of each known and each ``zoo`` class on the
-    lab tier at ``lab.scale`` ``tier`` (0: the training tier), and with ``train`` (the model's D0) the eight
+    (``calibration_per_class`` per known class), ``per_class`` runs of each known and each ``zoo`` class (default:
+    every zoo class of the model's platform) on the lab tier at ``lab.scale`` ``tier`` (0: the training tier;
+    default 1, and 0 for the CAV platoon, which has one tier), and with ``train`` (the model's D0) the eight
     baselines beside its methods (or ``baselines`` fitted on it already); with ``commission_per_class``, as many
     more scoring-tier runs per known class calibrate the answer a second time (the commissioned row; their labels
     are not read). The datasets go to ``out/data`` (resumed if there); ``open_set.json``, ``open_set.md`` and
     ``open_set.png`` to ``out``."""
     from qbot_lab.data.dataset import Dataset, DatasetSpec, generate
     from qbot_lab.data.executors import make_executor
+    from qbot_lab.data.platforms import platform_of
     from qbot_lab.diagnosis.baselines import fit_baselines
     from qbot_lab.diagnosis.models import load_model
     from qbot_lab.diagnosis.open_set import check_alpha
@@ -48,17 +58,22 @@ def open_set(model: Path, out: Path, zoo: Sequence[str] = ZOO, per_class: int = 
 
     check_alpha(alpha)
     trained = load_model(model)
-    known = tuple(trained.classes_)
-    check_zoo(zoo, known)
+    known, platform = tuple(trained.classes_), platform_of(trained.config)
+    zoo = tuple(zoo) if zoo else zoo_of(platform)
+    check_zoo(zoo, known, platform=platform)
     if per_class < 1 or commission_per_class < 0:
         raise QbotLabError("--per-class must be at least 1 and --commission-per-class at least 0")
+    if platform != "qbot" and (tier or commission_per_class):
+        raise QbotLabError(f"the {platform} platform has one tier: --lab-scale and --commission-per-class do not "
+                           f"apply to its models")
+    tier = 1.0 if tier is None and platform == "qbot" else float(tier or 0.0)
     needed = smallest_calibration(alpha)
     for flag, value in (("--calibration-per-class", calibration_per_class), ("--commission-per-class",
                                                                              commission_per_class or needed)):
         if value < needed:
             raise QbotLabError(f"{flag} {value} is too few for alpha {alpha:g}: a p-value reaches alpha only among "
                                f"{needed} or more runs of a class")
-    scored = lab_tier(trained.config, tier)
+    scored = lab_tier(trained.config, tier)  # at 0 the configuration itself, whatever its platform
     specs = {"calibration": DatasetSpec(trained.config, classes=known, per_class=calibration_per_class,
                                         seed=seed + 11),
              "known": DatasetSpec(scored, classes=known, per_class=per_class, seed=seed + 12),
@@ -68,14 +83,14 @@ def open_set(model: Path, out: Path, zoo: Sequence[str] = ZOO, per_class: int = 
     for spec in specs.values():  # every setting refused before any run is simulated
         for label in spec.classes:
             spec.config_for(label)
+    if baselines is None and train:  # and the baselines fitted (or refused) too
+        baselines = fit_baselines(train, seed)
     runs = {}
     for name, spec in specs.items():
         generate(out / "data" / name, spec, make_executor("process", workers),
                  progress=(lambda done, total, name=name: progress(f"{name} data", done, total)) if progress else None)
         runs[name] = list(Dataset(out / "data" / name))
     classifiers = {key: trained[key] for key in ("transmissibility_extended", "novice_d0", "dagger")}
-    if baselines is None and train:
-        baselines = fit_baselines(train, seed)
     classifiers.update(baselines or {})
     zoo_runs = {name: [run for run in runs["zoo"] if run.label == name] for name in zoo}
     result = score_open_set(classifiers, runs["calibration"], runs["known"], zoo_runs, alpha,
@@ -87,14 +102,15 @@ def open_set(model: Path, out: Path, zoo: Sequence[str] = ZOO, per_class: int = 
     return result
 
 
-def check_zoo(zoo: Sequence[str], known: Sequence[str], required: bool = True) -> None:
-    """Refuse a zoo class the testbed lacks or the model knows, and, where ``required``, an empty list."""
-    from qbot_lab.sim.faults import fault_names
+def check_zoo(zoo: Sequence[str], known: Sequence[str], required: bool = True, platform: str = "qbot") -> None:
+    """Refuse a zoo class the platform lacks or the model knows, and, where ``required``, an empty list (any fault
+    class but ``none`` and ``switching`` may be one: ``dos``, for a model without it)."""
+    from qbot_lab.data.platforms import fault_classes
 
-    unknown_names = [name for name in zoo if name not in fault_names() or name == "none"]
+    unknown_names = [name for name in zoo if name not in fault_classes(platform) or name in ("none", "switching")]
     if unknown_names or (required and not zoo):
-        raise QbotLabError(f"unknown zoo class {unknown_names[0]!r}; known: {', '.join(ZOO)}" if unknown_names
-                           else "name at least one zoo class")
+        raise QbotLabError(f"unknown zoo class {unknown_names[0]!r}; known: {', '.join(zoo_of(platform))}"
+                           if unknown_names else "name at least one zoo class")
     if set(zoo) & set(known):
         raise QbotLabError(f"{sorted(set(zoo) & set(known))[0]!r} is one of the model's classes, not unknown to it")
 

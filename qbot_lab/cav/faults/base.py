@@ -10,24 +10,36 @@ import numpy as np
 
 from qbot_lab.errors import ConfigError
 
-__all__ = ["CAVFault", "FaultInputs", "register", "get_fault", "fault_names", "draw_fault", "segment_inside",
-           "held_values"]
+__all__ = ["CAVFault", "FaultInputs", "LinkAttack", "register", "get_fault", "fault_names", "draw_fault",
+           "segment_inside", "held_values", "link_segment"]
 
 _REGISTRY: dict[str, CAVFault] = {}
 
 
 @dataclass
 class FaultInputs:
-    """Per run and integration step, what the faults change, each of shape (runs, steps + 1): the additive input
-    on a link (``link_add``, m/s), the 1-based receiver of a faulty link (``link_vehicle``, 0 for none), the
-    link's delay in steps (``delay_steps``), the motor constant's deviation (``motor``, V s/rad) and the 1-based
-    vehicle it strikes (``motor_vehicle``, 0 for none)."""
+    """Per run and integration step, what the faults change, each of shape (runs, steps + 1). On a faulty link
+    into the 1-based vehicle ``link_vehicle`` (0 for none) the message reads ``link_gain`` times the sender's speed
+    ``delay_steps`` steps back, plus ``link_add`` (m/s); ``forged``: that past speed goes out under a fresh
+    sequence number (stale, replay), not as a late message (delay). ``motor``: the motor constant's deviation
+    (V s/rad) at the 1-based vehicle ``motor_vehicle`` (0 for none)."""
 
     link_add: np.ndarray
     link_vehicle: np.ndarray
     delay_steps: np.ndarray
     motor: np.ndarray
     motor_vehicle: np.ndarray
+    link_gain: np.ndarray
+    forged: np.ndarray
+
+    @classmethod
+    def none(cls, runs: int, steps: int) -> FaultInputs:
+        """Inputs of ``runs`` healthy runs of ``steps`` integration steps."""
+        shape = (runs, steps + 1)
+        return cls(link_add=np.zeros(shape), link_vehicle=np.zeros(shape, dtype=int),
+                   delay_steps=np.zeros(shape, dtype=int), motor=np.zeros(shape),
+                   motor_vehicle=np.zeros(shape, dtype=int), link_gain=np.ones(shape),
+                   forged=np.zeros(shape, dtype=bool))
 
 
 class CAVFault:
@@ -50,7 +62,9 @@ class CAVFault:
         low, high = config.fault.onset
         onset = float(rng.uniform(low, high)) if config.fault.draws_onset else low
         segment = draw_fault(config, self.name, rng, config.sim.duration - onset, start=onset)
-        return [{**segment, "onset": onset} if onset and self.name != "none" else segment]
+        if "onset" in segment or (onset and self.name != "none"):  # an attack that begins later records its own
+            segment = {**segment, "onset": segment.get("onset", onset)}
+        return [segment]
 
     def act(self, segment: dict, t: np.ndarray, inputs: FaultInputs, r: int, platoon: Any) -> None:
         raise NotImplementedError
@@ -94,3 +108,42 @@ def held_values(segment: dict, t: np.ndarray) -> np.ndarray:
     period = 1.0 / segment["frequency"]
     index = np.clip(np.floor((t - segment["start"]) / period + 1e-9).astype(int), 0, len(values) - 1)
     return np.where(segment_inside(segment, t), values[index], 0.0)
+
+
+def link_segment(name: str, senders, rng: np.random.Generator, duration: float, start: float) -> dict:
+    """A link fault's segment: the sender drawn from ``senders``, the receiver its follower."""
+    sender = int(rng.choice(senders))
+    return {"name": name, "location": f"vehicle{sender}->vehicle{sender + 1}", "vehicle": sender + 1,
+            "start": start, "end": start + duration}
+
+
+class LinkAttack(CAVFault):
+    """A message attack of the fault zoo on one link, placed where FDI may strike (a sender drawn from
+    ``fault.fdi_senders``), its settings in the table ``fault.<name>``; implement :meth:`falsify`. Settings with
+    a ``start`` range (s) are the attacks that need a past to work on (stale, stop, replay): the attack begins
+    that long after its segment's start (at the next recorded sample), and the run records it as its ``onset``."""
+
+    draws_frequency = False
+
+    def draw(self, config, rng, frequency, duration, start) -> dict:
+        settings = getattr(config.fault, self.name)
+        segment = link_segment(self.name, config.fault.fdi_senders, rng, duration, start)
+        if hasattr(settings, "start"):  # on the first recorded sample at or after the drawn time
+            period = config.sim.sample_time
+            begins = np.ceil((start + float(rng.uniform(*settings.start))) / period - 1e-9) * period
+            segment["start"] = segment["onset"] = round(float(begins), 9)
+        return {**segment, **self.values(settings, config, rng, start, segment["start"])}
+
+    def values(self, settings: Any, config: Any, rng: np.random.Generator, begins: float, start: float) -> dict:
+        """The attack's drawn values, its segment beginning at ``begins`` and the attack at ``start`` (s); a
+        ``values`` list stays out of the run's metadata."""
+        return {}
+
+    def act(self, segment, t, inputs, r, platoon) -> None:
+        inside = segment_inside(segment, t)
+        inputs.link_vehicle[r, inside] = segment["vehicle"]
+        self.falsify(segment, t, inside, inputs, r)
+
+    def falsify(self, segment: dict, t: np.ndarray, inside: np.ndarray, inputs: FaultInputs, r: int) -> None:
+        """Write the attack's message into run ``r``'s ``inputs`` at the steps ``inside`` (of times ``t``, s)."""
+        raise NotImplementedError

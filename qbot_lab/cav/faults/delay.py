@@ -3,8 +3,7 @@ its predecessor's speed ``tau`` s late, ``tau`` drawn per run from ``fault.delay
 
 from __future__ import annotations
 
-from qbot_lab.cav.faults.base import CAVFault, segment_inside, register
-from qbot_lab.cav.faults.fdi import link_segment
+from qbot_lab.cav.faults.base import CAVFault, link_segment, register, segment_inside
 
 
 @register

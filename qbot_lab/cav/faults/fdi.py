@@ -3,15 +3,8 @@
 
 from __future__ import annotations
 
-from qbot_lab.cav.faults.base import CAVFault, segment_inside, held_values, register
+from qbot_lab.cav.faults.base import CAVFault, held_values, link_segment, register, segment_inside
 from qbot_lab.signals import band_limited_noise
-
-
-def link_segment(name: str, senders, rng, duration: float, start: float) -> dict:
-    """A link fault's segment: the sender drawn from ``senders``, the receiver its follower."""
-    sender = int(rng.choice(senders))
-    return {"name": name, "location": f"vehicle{sender}->vehicle{sender + 1}", "vehicle": sender + 1,
-            "start": start, "end": start + duration}
 
 
 @register

@@ -18,7 +18,7 @@ from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
 
-from qbot_lab.config import check_range, from_mapping, onset_pair, to_mapping
+from qbot_lab.config import check_loss, check_range, from_mapping, onset_pair, to_mapping
 from qbot_lab.errors import ConfigError
 from qbot_lab.signals import band_limited_noise
 
@@ -216,14 +216,6 @@ class WheelLoss(Fault):
 
     def check(self, config, span):
         check_robots(f"fault.{self.name}.robots", getattr(config.fault, self.name).robots, config)
-
-
-def check_loss(key: str, loss: tuple[float, float], whole: str) -> None:
-    """Refuse a ``[fault.*]`` ``loss`` range ``key`` that is not a range within [0, 1): at 1 the ``whole`` is
-    lost."""
-    check_range(key, loss)
-    if loss[1] >= 1.0:
-        raise ConfigError(f"{key} must stay below 1 ({whole}), got {list(loss)}")
 
 
 def first_sample(grid: TimeGrid, time: float) -> int:
