@@ -84,6 +84,33 @@ def test_open_set_scores_every_method_against_the_zoo(trained, capsys):
     assert main(argv) == 0 and (out / "open_set.json").read_bytes() == before  # the runs are kept, same answer
 
 
+def test_a_run_is_judged_from_its_first_alarm_on(trained):
+    from qbot_lab.diagnosis.detection import Detector, since_alarm, statistic
+    from qbot_lab.sim.experiment import simulate
+
+    config = ExperimentConfig().replace(sim={"duration": 40.0}, fault={"name": "fdi", "onset": 25.0})
+    run = simulate(config, [11])[0]
+    model = load_model(trained / "model")
+    for key in ("transmissibility_extended", "dagger"):
+        method = model[key]
+        values = statistic(method, run)
+        healthy = np.nanmax(values[run.t < 24.0])  # an alarm above what the healthy stretch reaches
+        detector = Detector(float(healthy) * 1.01, 1, 0.1, 10, 40.0, float(healthy), 1.0, 0.1)
+        alarm = detector.alarm(values)
+        assert alarm is not None and run.t[alarm] >= 25.0
+        since = since_alarm(method, run, alarm)
+        assert 0 < since <= alarm
+        (whole,), (late,) = patterns(method, [run])[1], patterns(method, [run], detector)[1]
+        classes = len(method.classes_)
+        scores = method.run_scores(run, since) if key == "transmissibility_extended" else \
+            method.run_scores(run, None, since)
+        assert np.allclose(np.exp(late[:classes]), np.clip(scores, 1e-12, 1e6))
+        # the healthy stretch before the onset no longer dilutes the faulty link's pattern
+        assert np.exp(late[:classes]).min() > np.exp(whole[:classes]).min()
+        never = Detector(np.inf, 1, 0.1, 10, 40.0, 1.0, 1.0, 0.1)  # no alarm: the whole run, as without one
+        assert np.array_equal(patterns(method, [run], never)[1], patterns(method, [run])[1])
+
+
 @pytest.mark.slow
 def test_the_online_pattern_of_a_whole_run_is_its_per_run_pattern(trained):
     novice = load_model(trained / "model")["dagger"]

@@ -49,12 +49,15 @@ def check_alpha(alpha: float) -> float:
     return float(alpha)
 
 
-def patterns(classifier: Any, runs: Sequence[Run]) -> tuple[list[str], np.ndarray]:
+def patterns(classifier: Any, runs: Sequence[Run], detector: Any = None) -> tuple[list[str], np.ndarray]:
     """Per run, the class ``classifier`` decides and its evidence: the residual pattern (module docstring) of a
     transmissibility method, (runs, classes + robots); a baseline's class probabilities (decision function, for
-    the SVMs), (runs, classes)."""
+    the SVMs), (runs, classes). With a transmissibility method's calibrated ``detector``
+    (:class:`~qbot_lab.diagnosis.detection.Detector`), both the decision and the pattern are the run's from its
+    first alarm on (:func:`~qbot_lab.diagnosis.detection.since_alarm`; the whole run's where none rose), so that
+    a fault which begins mid-run is judged by what it does, not diluted by the healthy stretch before it."""
     if _transmissibility(classifier):
-        found = [_pattern(classifier, run) for run in runs]
+        found = [_pattern(classifier, run, detector) for run in runs]
         return [label for label, _ in found], np.array([row for _, row in found]).reshape(len(runs), -1)
     from qbot_lab.diagnosis.baselines import run_features
 
@@ -63,18 +66,21 @@ def patterns(classifier: Any, runs: Sequence[Run]) -> tuple[list[str], np.ndarra
     return [str(label) for label in classifier.predict(x)], np.asarray(top, dtype=float)
 
 
-def _pattern(classifier: Any, run: Run) -> tuple[str, np.ndarray]:
-    """The decided class and the log residual pattern of one run."""
+def _pattern(classifier: Any, run: Run, detector: Any = None) -> tuple[str, np.ndarray]:
+    """The decided class and the log residual pattern of one run (from ``detector``'s first alarm on)."""
+    from qbot_lab.diagnosis.detection import since_alarm, statistic
     from qbot_lab.diagnosis.expert.classifier import TransmissibilityExpert
 
+    alarm = None if detector is None else detector.alarm(statistic(classifier, run))
+    since = 0 if alarm is None else since_alarm(classifier, run, alarm)  # the windows that begin there or later
     if isinstance(classifier, TransmissibilityExpert):
-        scores = classifier.run_scores(run)
-        healthy = np.nanmean(classifier.anomaly(run), axis=1)
+        scores = classifier.run_scores(run, since)
+        healthy = np.nanmean(classifier.anomaly(run)[:, since:], axis=1)
     else:
         norms = classifier.group_norms(run)
-        scores = classifier.run_scores(run, norms)
-        window = classifier.params.window
-        healthy = np.array([norms[d][window:].mean() / level
+        scores = classifier.run_scores(run, norms, since)
+        first = since + classifier.params.window  # the causal windows' ends
+        healthy = np.array([norms[d][first:].mean() / level
                             for d, level in zip(classifier.detectors, classifier.detector_levels_)])
     return decide(scores, classifier.classes_), residual_pattern(scores, healthy)
 
@@ -159,8 +165,9 @@ def _by_class(decided: Sequence[str], scores: np.ndarray) -> dict[str, list[floa
 
 
 def calibrate_rejector(classifier: Any, runs: Sequence[Run], alpha: float = DEFAULT_ALPHA, folds: int = 5,
-                       ridge: float = 1e-2) -> Rejector:
-    """The rejector of ``classifier`` from held-out runs of its known classes (their labels are not read).
+                       ridge: float = 1e-2, detector: Any = None) -> Rejector:
+    """The rejector of ``classifier`` from held-out runs of its known classes (their labels are not read), their
+    patterns from ``detector``'s first alarm on where one is given (:func:`patterns`).
 
     A transmissibility method's Gaussians are fitted to every run's pattern per decided class (``ridge`` added
     to each covariance's diagonal); the calibration scores are cross-conformal: each run's distance to the
@@ -171,7 +178,7 @@ def calibrate_rejector(classifier: Any, runs: Sequence[Run], alpha: float = DEFA
     if len(runs) < folds:
         raise QbotLabError(f"calibrating the unknown answer needs at least {folds} held-out runs of the known "
                            f"classes, got {len(runs)}")
-    decided, evidence = patterns(classifier, runs)
+    decided, evidence = patterns(classifier, runs, detector)
     return fit_rejector(decided, evidence, alpha, gaussian=_transmissibility(classifier), folds=folds, ridge=ridge)
 
 

@@ -93,8 +93,9 @@ def open_set(model: Path, out: Path, zoo: Sequence[str] | None = None, per_class
     classifiers = {key: trained[key] for key in ("transmissibility_extended", "novice_d0", "dagger")}
     classifiers.update(baselines or {})
     zoo_runs = {name: [run for run in runs["zoo"] if run.label == name] for name in zoo}
+    detectors = {"training": trained.detectors, "commissioned": trained.commissioned or trained.detectors}
     result = score_open_set(classifiers, runs["calibration"], runs["known"], zoo_runs, alpha,
-                            runs.get("commission", ()))
+                            runs.get("commission", ()), detectors)
     result.update(known_classes=list(known), tier={"lab_scale": tier}, per_class=per_class, seed=seed)
     write_bytes(out / "open_set.json", json.dumps(result, indent=1).encode())
     write_bytes(out / "open_set.md", (format_open_set(result, markdown=True) + "\n").encode())
@@ -122,21 +123,25 @@ def smallest_calibration(alpha: float) -> int:
 
 
 def score_open_set(classifiers: dict[str, Any], calibration: Sequence[Run], known: Sequence[Run],
-                   zoo: dict[str, Sequence[Run]], alpha: float, commission: Sequence[Run] = ()) -> dict[str, Any]:
+                   zoo: dict[str, Sequence[Run]], alpha: float, commission: Sequence[Run] = (),
+                   detectors: dict[str, dict[str, Any]] | None = None) -> dict[str, Any]:
     """Every classifier (method key -> classifier, the baselines' fitted pipelines too) calibrated on
     ``calibration`` (the ``training`` row) and, with ``commission`` runs of the known classes on the scoring tier,
-    calibrated on those instead (the ``commissioned`` row), scored on the ``known`` runs and each zoo class' runs."""
+    calibrated on those instead (the ``commissioned`` row), scored on the ``known`` runs and each zoo class' runs.
+    ``detectors``: per row, method key -> a calibrated detector, whose first alarm a run's pattern starts from
+    (:func:`~qbot_lab.diagnosis.open_set.patterns`; a method without one is judged on the whole run)."""
     rows: dict[str, dict[str, Any]] = {"training": {}, **({"commissioned": {}} if commission else {})}
     truth = [run.label for run in known]
     for key, classifier in classifiers.items():
-        rejector = calibrate_rejector(classifier, calibration, alpha)
-        rejectors = {"training": rejector}
-        if commission:
-            rejectors["commissioned"] = calibrate_rejector(classifier, commission, alpha)
-        evidence = {"known": patterns(classifier, known), **{name: (*patterns(classifier, runs), _seeds(runs))
-                                                            for name, runs in zoo.items()}}
-        for row, chosen in rejectors.items():
-            rows[row][key] = _score(chosen, evidence, truth)
+        for row, runs in (("training", calibration), ("commissioned", commission)):
+            if row not in rows:
+                continue
+            detector = (detectors or {}).get(row, {}).get(key)
+            rejector = calibrate_rejector(classifier, runs, alpha, detector=detector)
+            evidence = {"known": patterns(classifier, known, detector),
+                        **{name: (*patterns(classifier, zoo_runs, detector), _seeds(zoo_runs))
+                           for name, zoo_runs in zoo.items()}}
+            rows[row][key] = {**_score(rejector, evidence, truth), "from_alarm": detector is not None}
     return {"alpha": alpha, "calibration_runs": len(calibration), "commission_runs": len(commission),
             "rows": rows}
 
@@ -198,6 +203,9 @@ def format_open_set(result: dict[str, Any], markdown: bool = False) -> str:
                                markdown=markdown),
                   f"{row} calibration: zoo runs answered unknown (AUROC)",
                   format_table(["method", *zoo], table, markdown=markdown)]
+        judged = [key for key, m in methods.items() if m.get("from_alarm")]
+        if judged:
+            parts.append(f"{row} calibration: runs judged from their detector's first alarm on: {', '.join(judged)}")
     return "\n\n".join(parts)
 
 
