@@ -4,7 +4,8 @@
         --out docs/results/open_set.json
 
 Each folder is one seed set's ``qbot-lab open-set --model M --train D0 --seed S`` output: ``--lab`` with
-``--commission-per-class 50``, ``--design`` with ``--lab-scale 0``. Writes the aggregate JSON and prints the tables.
+``--commission-per-class 50``, ``--design`` with ``--lab-scale 0`` (or a CAV model's, on its one tier); either may
+be left out. Writes the aggregate JSON and prints the tables.
 """
 
 from __future__ import annotations
@@ -58,19 +59,23 @@ def table(block: dict) -> str:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--lab", type=Path, nargs="+", required=True)
-    parser.add_argument("--design", type=Path, nargs="+", required=True)
+    parser.add_argument("--lab", type=Path, nargs="+", default=[])
+    parser.add_argument("--design", type=Path, nargs="+", default=[])
     parser.add_argument("--out", type=Path, required=True)
     args = parser.parse_args()
-    tiers = {"lab": aggregate(args.lab), "design": aggregate(args.design)}
+    if not (args.lab or args.design):
+        parser.error("give --lab or --design folders")
+    tiers = {name: aggregate(folders) for name, folders in (("lab", args.lab), ("design", args.design)) if folders}
     write_bytes(args.out, json.dumps(tiers, indent=1).encode())
-    print("Same protocol (design tier, training-tier calibration):\n")
-    print(table(tiers["design"]["rows"]["training"]))
-    print("\nPaper protocol, commissioned:\n")
-    print(table(tiers["lab"]["rows"]["commissioned"]))
-    coverage = {m: b["known"]["coverage"] for m, b in tiers["lab"]["rows"]["training"].items()}
-    print("\nPaper protocol, training-tier calibration, coverage of the known lab runs:",
-          ", ".join(f"{m} {100 * c['mean']:.0f} %" for m, c in coverage.items()))
+    if "design" in tiers:
+        print("Same protocol (design tier, training-tier calibration):\n")
+        print(table(tiers["design"]["rows"]["training"]))
+    if "lab" in tiers:
+        print("\nPaper protocol, commissioned:\n")
+        print(table(tiers["lab"]["rows"]["commissioned"]))
+        coverage = {m: b["known"]["coverage"] for m, b in tiers["lab"]["rows"]["training"].items()}
+        print("\nPaper protocol, training-tier calibration, coverage of the known lab runs:",
+              ", ".join(f"{m} {100 * c['mean']:.0f} %" for m, c in coverage.items()))
 
 
 if __name__ == "__main__":

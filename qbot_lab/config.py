@@ -17,7 +17,8 @@ from typing import Any
 from .errors import ConfigError
 
 __all__ = ["check_bool", "check_finite", "check_positive", "check_non_negative", "check_range", "check_loss",
-           "check_choices", "onset_pair", "is_multiple", "merge", "from_mapping", "to_mapping", "read_toml"]
+           "check_replay", "check_choices", "onset_pair", "is_multiple", "merge", "from_mapping", "to_mapping",
+           "read_toml"]
 
 
 def _is_number(value: object) -> bool:
@@ -76,6 +77,16 @@ def check_loss(key: str, loss: tuple[float, float], whole: str) -> None:
     check_range(key, loss)
     if loss[1] >= 1.0:
         raise ConfigError(f"{key} must stay below 1 ({whole}), got {list(loss)}")
+
+
+def check_replay(length: tuple[float, float], start: tuple[float, float]) -> None:
+    """Refuse ``[fault.replay]`` ranges that are not ranges, or a playback ``start`` (s) that leaves no room for
+    the longest recorded stretch (``length``, s) before it."""
+    check_range("fault.replay.length", length, strict=True)
+    check_range("fault.replay.start", start)
+    if start[0] < length[1]:
+        raise ConfigError(f"fault.replay.start ({start[0]} s) must leave room for the longest stretch "
+                          f"(fault.replay.length up to {length[1]} s) before it")
 
 
 def check_choices(name: str, value: tuple[int, ...]) -> None:

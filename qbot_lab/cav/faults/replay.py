@@ -10,8 +10,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from qbot_lab.cav.faults.base import LinkAttack, register
-from qbot_lab.config import check_range
-from qbot_lab.errors import ConfigError
+from qbot_lab.config import check_replay
 
 
 @dataclass(frozen=True)
@@ -23,11 +22,7 @@ class ReplaySettings:
     start: tuple[float, float] = (15.0, 30.0)
 
     def __post_init__(self) -> None:
-        check_range("fault.replay.length", self.length, strict=True)
-        check_range("fault.replay.start", self.start)
-        if self.start[0] < self.length[1]:
-            raise ConfigError(f"fault.replay.start ({self.start[0]} s) must leave room for the longest stretch "
-                              f"(fault.replay.length up to {self.length[1]} s) before it")
+        check_replay(self.length, self.start)
 
 
 @register

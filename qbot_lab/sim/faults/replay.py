@@ -7,8 +7,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from qbot_lab.config import check_choices, check_range
-from qbot_lab.errors import ConfigError
+from qbot_lab.config import check_choices, check_replay
 from qbot_lab.sim.faults.base import LinkAttack, first_sample, register
 
 
@@ -32,12 +31,8 @@ class ReplayFaultConfig:
     links: tuple[int, ...] = (1, 2)
 
     def __post_init__(self) -> None:
-        check_range("fault.replay.length", self.length, strict=True)
-        check_range("fault.replay.start", self.start)
+        check_replay(self.length, self.start)
         check_choices("fault.replay.links", self.links)
-        if self.start[0] < self.length[1]:
-            raise ConfigError(f"fault.replay.start ({self.start[0]} s) must leave room for the longest stretch "
-                              f"(fault.replay.length up to {self.length[1]} s) before it")
 
 
 @register
