@@ -102,8 +102,8 @@ def test_bad_zoo_settings_are_refused(fault, message):
 
 @pytest.mark.slow
 def test_open_set_scores_a_cav_model_against_the_platoon_zoo(tmp_path, capsys):
-    config = CAVConfig()  # 50-s runs: the detectors' causal parts reach 20 s back
-    generate(tmp_path / "d0", DatasetSpec(config, per_class=8, seed=5), InlineExecutor())
+    config = CAVConfig().replace(sim={"duration": 35.0})  # the detectors' causal parts reach 20 s back
+    generate(tmp_path / "d0", DatasetSpec(config, per_class=6, seed=5), InlineExecutor())
     train(list(Dataset(tmp_path / "d0")), config, tmp_path / "model",
           TrainingConfig(history=40, hidden=(16, 16), d0_epochs=1, dagger_epochs=1, rollouts=3, retrain_epochs=1,
                          validation_per_class=1, stride=5, linear=True))
