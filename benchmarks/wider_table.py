@@ -45,10 +45,11 @@ def seed_set(out: Path, classes: tuple[str, ...], seed: int, args: argparse.Name
         generate(out / "data" / name, spec, make_executor("process", args.workers))
     d0 = list(Dataset(out / "data" / "train"))
     settings = dataclasses.replace(load_training_config(args.training), seed=seed)
-    start = time.perf_counter()
+    trained_s = None  # this call's training time (None: the model was trained before)
     if not (out / "model" / "dagger.pt").exists():
+        start = time.perf_counter()
         train(d0, config, out / "model", settings, progress=print)
-    trained_s = time.perf_counter() - start
+        trained_s = time.perf_counter() - start
     baselines = fit_baselines(d0, seed)
     scores = {"seed": seed, "classes": list(classes), "train_s": trained_s, "protocols": {}}
     for protocol, folder in PROTOCOLS.items():

@@ -182,8 +182,10 @@ class CAVConfig:
         if fault.delay[1] >= longest:
             raise ConfigError(f"fault.delay reaches {fault.delay[1]} s, not shorter than {longest} s")
         used = fault.switching_sequence if fault.name == "switching" else (fault.name,)
-        for name in sorted({"stale", "stop", "replay"} & set(used)):  # the attacks that begin late
-            start = getattr(fault, name).start
+        for name in dict.fromkeys(used):  # the attacks that begin late: their tables have a start
+            start = getattr(getattr(fault, name, None), "start", None)
+            if start is None:
+                continue
             if start[1] + fault.onset[1] >= longest:
                 raise ConfigError(f"fault.{name}.start reaches {start[1] + fault.onset[1]} s, not before the end of "
                                   f"the {longest} s it acts for (the run, or a switching segment)")

@@ -107,11 +107,12 @@ def simulate(config: CAVConfig, seeds: Sequence[int]) -> list[Run]:
             for (_, block), deviation in zip(motor_blocks, dm):
                 for i, j, a in block:
                     dx[i] += deviation * (a * state[j])
+        if any_delay or any_gain:
+            sent = state[sender_state, rows]  # each faulty link's sender's speed now
         if any_delay:  # the link input that replaces the sender's speed by its delayed value
-            dx += (delayed - state[sender_state, rows]) * delaying
+            dx += (delayed - sent) * delaying
         if any_gain:  # and the one that scales the speed the message reads (delayed, or the sender's own)
-            dx += (np.where(late, delayed, state[sender_state, rows]) if any_delay else state[sender_state, rows]) \
-                * scaling
+            dx += (np.where(late, delayed, sent) if any_delay else sent) * scaling
         return dx
 
     delayed = sender_state = delaying = late = scaling = None
@@ -146,13 +147,14 @@ def simulate(config: CAVConfig, seeds: Sequence[int]) -> list[Run]:
         v = history[r][:, sample]
         received = np.vstack([vstar[r, sample], v[:-1]])  # what each cruise control was told
         lag, gain = delay_steps[r, sample], inputs.link_gain[r, sample]
+        scaled = bool(np.any(gain != 1.0))
         for k in range(2, n + 1):
             faulty = link_vehicle[r, sample] == k
             delayed_v = np.where(sample - lag >= 0, history[r, k - 2, np.maximum(sample - lag, 0)], 0.0)
-            source = np.where(lag > 0, delayed_v, received[k - 1])
+            source = np.where(lag > 0, delayed_v, received[k - 1])  # the speed the message reads
             received[k - 1] = np.where(faulty & (lag > 0), delayed_v,
                                        received[k - 1] + np.where(faulty, link_add[r, sample], 0.0))
-            if np.any(gain != 1.0):
+            if scaled:
                 received[k - 1] += np.where(faulty, (gain - 1.0) * source, 0.0)
         msg = np.tile(np.arange(len(sample)), (n - 1, 1)).astype(float)  # the sample each follower holds
         for k in range(2, n + 1):

@@ -130,18 +130,19 @@ def score_open_set(classifiers: dict[str, Any], calibration: Sequence[Run], know
     calibrated on those instead (the ``commissioned`` row), scored on the ``known`` runs and each zoo class' runs.
     ``detectors``: per row, method key -> a calibrated detector, whose first alarm a run's pattern starts from
     (:func:`~qbot_lab.diagnosis.open_set.patterns`; a method without one is judged on the whole run)."""
-    rows: dict[str, dict[str, Any]] = {"training": {}, **({"commissioned": {}} if commission else {})}
+    calibrations = {"training": calibration, **({"commissioned": commission} if commission else {})}
+    rows: dict[str, dict[str, Any]] = {row: {} for row in calibrations}
     truth = [run.label for run in known]
     for key, classifier in classifiers.items():
-        for row, runs in (("training", calibration), ("commissioned", commission)):
-            if row not in rows:
-                continue
+        evidence: dict[Any, dict[str, tuple]] = {}  # per detector (None: none), the scored runs' patterns, once
+        for row, runs in calibrations.items():
             detector = (detectors or {}).get(row, {}).get(key)
+            if detector not in evidence:
+                evidence[detector] = {"known": patterns(classifier, known, detector),
+                                      **{name: (*patterns(classifier, zoo_runs, detector), _seeds(zoo_runs))
+                                         for name, zoo_runs in zoo.items()}}
             rejector = calibrate_rejector(classifier, runs, alpha, detector=detector)
-            evidence = {"known": patterns(classifier, known, detector),
-                        **{name: (*patterns(classifier, zoo_runs, detector), _seeds(zoo_runs))
-                           for name, zoo_runs in zoo.items()}}
-            rows[row][key] = {**_score(rejector, evidence, truth), "from_alarm": detector is not None}
+            rows[row][key] = {**_score(rejector, evidence[detector], truth), "from_alarm": detector is not None}
     return {"alpha": alpha, "calibration_runs": len(calibration), "commission_runs": len(commission),
             "rows": rows}
 
