@@ -2,7 +2,16 @@
 
 import numpy as np
 
-from qbot_lab.diagnosis.operators.holds import HoldReader, excess_age, hold_gate, hold_open, held_speed, longest_hold
+from qbot_lab.diagnosis.operators.holds import (
+    HoldReader,
+    LateWatch,
+    excess_age,
+    hold_gate,
+    hold_open,
+    held_speed,
+    late_links,
+    longest_hold,
+)
 
 
 def _seq_with(samples, lag=0, bursts=()):
@@ -48,3 +57,27 @@ def test_the_gate_lies_halfway_between_the_other_classes_holds_and_the_lost_mess
     assert hold_gate([], as_runs[:2], target=3) == 3  # nothing of its own: just above the others
     opened = hold_open(as_runs[2], 3, 6, window=50)
     assert not opened[:35].any() and opened[35:91].all() and not opened[91:].any()
+
+
+def test_a_link_that_delivers_later_than_the_others_is_late_and_a_burst_or_the_platoon_s_latency_is_not():
+    window = 20
+    on_time, slow = _seq_with(300, lag=1), _seq_with(300, lag=2)  # a 1-sample delay beyond the usual latency
+    bursty = _seq_with(300, lag=1, bursts=[(100, 110), (150, 152)])
+    late = late_links(np.stack([on_time, slow, bursty]), window)
+    assert not late[:, :window].any(), "never before a full window"
+    assert late[1, window:].all() and not late[[0, 2]].any()
+    assert not late_links(np.stack([slow, slow]), window).any(), "the platoon's usual latency ages every link"
+    assert not late_links(np.stack([bursty, on_time]), window).any(), "a burst shorter than the window"
+    assert not late_links(slow[None], window).any(), "one link: no other to compare with"
+    onset = on_time.copy()
+    onset[150:] -= 3  # a delay of 3 samples from sample 150
+    late = late_links(np.stack([onset, on_time]), window)[0]
+    assert not late[: 150 + window].any() and late[150 + window :].all(), "late once a whole window is"
+
+
+def test_the_streaming_watch_equals_the_whole_run():
+    seqs = np.stack([_seq_with(300, lag=4, bursts=[(40, 52)]), _seq_with(300, lag=1, bursts=[(100, 190)]),
+                     _seq_with(300, lag=1)])
+    watch = LateWatch(3, 1, window=30)
+    streamed = np.array([watch.step(seqs[:, k : k + 1])[:, 0] for k in range(300)]).T
+    assert np.array_equal(streamed, late_links(seqs, 30)) and streamed[0].any() and streamed[1].any()

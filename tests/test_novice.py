@@ -292,3 +292,28 @@ def test_a_training_started_from_another_s_d0_stage_equals_one_from_scratch(trai
     for rollout in json.loads((tmp_path / "seeded" / "aggregate-001.json").read_text()):
         taken = rollout["samples"]  # beta = 1: every sample both decide, agreeing or not: one unbroken stretch
         assert len(taken) > d0[0].samples // 2 and taken == list(range(taken[0], taken[0] + len(taken)))
+
+
+def test_a_delay_too_short_for_the_lag_search_is_named_by_the_late_link_offline_and_online(trained, config):
+    from qbot_lab.diagnosis.models import load_model
+    from qbot_lab.diagnosis.operators.holds import late_links
+    from qbot_lab.sim.experiment import simulate
+
+    root, _, _ = trained
+    model = load_model(root / "model")
+    expert, novice = model["transmissibility_extended"], Novice.load(root / "model")
+    searched = [op.lag_range_ for h in expert.hypotheses_ for op in h.operators if op.lag_input]
+    (run,) = simulate(config.replace(fault={"name": "delay", "delay": {"delay": [0.2, 0.2], "links": [1]}}), [5])
+    assert min(low for low, _ in searched) > 2, "0.2 s lies below every lag the delay operators search"
+    late = late_links(run.msg_seq, novice.params.window)
+    assert late[0, novice.params.window :].all() and not late[1].any()
+    assert expert.predict([run]) == ["delay"]
+    closed = expert.class_norms(run, target=2)[[expert.classes_.index(c) for c in ("motor", "fdi")]]
+    assert np.isinf(closed[:, late[0]]).all() and not np.isinf(closed[:, ~late[0]]).any()
+    decided, robots = novice.site_decisions(run)
+    at_receiver = late[0] & (robots == 2)
+    assert at_receiver.any() and (decided[at_receiver] == novice.classes_.index("delay")).all()
+    online = OnlineClassifier(novice, run.robots)
+    streamed = [online.step(run.v[:, k], run.yaw_rate[:, k], run.gyro[:, k], run.msg_seq[:, k]).index
+                for k in range(run.samples)]
+    assert np.array_equal(streamed, novice.decisions(run))

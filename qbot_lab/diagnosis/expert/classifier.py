@@ -42,7 +42,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from qbot_lab.diagnosis.operators.holds import hold_gate, hold_open
+from qbot_lab.diagnosis.operators.holds import hold_gate, hold_open, late_links
 from qbot_lab.diagnosis.operators.rational import RationalTransmissibility
 from qbot_lab.diagnosis.operators.fir import (
     FIRTransmissibility,
@@ -88,6 +88,9 @@ class Hypothesis:
     samples or more (:mod:`qbot_lab.diagnosis.operators.holds`; learnt by :meth:`fit`). ``healthy_relation``: the fault
     changes no dynamics (a message falsified or delayed), so the operators are the healthy relation at the
     target, fitted where it is healthy; a delay-aware one learns only its lags on the hypothesis' own runs.
+    ``on_time``: the fault leaves the messages' timing alone, so the hypothesis is closed where the receiver's
+    link delivers late (:func:`~qbot_lab.diagnosis.operators.holds.late_links`): a delay too short for the
+    delay-aware operators' lag search is still no other class' fault.
     """
 
     label: str
@@ -96,6 +99,7 @@ class Hypothesis:
     weights: list[float] | None = None
     hold_gate: int | None = None
     healthy_relation: bool = False
+    on_time: bool = False
 
     def __post_init__(self) -> None:
         if self.weights is None:
@@ -138,12 +142,18 @@ class Hypothesis:
         if self.reads_holds:
             self.hold_gate = hold_gate([run.msg_seq for run in runs], [run.msg_seq for run in others], self.target)
 
-    def open(self, run: Run, window: int) -> np.ndarray:
-        """Per sample, whether the hypothesis can hold: a hold of ``hold_gate`` samples or more within the last
-        ``window`` + 1 samples (always, for a hypothesis that does not read holds), shape (N,)."""
-        if self.hold_gate is None:
-            return np.ones(run.samples, dtype=bool)
-        return hold_open(run.msg_seq, self.target, self.hold_gate, window)
+    def open(self, run: Run, window: int, per_sample: bool = True) -> np.ndarray:
+        """Per sample, whether the hypothesis can hold, shape (N,): a hold of ``hold_gate`` samples or more
+        within the last ``window`` + 1 samples (always, for a hypothesis that does not read holds), and, if
+        ``on_time``, its link not late there. With ``per_sample`` False, once for the whole run: a hold
+        anywhere, and the link late nowhere."""
+        held = np.ones(run.samples, dtype=bool) if self.hold_gate is None else \
+            hold_open(run.msg_seq, self.target, self.hold_gate, window)
+        punctual = ~late_links(run.msg_seq, window)[self.target - 2] if self.on_time else \
+            np.ones(run.samples, dtype=bool)
+        if per_sample:
+            return held & punctual
+        return np.full(run.samples, held.any() and punctual.all())
 
     def norm(self, run: Run, window: int) -> np.ndarray:
         """Weighted sum of the operators' windowed residual norms, shape (N,)."""
@@ -218,7 +228,8 @@ class TransmissibilityExpert:
             raise QbotLabError("the expert is not fitted: nothing to save")
         def hyp(h: Hypothesis) -> dict:
             return {"label": h.label, "target": h.target, "weights": h.weights, "hold_gate": h.hold_gate,
-                    "healthy_relation": h.healthy_relation, "operators": [_operator_json(op) for op in h.operators]}
+                    "healthy_relation": h.healthy_relation, "on_time": h.on_time,
+                    "operators": [_operator_json(op) for op in h.operators]}
 
         return {"kind": "qbot_lab.expert", "window": self.window, "lag_weight": self.lag_weight,
                 "hypotheses": [hyp(h) for h in self.hypotheses_],
@@ -230,7 +241,7 @@ class TransmissibilityExpert:
         """The inverse of :meth:`to_json`."""
         def hyp(h: dict) -> Hypothesis:
             return Hypothesis(h["label"], h["target"], [_operator(o) for o in h["operators"]], h["weights"],
-                              h.get("hold_gate"), bool(h.get("healthy_relation", False)))
+                              h.get("hold_gate"), bool(h.get("healthy_relation", False)), bool(h.get("on_time", False)))
 
         try:
             hypotheses, detectors = [hyp(h) for h in data["hypotheses"]], [hyp(h) for h in data["detectors"]]
@@ -265,9 +276,8 @@ class TransmissibilityExpert:
             candidates = [h for h in self.hypotheses_ if h.label == label and (target is None or h.target in
                                                                               (None, target))]
             # a class whose faults never enter the located robot cannot be the cause there
-            opens = [h.open(run, self.window) for h in candidates]
-            norms = [np.where(gate if per_sample else gate.any(), h.norm(run, self.window), np.inf)
-                     for h, gate in zip(candidates, opens)]
+            norms = [np.where(h.open(run, self.window, per_sample), h.norm(run, self.window), np.inf)
+                     for h in candidates]
             rows.append(np.min(norms, axis=0) if candidates else np.full(run.samples, np.inf))
         return np.stack(rows)
 
@@ -375,8 +385,10 @@ def extended_expert(classes: Sequence[str], robots: int = 3, d: int = 10, r: int
     """The extended expert (module docstring): locate the faulty robot, then a per-class bank at that robot.
 
     ``locate``, ``yaw`` and ``lag`` switch its three additions off one by one (for the ablation); ``holding``
-    names the classes whose faults hold messages back, which get the lag-aware operator; ``dropping``, those whose
-    faults lose messages, which get operators on held speeds (:mod:`qbot_lab.diagnosis.operators.holds`). Yaw-rate norms
+    names the classes whose faults hold messages back, which get the lag-aware operator (and, with ``lag``, every
+    other class but ``dropping``'s is closed where the receiver's link delivers late: :attr:`Hypothesis.on_time`);
+    ``dropping``, those whose faults lose messages, which get operators on held speeds
+    (:mod:`qbot_lab.diagnosis.operators.holds`). Yaw-rate norms
     are weighted by ``track / 2`` (m), which turns rad/s into the m/s of the wheel-speed difference that
     causes them, so speed and yaw channels add up on one scale. ``targets`` lists, per class, the robots its
     fault can enter (default: every follower); :func:`fault_targets` reads them off training runs.
@@ -397,7 +409,8 @@ def extended_expert(classes: Sequence[str], robots: int = 3, d: int = 10, r: int
     hypotheses = [Hypothesis(label, target, _robot_operators(target, d, r, ridge, lag and label in holding, yaw,
                                                              max_lag, yaw_signal=yaw_signal, hold=label in dropping,
                                                              rational=rational),
-                             weights, healthy_relation=label in healthy_relation)
+                             weights, healthy_relation=label in healthy_relation,
+                             on_time=lag and label not in holding and label not in dropping)
                   for label in classes for target in where[label]]
     for hypothesis in hypotheses:
         if hypothesis.priced:

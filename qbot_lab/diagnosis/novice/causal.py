@@ -21,7 +21,7 @@ from typing import Any
 import numpy as np
 
 from qbot_lab.diagnosis.expert.classifier import LAG_WEIGHTS, Site, TransmissibilityExpert, fault_target
-from qbot_lab.diagnosis.operators.holds import hold_open
+from qbot_lab.diagnosis.operators.holds import hold_open, late_links
 from qbot_lab.diagnosis.operators.fir import check_runs, searched_lags, shift, signal
 from qbot_lab.diagnosis.scoring import decide
 from qbot_lab.errors import QbotLabError
@@ -51,6 +51,8 @@ class OperatorSpec:
     (:attr:`~qbot_lab.diagnosis.operators.rational.RationalTransmissibility.realigns_estimate`) imitates its operator at
     lag 0, and its norm is, per window, the smallest over these lags (low, high; samples) of the residual against
     its own estimate delayed by the lag (:func:`realigned_norm`), as the expert's; None for any other network.
+    ``on_time``: its hypothesis is closed where the receiver's link delivers late
+    (:attr:`~qbot_lab.diagnosis.expert.classifier.Hypothesis.on_time`).
     """
 
     group: str
@@ -62,6 +64,7 @@ class OperatorSpec:
     hold_gate: int | None = None
     priced: bool = False
     lags: tuple[int, int] | None = None
+    on_time: bool = False
 
     @property
     def site(self) -> Site:
@@ -79,7 +82,7 @@ def operator_specs(expert: TransmissibilityExpert) -> list[OperatorSpec]:
             lags = searched_lags(operator) if operator.realigns_estimate else None
             specs.append(OperatorSpec(hypothesis.name, hypothesis.label, hypothesis.target, operator.output,
                                       operator.inputs, float(weight) / price, hypothesis.hold_gate, priced,
-                                      None if lags is None else tuple(int(x) for x in lags)))
+                                      None if lags is None else tuple(int(x) for x in lags), hypothesis.on_time))
     return specs
 
 
@@ -261,12 +264,22 @@ class Novice:
         """The gated hypotheses (those reading held speeds) and their gates in samples."""
         return {s.site: s.hold_gate for s in self.specs if s.hold_gate is not None}
 
+    @property
+    def on_time(self) -> list[Site]:
+        """The hypotheses closed where their receiver's link delivers late."""
+        return list(dict.fromkeys(s.site for s in self.specs if s.on_time))
+
     def _gated(self, run: Run, norms: dict[Site, np.ndarray], per_sample: bool) -> dict[Site, np.ndarray]:
-        """``norms`` with each gated hypothesis' norm infinite where it is closed: per sample, or over the run."""
+        """``norms`` with each gated hypothesis' norm infinite where it is closed (as
+        :meth:`~qbot_lab.diagnosis.expert.classifier.Hypothesis.open`): per sample, or over the run."""
         norms = dict(norms)
         for site, gate in self.gates.items():
             opened = hold_open(run.msg_seq, site.target, gate, self.params.window)
             norms[site] = np.where(opened if per_sample else opened.any(), norms[site], np.inf)
+        late = late_links(run.msg_seq, self.params.window) if self.on_time else None
+        for site in self.on_time:
+            punctual = ~late[site.target - 2]
+            norms[site] = np.where(punctual if per_sample else punctual.all(), norms[site], np.inf)
         return norms
 
     def _located_class_norms(self, norms: dict[Site, np.ndarray], per_sample: bool) -> np.ndarray:

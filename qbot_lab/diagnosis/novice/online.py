@@ -16,7 +16,7 @@ import numpy as np
 from qbot_lab.diagnosis.expert.classifier import Site
 from qbot_lab.diagnosis.open_set import DEFAULT_ALPHA, UNKNOWN, Rejector, check_alpha, fit_rejector, residual_pattern
 from qbot_lab.diagnosis.operators.fir import check_runs
-from qbot_lab.diagnosis.operators.holds import HoldReader
+from qbot_lab.diagnosis.operators.holds import HoldReader, LateWatch
 from qbot_lab.errors import QbotLabError
 from qbot_lab.diagnosis.novice.causal import Novice
 from qbot_lab.runs import Run
@@ -149,6 +149,9 @@ class OnlineClassifier:
         self._gated_rows = np.array([groups.index(site) for site, _ in gated], dtype=int)
         self._gated_links = np.array([site.target - 2 for site, _ in gated], dtype=int)
         self._gates = np.array([gate for _, gate in gated], dtype=float)[:, None]
+        self._punctual_rows = np.array([groups.index(site) for site in novice.on_time], dtype=int)
+        self._punctual_links = np.array([site.target - 2 for site in novice.on_time], dtype=int)
+        self._late = LateWatch(robots - 1, runs, self.window)
         self.reset()
 
     def _init_realigned(self, specs, runs: int) -> None:
@@ -181,6 +184,8 @@ class OnlineClassifier:
         self._lag_squares[...] = 0.0
         self._holds.reset()
         self._excess[...] = 0.0
+        self._late.reset()
+        self._late_now = np.zeros((self.robots - 1, self.runs), dtype=bool)  # each link late at this sample
         self._k = 0
         self._above = np.zeros(self.runs, dtype=int)  # samples in a row the statistic has held the threshold
         self._alarm = np.full(self.runs, -1)  # the sample of each run's first alarm, -1 before it
@@ -194,7 +199,8 @@ class OnlineClassifier:
         """Take one sample of one run (forward speeds in m/s, the encoders' and the gyro's yaw rates in rad/s, one
         per robot; the sequence numbers of the messages the followers hold, one per follower, as
         :attr:`qbot_lab.runs.Run.msg_seq`) and decide. ``gyro`` may be left out by a model whose networks do not
-        read it, ``seq`` by one that does not read held speeds (:attr:`needs_seq`; it is ignored there)."""
+        read it, ``seq`` by one that does not read held speeds (:attr:`needs_seq`); without ``seq``, no link
+        counts as late (:func:`~qbot_lab.diagnosis.operators.holds.late_links`)."""
         if self.runs != 1:
             raise QbotLabError(f"this classifier steps {self.runs} runs together: use step_runs")
         self._forward(v, yaw_rate, gyro, seq)
@@ -267,6 +273,8 @@ class OnlineClassifier:
                 raise QbotLabError("this model reads held speeds: pass the followers' message sequence numbers (seq)")
             latest[3 * robots + 1 :] = self._holds.step(latest[: robots - 1], np.atleast_2d(seq).T)
             self._excess[self._k % (self.window + 1)] = self._holds.excess
+        if seq is not None and len(self._punctual_rows):
+            self._late_now = self._late.step(np.atleast_2d(seq).T)
         self._ring[:, phase] = latest
         self._ring[:, phase + span] = latest
         np.add(self._gather, phase * self.runs, out=self._index)
@@ -288,6 +296,9 @@ class OnlineClassifier:
         if len(self._gated_rows):  # a gated hypothesis is closed where its link showed no hold long enough
             opened = self._excess.max(axis=0)[self._gated_links] >= self._gates
             self._norms[self._gated_rows] = np.where(opened, self._norms[self._gated_rows], np.inf)
+        if len(self._punctual_rows) and self._late_now.any():  # on-time hypotheses closed where their link is late
+            late = self._late_now[self._punctual_links]
+            self._norms[self._punctual_rows] = np.where(late, np.inf, self._norms[self._punctual_rows])
         np.take(self._norms, self._detector_rows, axis=0, out=self._anomaly, mode="clip")
         np.divide(self._anomaly, self._levels, out=self._anomaly)
         if self.detector is not None and self._k > self.window:  # a full window ends at this sample

@@ -18,6 +18,11 @@ matches any fault that leaves the messages alone as well as that fault's own ope
 lost messages is open only where the receiver's record shows a hold: e(k) = a(k) - m(k), the excess age, reached
 its ``gate`` (samples; learnt from the training runs, :func:`hold_gate`) within the residual window
 (:func:`longest_hold`).
+
+The record also shows a link that delivers late: a delayed link's freshest message over a window is older than
+every other link's (:func:`late_links`, :class:`LateWatch`), whatever the delay's length, where the delay-aware
+operators' lag search covers only the lags their training showed. A fault that leaves the messages' timing alone
+cannot hold at such a link's receiver (:attr:`~qbot_lab.diagnosis.expert.classifier.Hypothesis.on_time`).
 """
 
 from __future__ import annotations
@@ -26,7 +31,11 @@ from collections.abc import Sequence
 
 import numpy as np
 
-__all__ = ["HOLD_REACH", "held_speed", "excess_age", "longest_hold", "hold_gate", "hold_open", "HoldReader"]
+__all__ = ["HOLD_REACH", "NO_MESSAGE", "held_speed", "excess_age", "longest_hold", "hold_gate", "hold_open",
+           "late_links", "HoldReader", "LateWatch"]
+
+#: The age (samples) a link counts with before its first message: older than any message's.
+NO_MESSAGE = 2**30
 
 #: Samples back a newly arrived message's value is read from (a message this stale beyond the link's usual age
 #: is read at this reach instead).
@@ -78,6 +87,51 @@ def hold_open(msg_seq: np.ndarray, target: int, gate: int, window: int) -> np.nd
     """Per sample of a run (its ``Run.msg_seq``), whether follower ``target``'s link showed a hold of ``gate``
     samples or more within the last ``window`` + 1 samples, shape (N,)."""
     return longest_hold(msg_seq[target - 2], window) >= gate
+
+
+def _later_than_others(freshest: np.ndarray) -> np.ndarray:
+    """Per link (axis 0), whether its freshest age exceeds every other link's by a sample or more; never with
+    one link (no other to compare with)."""
+    if freshest.shape[0] < 2:
+        return np.zeros(freshest.shape, dtype=bool)
+    ranked = np.sort(freshest, axis=0)
+    others = np.where(freshest == ranked[-1], ranked[-2], ranked[-1])  # the oldest of the other links
+    return freshest - others >= 1
+
+
+def late_links(msg_seq: np.ndarray, window: int) -> np.ndarray:
+    """Per link and sample of a run (its ``Run.msg_seq``, (links, N)), whether the link was late over samples
+    k - ``window`` .. k: the freshest message it delivered there was older than every other link's freshest,
+    by a sample or more; never before a full window (the links' first messages arrive unevenly). Bursts of loss
+    age a link's messages for a few samples, not for a whole window; a platoon's usual latency ages every link
+    alike."""
+    seq = np.asarray(msg_seq).astype(np.int64)
+    age = np.where(seq >= 0, np.arange(seq.shape[1]) - seq, NO_MESSAGE)
+    padded = np.concatenate([np.full((seq.shape[0], window), NO_MESSAGE), age], axis=1)
+    freshest = np.lib.stride_tricks.sliding_window_view(padded, window + 1, axis=1).min(axis=2)
+    late = _later_than_others(freshest)
+    late[:, :window] = False
+    return late
+
+
+class LateWatch:
+    """:func:`late_links` one sample at a time, for links x runs: a ring of the last ``window`` + 1 ages."""
+
+    def __init__(self, links: int, runs: int, window: int):
+        self._ages = np.zeros((window + 1, links, runs))
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget every message: no link has delivered one yet."""
+        self._ages[...] = NO_MESSAGE
+        self._k = 0
+
+    def step(self, seq: np.ndarray) -> np.ndarray:
+        """Take sample k's held sequence numbers (links, runs); returns whether each link is late, (links, runs)."""
+        k = self._k
+        self._ages[k % len(self._ages)] = np.where(seq >= 0, k - seq, NO_MESSAGE)
+        self._k += 1
+        return _later_than_others(self._ages.min(axis=0)) & (k + 1 >= len(self._ages))
 
 
 class HoldReader:

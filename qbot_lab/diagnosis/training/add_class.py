@@ -59,9 +59,11 @@ def add_class(model: Path, new: Sequence[Run], old: Sequence[Run], config: Any, 
     lag, hold = label in platform.holding(), label in platform.dropping()
     # the new class's operators read the yaw channel the model's do (models made before the gyro read "w")
     turn = template.inputs[1][0] if len(template.inputs) > 1 else "w"
+    # closed where its link delivers late, as the model's own classes are (models made before that: none is)
+    punctual = not (lag or hold) and any(h.on_time for h in expert.hypotheses_)
     added = [Hypothesis(label, target, _robot_operators(target, template.d, template.r, template.ridge, lag,
                                                         platform.yaw, template.max_lag, yaw_signal=turn, hold=hold),
-                        expert.hypotheses_[0].weights)
+                        expert.hypotheses_[0].weights, on_time=punctual)
              for target in sorted({h.target for h in expert.hypotheses_})]
     for hypothesis in added:
         hypothesis.fit([run for run in new if hypothesis.matches(run)], old)
