@@ -149,8 +149,8 @@ class OnlineClassifier:
         self._gated_rows = np.array([groups.index(site) for site, _ in gated], dtype=int)
         self._gated_links = np.array([site.target - 2 for site, _ in gated], dtype=int)
         self._gates = np.array([gate for _, gate in gated], dtype=float)[:, None]
-        self._punctual_rows = np.array([groups.index(site) for site in novice.on_time], dtype=int)
-        self._punctual_links = np.array([site.target - 2 for site in novice.on_time], dtype=int)
+        self._on_time_rows = np.array([groups.index(site) for site in novice.on_time], dtype=int)
+        self._on_time_links = np.array([site.target - 2 for site in novice.on_time], dtype=int)
         self._late = LateWatch(robots - 1, runs, self.window)
         self.reset()
 
@@ -273,7 +273,7 @@ class OnlineClassifier:
                 raise QbotLabError("this model reads held speeds: pass the followers' message sequence numbers (seq)")
             latest[3 * robots + 1 :] = self._holds.step(latest[: robots - 1], np.atleast_2d(seq).T)
             self._excess[self._k % (self.window + 1)] = self._holds.excess
-        if seq is not None and len(self._punctual_rows):
+        if seq is not None and len(self._on_time_rows):
             self._late_now = self._late.step(np.atleast_2d(seq).T)
         self._ring[:, phase] = latest
         self._ring[:, phase + span] = latest
@@ -296,9 +296,9 @@ class OnlineClassifier:
         if len(self._gated_rows):  # a gated hypothesis is closed where its link showed no hold long enough
             opened = self._excess.max(axis=0)[self._gated_links] >= self._gates
             self._norms[self._gated_rows] = np.where(opened, self._norms[self._gated_rows], np.inf)
-        if len(self._punctual_rows) and self._late_now.any():  # on-time hypotheses closed where their link is late
-            late = self._late_now[self._punctual_links]
-            self._norms[self._punctual_rows] = np.where(late, np.inf, self._norms[self._punctual_rows])
+        if len(self._on_time_rows) and self._late_now.any():  # on-time hypotheses closed where their link is late
+            late = self._late_now[self._on_time_links]
+            self._norms[self._on_time_rows] = np.where(late, np.inf, self._norms[self._on_time_rows])
         np.take(self._norms, self._detector_rows, axis=0, out=self._anomaly, mode="clip")
         np.divide(self._anomaly, self._levels, out=self._anomaly)
         if self.detector is not None and self._k > self.window:  # a full window ends at this sample
@@ -421,14 +421,14 @@ def calibrate_online_rejector(novice: Novice, runs: Sequence[Run], detector: Any
 
 
 def step_times(novice: Novice, run) -> np.ndarray:
-    """Wall time of every step (s) of a fresh classifier fed ``run`` one sample at a time (on however many
-    threads numpy is given: set them before calling)."""
+    """Wall time of every step (s) of a fresh classifier fed ``run`` one sample at a time, with its message
+    record as a closed loop feeds it (on however many threads numpy is given: set them before calling)."""
     import time
 
     online = OnlineClassifier(novice, run.robots)
     times = np.empty(run.samples)
     for k in range(run.samples):
         begin = time.perf_counter()
-        online.step(run.v[:, k], run.yaw_rate[:, k], run.gyro[:, k])
+        online.step(run.v[:, k], run.yaw_rate[:, k], run.gyro[:, k], run.msg_seq[:, k])
         times[k] = time.perf_counter() - begin
     return times
