@@ -216,7 +216,7 @@ def test_a_novice_sets_its_own_lag_price_and_streams_it_online(rational, tmp_pat
     assert back.specs == novice.specs and back.params == params
     run = held[-1]
     online = OnlineClassifier(back, run.robots)
-    streamed = [online.step(run.v[:, k], run.yaw_rate[:, k], None).index for k in range(run.samples)]
+    streamed = [online.step(run.v[:, k], run.yaw_rate[:, k], None, run.msg_seq[:, k]).index for k in range(run.samples)]
     assert np.array_equal(streamed, novice.decisions(run))
 
 

@@ -91,7 +91,7 @@ class Model(Mapping):
     >>> model = load_model("reproduction/model")          # doctest: +SKIP
     >>> model.predict(runs)                                # per run, the DAgger novice's class
     >>> model.decisions(run, "transmissibility_extended")  # per sample, the offline expert's
-    >>> stream = model.stream()                            # live: stream.step(v, yaw_rate) per 0.1 s sample
+    >>> stream = model.stream()                            # live: stream.step(v, yaw_rate, seq=seq) per sample
     """
 
     def __init__(self, classifiers: dict[str, Any], config: Any, folder: Path | None = None,
