@@ -142,15 +142,16 @@ class Hypothesis:
         if self.reads_holds:
             self.hold_gate = hold_gate([run.msg_seq for run in runs], [run.msg_seq for run in others], self.target)
 
-    def open(self, run: Run, window: int, per_sample: bool = True) -> np.ndarray:
+    def open(self, run: Run, window: int, per_sample: bool = True, late: np.ndarray | None = None) -> np.ndarray:
         """Per sample, whether the hypothesis can hold, shape (N,): a hold of ``hold_gate`` samples or more
         within the last ``window`` + 1 samples (always, for a hypothesis that does not read holds), and, if
-        ``on_time``, its link not late there. With ``per_sample`` False, once for the whole run: a hold
-        anywhere, and the link late nowhere."""
+        ``on_time``, its link not late there (``late``: the run's :func:`late_links`, if already at hand). With
+        ``per_sample`` False, once for the whole run: a hold anywhere, and the link late nowhere."""
         held = np.ones(run.samples, dtype=bool) if self.hold_gate is None else \
             hold_open(run.msg_seq, self.target, self.hold_gate, window)
-        punctual = ~late_links(run.msg_seq, window)[self.target - 2] if self.on_time else \
-            np.ones(run.samples, dtype=bool)
+        if self.on_time and late is None:
+            late = late_links(run.msg_seq, window)
+        punctual = ~late[self.target - 2] if self.on_time else np.ones(run.samples, dtype=bool)
         if per_sample:
             return held & punctual
         return np.full(run.samples, held.any() and punctual.all())
@@ -272,11 +273,12 @@ class TransmissibilityExpert:
         ``per_sample`` False, over the whole run."""
         self._check(run)
         rows = []
+        late = late_links(run.msg_seq, self.window) if any(h.on_time for h in self.hypotheses_) else None
         for label in self.classes_:
             candidates = [h for h in self.hypotheses_ if h.label == label and (target is None or h.target in
                                                                               (None, target))]
             # a class whose faults never enter the located robot cannot be the cause there
-            norms = [np.where(h.open(run, self.window, per_sample), h.norm(run, self.window), np.inf)
+            norms = [np.where(h.open(run, self.window, per_sample, late), h.norm(run, self.window), np.inf)
                      for h in candidates]
             rows.append(np.min(norms, axis=0) if candidates else np.full(run.samples, np.inf))
         return np.stack(rows)

@@ -276,8 +276,9 @@ class Novice:
         for site, gate in self.gates.items():
             opened = hold_open(run.msg_seq, site.target, gate, self.params.window)
             norms[site] = np.where(opened if per_sample else opened.any(), norms[site], np.inf)
-        late = late_links(run.msg_seq, self.params.window) if self.on_time else None
-        for site in self.on_time:
+        on_time = self.on_time
+        late = late_links(run.msg_seq, self.params.window) if on_time else None
+        for site in on_time:
             punctual = ~late[site.target - 2]
             norms[site] = np.where(punctual if per_sample else punctual.all(), norms[site], np.inf)
         return norms
