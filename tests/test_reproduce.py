@@ -1,6 +1,6 @@
 """Replicas of Table 2 and of the switching-fault experiment, end to end through ``reproduce``.
 
-The default suite runs a reduced replica (100 training and 10 held-out runs per class of each tier, networks of
+The default suite runs a reduced replica (60 training and 10 held-out runs per class of each tier, networks of
 4 x 128, one DAgger epoch, no lab-rollout model) under both protocols (``paper``: trained on the design tier,
 scored on the lab tier; ``same``: scored on the design tier); resuming, worker counts and the lab-rollout model
 are checked on a tiny one (``test_reproduce_resume.py``). The paper-scale replica is behind the ``paper`` marker:
@@ -19,7 +19,7 @@ from qbot_lab.diagnosis.training.config import TrainingConfig
 from qbot_lab.study.reproduce import ReproductionError, Scale, reproduce, scale
 
 # without the lab-rollout model, which the tiny reproductions of test_reproduce_resume.py train and score
-REDUCED = Scale("reduced", train_per_class=100, test_per_class=10, switching_segment=40.0, ladder_per_class=2,
+REDUCED = Scale("reduced", train_per_class=60, test_per_class=10, switching_segment=40.0, ladder_per_class=2,
                 training=TrainingConfig(hidden=(128,) * 4, d0_epochs=4, dagger_epochs=1, rollouts=6,
                                         retrain_epochs=1, validation_per_class=2, stride=3, search_per_class=40),
                 lab_rollouts=False)

@@ -162,11 +162,11 @@ class _Evidence:
 
     def decided(self, alarm: int) -> str:
         """The class decided on the run from ``alarm`` on (:func:`since_alarm`), once per start sample."""
-        from qbot_lab.diagnosis.scoring import decide
+        from qbot_lab.diagnosis.pattern import label_of
 
         start = since_alarm(self.classifier, self.run, alarm)
         if start not in self._decided:
-            self._decided[start] = decide(self.classifier.run_scores(self.run, since=start), self.classifier.classes_)
+            self._decided[start] = label_of(self.classifier, *self.classifier.evidence(self.run, since=start)[:2])
         return self._decided[start]
 
     def verdict(self, detector: Detector) -> dict[str, Any]:

@@ -19,7 +19,8 @@ from qbot_lab.data.platforms import config_from_mapping
 from qbot_lab.diagnosis.expert.classifier import TransmissibilityExpert
 from qbot_lab.diagnosis.novice.causal import CheckpointError, Novice
 from qbot_lab.diagnosis.open_set import read_rejectors
-from qbot_lab.diagnosis.scoring import decide, score, score_positions
+from qbot_lab.diagnosis.pattern import label_of
+from qbot_lab.diagnosis.scoring import score, score_positions
 from qbot_lab.folders import read_kind
 from qbot_lab.runs import UNLABELLED, Run, fault_member, write_bytes
 
@@ -181,7 +182,7 @@ class Model(Mapping):
         from qbot_lab.diagnosis.detection import located_member, site_decisions
 
         classifier = self._method(method)
-        return {"alarm_s": None, "class": decide(classifier.run_scores(run), classifier.classes_),
+        return {"alarm_s": None, "class": label_of(classifier, *classifier.evidence(run)[:2]),
                 "member": located_member(site_decisions(classifier, run)[1])}
 
 
@@ -211,10 +212,38 @@ def load_model(folder: Path) -> Model:
         "novice_d0": Novice.load(folder, "novice_d0"),
         "dagger": Novice.load(folder, "dagger"),
     }
+    for key, decision in read_pattern_decisions(folder).items():
+        classifiers[key].pattern_ = decision
     detectors, commissioned = read_detection(folder)
     rejectors, about = read_rejectors(folder)
     return Model(classifiers, config_from_mapping(saved["experiment"], saved.get("platform", "qbot")), folder,
                  detectors, commissioned, rejectors, int(about.get("evidence", 0)))
+
+
+#: A model folder's decisions on the whole residual pattern (:mod:`qbot_lab.diagnosis.pattern`), per method.
+PATTERN_FILE = "pattern.json"
+
+
+def write_pattern_decisions(folder: Path, decisions: dict[str, Any]) -> None:
+    """Write ``pattern.json`` into a model folder (its methods' pattern decisions), or remove it where there are
+    none (every class explained: the lowest norm decides)."""
+    path = Path(folder) / PATTERN_FILE
+    if not decisions:
+        path.unlink(missing_ok=True)
+        return
+    data = {"kind": "qbot_lab.pattern", "schema_version": 1,
+            "methods": {key: decision.to_json() for key, decision in decisions.items()}}
+    write_bytes(path, json.dumps(data, indent=1).encode())
+
+
+def read_pattern_decisions(folder: Path) -> dict[str, Any]:
+    """The pattern decisions of a model folder's ``pattern.json``, per method (empty where it has none)."""
+    from qbot_lab.diagnosis.pattern import PatternDecision
+
+    found = read_kind(Path(folder) / PATTERN_FILE, "qbot_lab.pattern",
+                      lambda data: {k: PatternDecision.from_json(v) for k, v in data["methods"].items()},
+                      "a pattern-decision file", CheckpointError)
+    return found or {}
 
 
 #: A model folder's calibrated detectors (``qbot-lab detect``).
@@ -271,9 +300,10 @@ def evaluate_model(model: Model | Path, runs: Sequence[Run]) -> dict[str, Any]:
     members = [fault_member(run.meta.get("fault", {})) for run in runs]
     for key in METHODS:
         start = time.perf_counter()
-        scores, located = zip(*(model[key].verdict(run) for run in runs)) if runs else ((), ())
+        found = [model[key].evidence(run) for run in runs]
         timings[key] = time.perf_counter() - start
-        predicted = [decide(s, classes) for s in scores]
+        scores, located = [e.scores for e in found], [e.located for e in found]
+        predicted = [label_of(model[key], e.scores, e.healthy) for e in found]
         methods[key] = score(truth, predicted, classes)
         if any(m is not None for m in located):  # a method that locates the fault (not the paper's operator)
             methods[key]["positions"] = score_positions(truth, members, predicted, located, classes)

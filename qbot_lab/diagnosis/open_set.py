@@ -27,7 +27,7 @@ from typing import Any
 
 import numpy as np
 
-from qbot_lab.diagnosis.scoring import decide
+from qbot_lab.diagnosis.pattern import label_of, residual_pattern
 from qbot_lab.errors import QbotLabError
 from qbot_lab.folders import read_kind
 from qbot_lab.runs import Run, write_bytes
@@ -69,27 +69,11 @@ def patterns(classifier: Any, runs: Sequence[Run], detector: Any = None) -> tupl
 def _pattern(classifier: Any, run: Run, detector: Any = None) -> tuple[str, np.ndarray]:
     """The decided class and the log residual pattern of one run (from ``detector``'s first alarm on)."""
     from qbot_lab.diagnosis.detection import since_alarm, statistic
-    from qbot_lab.diagnosis.expert.classifier import TransmissibilityExpert
 
     alarm = None if detector is None else detector.alarm(statistic(classifier, run))
     since = 0 if alarm is None else since_alarm(classifier, run, alarm)  # the windows that begin there or later
-    if isinstance(classifier, TransmissibilityExpert):
-        scores = classifier.run_scores(run, since)
-        healthy = np.nanmean(classifier.anomaly(run)[:, since:], axis=1)
-    else:
-        norms = classifier.group_norms(run)
-        scores = classifier.run_scores(run, norms, since)
-        first = since + classifier.params.window  # the causal windows' ends
-        healthy = np.array([norms[d][first:].mean() / level
-                            for d, level in zip(classifier.detectors, classifier.detector_levels_)])
-    return decide(scores, classifier.classes_), residual_pattern(scores, healthy)
-
-
-def residual_pattern(scores: np.ndarray, healthy: np.ndarray) -> np.ndarray:
-    """The log residual pattern of mean class norms ``scores`` at the located robot and every robot's mean healthy
-    norm relative to its level ``healthy``; a class closed on the run (a gated hypothesis, an infinite norm) is
-    held at a large finite one."""
-    return np.log(np.clip(np.r_[scores, healthy], 1e-12, 1e6))
+    scores, healthy, _ = classifier.evidence(run, since=since)
+    return label_of(classifier, scores, healthy), residual_pattern(scores, healthy)
 
 
 def _transmissibility(classifier: Any) -> bool:

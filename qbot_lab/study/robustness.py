@@ -179,14 +179,14 @@ def _load_models(folder: Path, methods: Sequence[str]) -> dict[str, Any]:
 
 def _score(models: dict[str, Any], methods: Sequence[str], runs: Sequence) -> dict[str, Any]:
     """The suite's ``methods``' per-class k/n and accuracy on ``runs``."""
-    from qbot_lab.diagnosis.scoring import decide, score
+    from qbot_lab.diagnosis.scoring import score
 
     truth = [run.label for run in runs]
     scored = {}
     for method in methods:
         folder, key = METHODS[method]
         model = models[folder]
-        predicted = [decide(model[key].run_scores(run), model.classes_) for run in runs]
+        predicted = model[key].predict(runs)
         result = score(truth, predicted, model.classes_)
         scored[method] = {"accuracy": result["accuracy"],
                           "per_class": {c: [v["correct"], v["total"]] for c, v in result["per_class"].items()}}

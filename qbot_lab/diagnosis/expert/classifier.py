@@ -50,12 +50,12 @@ from qbot_lab.diagnosis.operators.fir import (
     operator_from_json,
     operator_to_json,
 )
-from qbot_lab.diagnosis.scoring import decide
+from qbot_lab.diagnosis.pattern import label_of
 from qbot_lab.errors import QbotLabError
 from qbot_lab.runs import Run, fault_member
 
-__all__ = ["Site", "Hypothesis", "TransmissibilityExpert", "paper_expert", "extended_expert", "fault_target",
-           "fault_targets", "LAG_WEIGHTS"]
+__all__ = ["Site", "Evidence", "Hypothesis", "TransmissibilityExpert", "paper_expert", "extended_expert",
+           "fault_target", "fault_targets", "LAG_WEIGHTS"]
 
 #: The prices a lag-aware hypothesis' norm may carry (:func:`extended_expert`'s ``lag_weight``), for validation
 #: to choose from: 1 to 16 in steps of 2^(1/4), since a novice's best price lies closer to 1 than an expert's.
@@ -66,6 +66,15 @@ def fault_target(run: Run) -> int | None:
     """The member (1-based) whose signals a training run's fault enters: the faulty robot, or a faulty link's
     receiver (:func:`qbot_lab.runs.fault_member`)."""
     return fault_member(run.meta.get("fault", {}))
+
+
+class Evidence(NamedTuple):
+    """What a per-run decision reads: mean class norms (classes,), mean relative healthy norms (robots,), and the
+    robot the fault is located at (None: the method does not locate)."""
+
+    scores: np.ndarray
+    healthy: np.ndarray
+    located: int | None
 
 
 class Site(NamedTuple):
@@ -181,6 +190,10 @@ class TransmissibilityExpert:
         The price in the weights of its rational lag-aware hypotheses (:func:`extended_expert`), recorded so a
         novice can set its own in its place.
     """
+
+    #: The decision on the whole residual pattern, where the bank has classes no operator explains (set by the
+    #: model folder that holds one: :mod:`qbot_lab.diagnosis.pattern`); None: the lowest norm decides.
+    pattern_ = None
 
     def __init__(self, hypotheses: list[Hypothesis], window: int = 100, detectors: list[Hypothesis] | None = None,
                  lag_weight: float = 1.0):
@@ -300,6 +313,17 @@ class TransmissibilityExpert:
         target = self.locate(run, since)
         return np.nanmean(self.class_norms(run, target, per_sample=False)[:, since:], axis=1), target
 
+    def evidence(self, run: Run, since: int = 0) -> Evidence:
+        """What the per-run decision reads (:mod:`qbot_lab.diagnosis.pattern`), over the windows that begin at
+        sample ``since`` or later: the mean class norms at the located robot, every robot's mean healthy norm
+        relative to its level, and that robot (none without detectors)."""
+        if not self.detectors_:
+            return Evidence(self.verdict(run, since)[0], np.zeros(0), None)
+        healthy = np.nanmean(self.anomaly(run)[:, since:], axis=1)
+        target = self.detectors_[int(np.argmax(healthy))].target
+        return Evidence(np.nanmean(self.class_norms(run, target, per_sample=False)[:, since:], axis=1), healthy,
+                        target)
+
     def located_norms(self, run: Run) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Per sample, the class norms at the robot located on the window k .. k + w (classes, N), that robot
         (N,), and whether any detector's norm is defined there (N,)."""
@@ -315,19 +339,25 @@ class TransmissibilityExpert:
         it is located at, both on the window k .. k + w, the robot located per sample."""
         norms, robots, located = self.located_norms(run)
         defined = ~np.any(np.isnan(norms), axis=0) & located
-        return (np.where(defined, np.argmin(np.where(np.isnan(norms), np.inf, norms), axis=0), -1),
-                np.where(defined, robots, -1))
+        return np.where(defined, self._pick(norms, run), -1), np.where(defined, robots, -1)
 
     def decisions(self, run: Run) -> np.ndarray:
         """Per-sample decisions (indices into :attr:`classes_`, -1 where a norm is undefined), located per run."""
         norms = self.class_norms(run, self.locate(run))
-        defined = ~np.any(np.isnan(norms), axis=0)
-        return np.where(defined, np.argmin(np.where(np.isnan(norms), np.inf, norms), axis=0), -1)
+        return np.where(~np.any(np.isnan(norms), axis=0), self._pick(norms, run), -1)
+
+    def _pick(self, norms: np.ndarray, run: Run) -> np.ndarray:
+        """Per sample, the class decided from the class norms ``norms`` (classes, N): the lowest, or the pattern
+        decision's (:mod:`qbot_lab.diagnosis.pattern`) with the healthy norms of the same windows."""
+        norms = np.where(np.isnan(norms), np.inf, norms)
+        if self.pattern_ is None:
+            return np.argmin(norms, axis=0)
+        return self.pattern_.indices(norms, np.nan_to_num(self.anomaly(run), nan=1.0))
 
     def predict(self, runs: Sequence[Run]) -> list[str]:
-        """Per-run decisions: the class with the lowest mean residual norm (from the measured signals alone; a
-        run's label is never read)."""
-        return [decide(self.run_scores(run), self.classes_) for run in runs]
+        """Per-run decisions (from the measured signals alone; a run's label is never read): the class with the
+        lowest mean residual norm, or the pattern decision's (:mod:`qbot_lab.diagnosis.pattern`)."""
+        return [label_of(self, *self.evidence(run)[:2]) for run in runs]
 
 
 def _operator_json(op) -> dict:

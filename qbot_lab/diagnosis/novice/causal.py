@@ -20,10 +20,10 @@ from typing import Any
 
 import numpy as np
 
-from qbot_lab.diagnosis.expert.classifier import LAG_WEIGHTS, Site, TransmissibilityExpert, fault_target
+from qbot_lab.diagnosis.expert.classifier import LAG_WEIGHTS, Evidence, Site, TransmissibilityExpert, fault_target
 from qbot_lab.diagnosis.operators.holds import hold_open, late_links
 from qbot_lab.diagnosis.operators.fir import check_runs, searched_lags, shift, signal
-from qbot_lab.diagnosis.scoring import decide
+from qbot_lab.diagnosis.pattern import label_of
 from qbot_lab.errors import QbotLabError
 from qbot_lab.runs import Run, write_bytes
 
@@ -162,6 +162,10 @@ class Novice:
     params : NoviceParams
         History, layer widths and residual window.
     """
+
+    #: The decision on the whole residual pattern (:mod:`qbot_lab.diagnosis.pattern`), where the model folder holds
+    #: one; None: the lowest norm decides.
+    pattern_ = None
 
     def __init__(self, specs: Sequence[OperatorSpec], classes: Sequence[str], params: NoviceParams = NoviceParams()):
         from qbot_lab.diagnosis.novice.networks import EnsembleMLP
@@ -308,12 +312,15 @@ class Novice:
         norms = self._gated(run, self.group_norms(run) if norms is None else norms, per_sample=True)
         anomaly = np.stack([norms[d] / level for d, level in zip(self.detectors, self.detector_levels_)])
         robots = np.asarray(self.detector_targets)[np.argmax(anomaly, axis=0)]
-        return np.argmin(self._located_class_norms(norms, per_sample=True), axis=0), robots
+        class_norms = self._located_class_norms(norms, per_sample=True)
+        picked = np.argmin(class_norms, axis=0) if self.pattern_ is None else self.pattern_.indices(class_norms,
+                                                                                                   anomaly)
+        return picked, robots
 
     def decisions(self, run: Run, norms: dict[Site, np.ndarray] | None = None) -> np.ndarray:
         """The online decision at every sample (index into :attr:`classes_`), from the past alone (from the
         run's :meth:`group_norms` ``norms`` where given)."""
-        return np.argmin(self.class_norms(run, per_sample=True, norms=norms), axis=0)
+        return self.site_decisions(run, norms)[0]
 
     def run_scores(self, run: Run, norms: dict[Site, np.ndarray] | None = None, since: int = 0) -> np.ndarray:
         """Per class, the mean norm over the run (located once per run): the per-run decision's basis (from
@@ -336,14 +343,24 @@ class Novice:
         norms = self.group_norms(run)
         return self._run_scores(run, norms), self.locate(run, norms)
 
+    def evidence(self, run: Run, norms: dict[Site, np.ndarray] | None = None, since: int = 0) -> Evidence:
+        """What the per-run decision reads (:mod:`qbot_lab.diagnosis.pattern`), from sample ``since`` on: the mean
+        class norms at the located robot, every robot's mean healthy norm (of the causal windows that end from
+        ``since + window`` on) relative to its level, and the robot :meth:`locate` names (the networks run once)."""
+        norms = self.group_norms(run) if norms is None else norms
+        first = since + self.params.window
+        healthy = np.array([norms[d][first:].mean() / level for d, level in zip(self.detectors, self.detector_levels_)])
+        return Evidence(self._run_scores(run, norms, since), healthy, self.locate(run, norms))
+
     def _run_scores(self, run: Run, norms: dict[Site, np.ndarray], since: int = 0) -> np.ndarray:
         gated = self._gated(run, norms, per_sample=False)
         located = self._located_class_norms({site: norm[since:] for site, norm in gated.items()}, per_sample=False)
         return located[:, self.params.window :].mean(axis=1)
 
     def predict(self, runs: Sequence[Run]) -> list[str]:
-        """Per-run decisions: the class with the lowest mean norm."""
-        return [decide(self.run_scores(run), self.classes_) for run in runs]
+        """Per-run decisions: the class with the lowest mean norm, or the pattern decision's
+        (:mod:`qbot_lab.diagnosis.pattern`)."""
+        return [label_of(self, *self.evidence(run)[:2]) for run in runs]
 
     # ---- checkpoints: state_dict + JSON, never a pickle --------------------------------------------------
 

@@ -14,7 +14,8 @@ from typing import Any
 import numpy as np
 
 from qbot_lab.diagnosis.expert.classifier import Site
-from qbot_lab.diagnosis.open_set import DEFAULT_ALPHA, UNKNOWN, Rejector, check_alpha, fit_rejector, residual_pattern
+from qbot_lab.diagnosis.open_set import DEFAULT_ALPHA, UNKNOWN, Rejector, check_alpha, fit_rejector
+from qbot_lab.diagnosis.pattern import residual_pattern
 from qbot_lab.diagnosis.operators.fir import check_runs
 from qbot_lab.diagnosis.operators.holds import HoldReader, LateWatch
 from qbot_lab.errors import QbotLabError
@@ -77,6 +78,7 @@ class OnlineClassifier:
         self.detector, self.rejector, self.evidence = detector, rejector, int(evidence)
         net = novice.net
         self.classes = novice.classes_
+        self._pattern = novice.pattern_  # the decision on the whole residual pattern, None for the lowest norm
         self.window, self.robots, self.runs = novice.params.window, robots, runs
         ages = novice.params.ages
         self.span = span = int(ages.max()) + 1  # the samples the ring holds
@@ -206,7 +208,8 @@ class OnlineClassifier:
         self._forward(v, yaw_rate, gyro, seq)
         located = int(np.argmax(self._anomaly.reshape(-1)))
         class_norms = self._norms.reshape(-1)[self._class_rows[:, located]]
-        index = int(np.argmin(class_norms))
+        index = int(np.argmin(class_norms)) if self._pattern is None else \
+            int(self._pattern.indices(class_norms[:, None], self._anomaly)[0])
         detected = None if self.detector is None else bool(self._alarm[0] >= 0)
         unknown = None if self.rejector is None else bool(self.unknown[0])
         return OnlineDecision(self.classes[index], index, class_norms, int(self._targets[located]), detected,
@@ -239,7 +242,8 @@ class OnlineClassifier:
         anomaly = means[self._detector_rows] / self._levels
         located = np.argmax(anomaly, axis=0)
         scores = means[self._class_rows[:, located], self._columns]  # (classes, runs)
-        decided = [self.classes[i] for i in np.argmin(scores, axis=0)]
+        picked = np.argmin(scores, axis=0) if self._pattern is None else self._pattern.indices(scores, anomaly)
+        decided = [self.classes[i] for i in picked]
         return decided, np.stack([residual_pattern(scores[:, r], anomaly[:, r]) for r in range(self.runs)])
 
     @property
@@ -255,7 +259,9 @@ class OnlineClassifier:
         self._forward(v, yaw_rate, gyro, seq)
         located = np.argmax(self._anomaly, axis=0)
         class_norms = self._norms[self._class_rows[:, located], self._columns]
-        return np.argmin(class_norms, axis=0), self._targets[located], class_norms
+        picked = np.argmin(class_norms, axis=0) if self._pattern is None else self._pattern.indices(class_norms,
+                                                                                                   self._anomaly)
+        return picked, self._targets[located], class_norms
 
     def _forward(self, v: np.ndarray, yaw_rate: np.ndarray, gyro: np.ndarray | None,
                  seq: np.ndarray | None) -> None:

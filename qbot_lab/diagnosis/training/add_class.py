@@ -17,6 +17,7 @@ from qbot_lab.diagnosis.operators.rational import RationalTransmissibility
 from qbot_lab.diagnosis.novice.causal import Novice, operator_specs
 from qbot_lab.diagnosis.training.rollouts import rollouts, training_samples
 from qbot_lab.diagnosis.training.config import TrainingConfig, rollout_config
+from qbot_lab.diagnosis.training.decisions import fit_pattern_decisions
 from qbot_lab.errors import QbotLabError
 from qbot_lab.runs import Run
 
@@ -104,6 +105,7 @@ def add_class(model: Path, new: Sequence[Run], old: Sequence[Run], config: Any, 
     updates += dagger_epochs(state, 0)
     novice.save(out, "dagger", extra={"epochs": settings.dagger_epochs, "added_class": label})
     plot_log(log.entries, out / "dagger.png")
+    fit_pattern_decisions(out, runs, validation.runs, say)
     wall = time.perf_counter() - started
     return {**header, "epochs": log.entries, "wall_s": wall, "network_sample_updates": updates}
 

@@ -234,6 +234,7 @@ class DaggerTrainer:
         """Write the final DAgger novice and the progress figure; returns the model, its ``log`` the training's
         (settings, epochs, wall time, network-sample updates, where the time went)."""
         from qbot_lab.diagnosis.models import load_model
+        from qbot_lab.diagnosis.training.decisions import fit_pattern_decisions
 
         state = self.state
         state.novice.save(self.out, "dagger", extra={"epochs": self.round_num})
@@ -247,6 +248,7 @@ class DaggerTrainer:
                 breakdown[part] = breakdown.get(part, 0.0) + seconds
         self._say(f"trained in {wall:.0f} s; where the time went (all epochs in the log): "
                   f"{Stopwatch.describe(breakdown)}")
+        fit_pattern_decisions(self.out, self.d0, state.validation.runs, self.progress)
         model = load_model(self.out)
         model.log = {**state.header, "epochs": state.log.entries, "wall_s": wall,
                      "network_sample_updates": self.updates, "breakdown_s": breakdown}
