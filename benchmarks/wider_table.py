@@ -3,7 +3,7 @@ every method of Table 2 under both protocols (trained on the design tier; scored
 ``same``, and on lab-tier runs, ``paper``), over several seed sets.
 
     python benchmarks/wider_table.py --classes motor,fdi,delay,random_speed,torque --seeds 0,1,2 --out wide \\
-        [--training quick] [--workers 2]
+        [--training quick] [--workers 2] [--refit-decisions]
 
 Per seed set S, as a quick reproduction: D0 of ``--train-per-class`` runs per class of seed S, held-out sets of
 ``--test-per-class`` per class of seeds S + 1 (design tier) and S + 2 (lab tier), the ``--training`` preset with
@@ -27,6 +27,8 @@ from qbot_lab.diagnosis.baselines import fit_baselines, score_baselines
 from qbot_lab.diagnosis.models import evaluate_model
 from qbot_lab.diagnosis.training.config import load_training_config
 from qbot_lab.diagnosis.training.dagger import train
+from qbot_lab.diagnosis.training.decisions import fit_pattern_decisions
+from qbot_lab.diagnosis.training.rollouts import rollouts
 from qbot_lab.runs import write_bytes
 from qbot_lab.sim.config import ExperimentConfig, lab_tier
 
@@ -34,17 +36,24 @@ PROTOCOLS = {"same": "test", "paper": "lab"}
 
 
 def seed_set(out: Path, classes: tuple[str, ...], seed: int, args: argparse.Namespace) -> dict:
-    """One seed set's scores (resumed from ``out/scores.json`` where it is there)."""
+    """One seed set's scores (resumed from ``out/scores.json`` where it is there; with ``--refit-decisions``, a
+    model trained before the pattern decision gets its decisions fitted and is scored again)."""
+    config = ExperimentConfig()
+    settings = dataclasses.replace(load_training_config(args.training), seed=seed)
+    if args.refit_decisions and (out / "model" / "dagger.pt").exists():
+        # the decisions as train fits them: on D0, the classes judged on the training's validation runs
+        validation = rollouts(config, classes, settings.validation_per_class * len(classes), seed, 999,
+                              threads=args.workers)
+        fit_pattern_decisions(out / "model", list(Dataset(out / "data" / "train")), validation, print)
+        (out / "scores.json").unlink(missing_ok=True)
     if (out / "scores.json").exists():
         return json.loads((out / "scores.json").read_text())
-    config = ExperimentConfig()
     specs = {"train": DatasetSpec(config, classes=classes, per_class=args.train_per_class, seed=seed),
              "test": DatasetSpec(config, classes=classes, per_class=args.test_per_class, seed=seed + 1),
              "lab": DatasetSpec(lab_tier(config), classes=classes, per_class=args.test_per_class, seed=seed + 2)}
     for name, spec in specs.items():
         generate(out / "data" / name, spec, make_executor("process", args.workers))
     d0 = list(Dataset(out / "data" / "train"))
-    settings = dataclasses.replace(load_training_config(args.training), seed=seed)
     trained_s = None  # this call's training time (None: the model was trained before)
     if not (out / "model" / "dagger.pt").exists():
         start = time.perf_counter()
@@ -77,6 +86,8 @@ def main() -> None:
     parser.add_argument("--train-per-class", type=int, default=100)
     parser.add_argument("--test-per-class", type=int, default=40)
     parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument("--refit-decisions", action="store_true",
+                        help="fit the pattern decisions onto models trained before them, and score again")
     args = parser.parse_args()
 
     classes = tuple(args.classes.split(","))
