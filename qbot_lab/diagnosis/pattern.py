@@ -17,6 +17,7 @@ pattern of the paper's three classes named 67 % of their lab-tier runs, where th
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -37,15 +38,15 @@ def residual_pattern(scores: np.ndarray, healthy: np.ndarray) -> np.ndarray:
     """The log residual pattern of mean class norms ``scores`` at the located robot and every robot's mean healthy
     norm relative to its level ``healthy``; a class closed on the run (a gated hypothesis, an infinite norm) is
     held at a large finite one."""
-    return np.log(np.clip(np.r_[scores, healthy], 1e-12, 1e6))
+    return np.log(np.clip(np.concatenate([scores, healthy]), 1e-12, 1e6))
 
 
 def explained_classes(classes: Sequence[str], labels: Sequence[str], decided: Sequence[str],
                       share: float = EXPLAINED_SHARE) -> list[str]:
     """The classes whose runs (``labels``) the minimum-norm rule (``decided``) names as themselves at least
-    ``share`` of the time."""
+    ``share`` of the time (a class without runs among them counts as explained: nothing speaks against the rule)."""
     labels, decided = np.asarray(labels), np.asarray(decided)
-    return [c for c in classes if (labels == c).any() and np.mean(decided[labels == c] == c) >= share]
+    return [c for c in classes if not (labels == c).any() or np.mean(decided[labels == c] == c) >= share]
 
 
 @dataclass(frozen=True)
@@ -62,15 +63,18 @@ class PatternDecision:
     coef: np.ndarray
     intercept: np.ndarray
 
+    @functools.cached_property
+    def _named(self) -> np.ndarray:
+        """Per output of the regression, the class it names (index into :attr:`classes`; -1: "explained")."""
+        return np.array([self.classes.index(c) if c else -1 for c in self.outputs])
+
     def indices(self, scores: np.ndarray, healthy: np.ndarray) -> np.ndarray:
         """Per column, the decided class (index into :attr:`classes`) from class norms ``scores`` (classes, N) and
         relative healthy norms ``healthy`` (robots, N), both positive (a closed class infinite)."""
-        scores, healthy = np.atleast_2d(np.asarray(scores, float).T).T, np.atleast_2d(np.asarray(healthy, float).T).T
+        scores, healthy = np.asarray(scores, dtype=float), np.asarray(healthy, dtype=float)
         z = (residual_pattern(scores, healthy).T - self.mean) / self.scale
-        out = np.argmax(z @ self.coef.T + self.intercept, axis=1)
-        rule = np.argmin(scores, axis=0)
-        named = np.array([self.classes.index(c) if c else -1 for c in self.outputs])[out]
-        return np.where(named >= 0, named, rule)
+        named = self._named[np.argmax(z @ self.coef.T + self.intercept, axis=1)]
+        return np.where(named >= 0, named, np.argmin(scores, axis=0))
 
     def decide(self, scores: np.ndarray, healthy: np.ndarray) -> str:
         """A run's class from its mean class norms ``scores`` (classes,) and mean relative healthy norms."""
