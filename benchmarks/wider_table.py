@@ -41,10 +41,10 @@ def seed_set(out: Path, classes: tuple[str, ...], seed: int, args: argparse.Name
     config = ExperimentConfig()
     settings = dataclasses.replace(load_training_config(args.training), seed=seed)
     if args.refit_decisions and (out / "model" / "dagger.pt").exists():
-        # the decisions as train fits them: on D0, the classes judged on the training's validation runs
+        # the decisions as train fits them: on the training's validation runs
         validation = rollouts(config, classes, settings.validation_per_class * len(classes), seed, 999,
                               threads=args.workers)
-        fit_pattern_decisions(out / "model", list(Dataset(out / "data" / "train")), validation, print)
+        fit_pattern_decisions(out / "model", validation, print)
         (out / "scores.json").unlink(missing_ok=True)
     if (out / "scores.json").exists():
         return json.loads((out / "scores.json").read_text())

@@ -9,7 +9,7 @@ all far beyond an injected signal).
 A class is *explained* when the rule names at least :data:`EXPLAINED_SHARE` of its own held-out runs (a
 training's validation runs) as it. Where every class is, the rule decides alone, unchanged. Otherwise a
 multinomial logistic regression on the log residual pattern (:func:`residual_pattern`, standardised) learns,
-from the training runs' labels, to tell each unexplained class from the explained ones taken together; where it
+from the same runs' labels, to tell each unexplained class from the explained ones taken together; where it
 says "explained", the rule decides. The explained classes so keep the rule's invariance to the tier's noise
 level, which a classifier on the norms' sizes lacks: trained on the design tier, a random forest on the whole
 pattern of the paper's three classes named 67 % of their lab-tier runs, where the rule names 100 %.
@@ -101,7 +101,7 @@ class PatternDecision:
 
 def fit_pattern_decision(classes: Sequence[str], labels: Sequence[str], scores: np.ndarray, healthy: np.ndarray,
                          explained: Sequence[str]) -> PatternDecision | None:
-    """The decision learnt from training runs' ``labels``, mean class norms ``scores`` (runs, classes) and mean
+    """The decision learnt from held-out runs' ``labels``, mean class norms ``scores`` (runs, classes) and mean
     relative healthy norms ``healthy`` (runs, robots); None where every class is ``explained`` (the rule alone)."""
     from sklearn.linear_model import LogisticRegression
     from sklearn.preprocessing import StandardScaler

@@ -105,7 +105,7 @@ def add_class(model: Path, new: Sequence[Run], old: Sequence[Run], config: Any, 
     updates += dagger_epochs(state, 0)
     novice.save(out, "dagger", extra={"epochs": settings.dagger_epochs, "added_class": label})
     plot_log(log.entries, out / "dagger.png")
-    fit_pattern_decisions(out, runs, validation.runs, say)
+    fit_pattern_decisions(out, validation.runs, say)
     wall = time.perf_counter() - started
     return {**header, "epochs": log.entries, "wall_s": wall, "network_sample_updates": updates}
 

@@ -248,7 +248,7 @@ class DaggerTrainer:
                 breakdown[part] = breakdown.get(part, 0.0) + seconds
         self._say(f"trained in {wall:.0f} s; where the time went (all epochs in the log): "
                   f"{Stopwatch.describe(breakdown)}")
-        fit_pattern_decisions(self.out, self.d0, state.validation.runs, self.progress)
+        fit_pattern_decisions(self.out, state.validation.runs, self.progress)
         model = load_model(self.out)
         model.log = {**state.header, "epochs": state.log.entries, "wall_s": wall,
                      "network_sample_updates": self.updates, "breakdown_s": breakdown}
