@@ -229,6 +229,9 @@ def test_a_fourth_class_joins_a_trained_model(trained, config, tmp_path):
     root, d0, _ = trained
     generate(tmp_path / "dos", DatasetSpec(config, classes=("dos",), per_class=8, seed=21), InlineExecutor())
     new = list(Dataset(tmp_path / "dos"))
+    with pytest.raises(QbotLabError, match="no runs of the new class"):
+        add_class(root / "model", [], d0[::4], config, tmp_path / "none", TINY)
+    assert not (tmp_path / "none").exists()
     log = add_class(root / "model", new, d0[::4], config, tmp_path / "model4", TINY)
     assert log["classes"] == ["motor", "fdi", "delay", "dos"] and log["network_sample_updates"] > 0
     old = Novice.load(root / "model")

@@ -40,6 +40,8 @@ def add_class(model: Path, new: Sequence[Run], old: Sequence[Run], config: Any, 
     """
     from qbot_lab.diagnosis.novice.networks import EnsembleMLP
 
+    if not new:
+        raise QbotLabError("no runs of the new class were given")
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     say = progress or (lambda text: None)
@@ -49,8 +51,6 @@ def add_class(model: Path, new: Sequence[Run], old: Sequence[Run], config: Any, 
     expert = TransmissibilityExpert.from_json(saved["extended"])
     paper = TransmissibilityExpert.from_json(saved["paper"])
     trained = Novice.load(model, "dagger")
-    if not new:
-        raise QbotLabError("no runs of the new class were given")
     label = new[0].label
     if any(run.label != label for run in new) or label in trained.classes_:
         raise QbotLabError(f"give runs of one new class; the model already knows {', '.join(trained.classes_)}")
