@@ -22,7 +22,7 @@ from qbot_lab.cav.config import CAVConfig, with_members
 from qbot_lab.data.dataset import Dataset, DatasetSpec, generate
 from qbot_lab.data.executors import make_executor
 from qbot_lab.diagnosis.expert.fitting import fit_experts
-from qbot_lab.diagnosis.pattern import explained_classes, fit_pattern_decision
+from qbot_lab.diagnosis.pattern import explained_classes, fit_pattern_decision, label_of
 from qbot_lab.diagnosis.scoring import decide, score, score_positions
 from qbot_lab.runs import fault_member, write_bytes
 
@@ -63,8 +63,7 @@ def main() -> None:
               "fit_s": fitted}
     for name, pattern in (("rule", None), ("pattern", decision)):
         expert.pattern_ = pattern
-        predicted = [decide(e.scores, classes) if pattern is None else pattern.decide(e.scores, e.healthy)
-                     for e in found]
+        predicted = [label_of(expert, e) for e in found]
         scored = score(truth, predicted, classes)
         cells = score_positions(truth, members, predicted, [e.located for e in found], classes)["cells"]
         worst = min(c["class_correct"] / c["total"] for v in cells.values() for c in v.values())

@@ -166,7 +166,7 @@ class _Evidence:
 
         start = since_alarm(self.classifier, self.run, alarm)
         if start not in self._decided:
-            self._decided[start] = label_of(self.classifier, *self.classifier.evidence(self.run, since=start)[:2])
+            self._decided[start] = label_of(self.classifier, self.classifier.evidence(self.run, since=start))
         return self._decided[start]
 
     def verdict(self, detector: Detector) -> dict[str, Any]:

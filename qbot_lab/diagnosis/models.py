@@ -182,7 +182,7 @@ class Model(Mapping):
         from qbot_lab.diagnosis.detection import located_member, site_decisions
 
         classifier = self._method(method)
-        return {"alarm_s": None, "class": label_of(classifier, *classifier.evidence(run)[:2]),
+        return {"alarm_s": None, "class": label_of(classifier, classifier.evidence(run)),
                 "member": located_member(site_decisions(classifier, run)[1])}
 
 
@@ -303,7 +303,7 @@ def evaluate_model(model: Model | Path, runs: Sequence[Run]) -> dict[str, Any]:
         found = [model[key].evidence(run) for run in runs]
         timings[key] = time.perf_counter() - start
         scores, located = [e.scores for e in found], [e.located for e in found]
-        predicted = [label_of(model[key], e.scores, e.healthy) for e in found]
+        predicted = [label_of(model[key], e) for e in found]
         methods[key] = score(truth, predicted, classes)
         if any(m is not None for m in located):  # a method that locates the fault (not the paper's operator)
             methods[key]["positions"] = score_positions(truth, members, predicted, located, classes)

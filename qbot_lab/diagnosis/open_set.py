@@ -72,8 +72,8 @@ def _pattern(classifier: Any, run: Run, detector: Any = None) -> tuple[str, np.n
 
     alarm = None if detector is None else detector.alarm(statistic(classifier, run))
     since = 0 if alarm is None else since_alarm(classifier, run, alarm)  # the windows that begin there or later
-    scores, healthy, _ = classifier.evidence(run, since=since)
-    return label_of(classifier, scores, healthy), residual_pattern(scores, healthy)
+    evidence = classifier.evidence(run, since=since)
+    return label_of(classifier, evidence), residual_pattern(evidence.scores, evidence.healthy)
 
 
 def _transmissibility(classifier: Any) -> bool:

@@ -28,7 +28,7 @@ from qbot_lab.diagnosis.scoring import decide
 from qbot_lab.errors import QbotLabError
 
 __all__ = ["EXPLAINED_SHARE", "residual_pattern", "PatternDecision", "explained_classes", "fit_pattern_decision",
-           "label_of"]
+           "label_of", "pick"]
 
 #: The share of its own held-out runs the minimum-norm rule must name as a class for it to be explained.
 EXPLAINED_SHARE = 0.9
@@ -123,8 +123,16 @@ def fit_pattern_decision(classes: Sequence[str], labels: Sequence[str], scores: 
                            np.where(scaler.scale_ > 0, scaler.scale_, 1.0), coef, intercept)
 
 
-def label_of(classifier: Any, scores: np.ndarray, healthy: np.ndarray) -> str:
-    """A run's class by ``classifier``'s decision: its pattern decision (``pattern_``) where it has one, else the
-    class of lowest mean norm."""
+def label_of(classifier: Any, evidence: Any) -> str:
+    """A run's class by ``classifier``'s decision from its ``evidence`` (the classifier's ``evidence(run)``: mean
+    class norms and relative healthy norms): its pattern decision (``pattern_``) where it has one, else the class
+    of lowest mean norm."""
     decision = getattr(classifier, "pattern_", None)
-    return decide(scores, classifier.classes_) if decision is None else decision.decide(scores, healthy)
+    return decide(evidence.scores, classifier.classes_) if decision is None else \
+        decision.decide(evidence.scores, evidence.healthy)
+
+
+def pick(decision: PatternDecision | None, scores: np.ndarray, healthy: np.ndarray) -> np.ndarray:
+    """Per column, the decided class (index) from class norms ``scores`` (classes, N) and relative healthy norms
+    ``healthy`` (robots, N): ``decision``'s, or the lowest norm's where there is none."""
+    return np.argmin(scores, axis=0) if decision is None else decision.indices(scores, healthy)

@@ -50,7 +50,7 @@ from qbot_lab.diagnosis.operators.fir import (
     operator_from_json,
     operator_to_json,
 )
-from qbot_lab.diagnosis.pattern import label_of
+from qbot_lab.diagnosis.pattern import label_of, pick
 from qbot_lab.errors import QbotLabError
 from qbot_lab.runs import Run, fault_member
 
@@ -310,17 +310,15 @@ class TransmissibilityExpert:
 
     def verdict(self, run: Run, since: int = 0) -> tuple[np.ndarray, int | None]:
         """The per-run decision's basis (:meth:`run_scores`) and the robot it is located at (:meth:`locate`)."""
-        target = self.locate(run, since)
-        return np.nanmean(self.class_norms(run, target, per_sample=False)[:, since:], axis=1), target
+        evidence = self.evidence(run, since)
+        return evidence.scores, evidence.located
 
     def evidence(self, run: Run, since: int = 0) -> Evidence:
         """What the per-run decision reads (:mod:`qbot_lab.diagnosis.pattern`), over the windows that begin at
         sample ``since`` or later: the mean class norms at the located robot, every robot's mean healthy norm
         relative to its level, and that robot (none without detectors)."""
-        if not self.detectors_:
-            return Evidence(self.verdict(run, since)[0], np.zeros(0), None)
-        healthy = np.nanmean(self.anomaly(run)[:, since:], axis=1)
-        target = self.detectors_[int(np.argmax(healthy))].target
+        healthy = np.nanmean(self.anomaly(run)[:, since:], axis=1) if self.detectors_ else np.zeros(0)
+        target = self.detectors_[int(np.argmax(healthy))].target if self.detectors_ else None
         return Evidence(np.nanmean(self.class_norms(run, target, per_sample=False)[:, since:], axis=1), healthy,
                         target)
 
@@ -349,15 +347,13 @@ class TransmissibilityExpert:
     def _pick(self, norms: np.ndarray, run: Run) -> np.ndarray:
         """Per sample, the class decided from the class norms ``norms`` (classes, N): the lowest, or the pattern
         decision's (:mod:`qbot_lab.diagnosis.pattern`) with the healthy norms of the same windows."""
-        norms = np.where(np.isnan(norms), np.inf, norms)
-        if self.pattern_ is None:
-            return np.argmin(norms, axis=0)
-        return self.pattern_.indices(norms, np.nan_to_num(self.anomaly(run), nan=1.0))
+        healthy = None if self.pattern_ is None else np.nan_to_num(self.anomaly(run), nan=1.0)
+        return pick(self.pattern_, np.where(np.isnan(norms), np.inf, norms), healthy)
 
     def predict(self, runs: Sequence[Run]) -> list[str]:
         """Per-run decisions (from the measured signals alone; a run's label is never read): the class with the
         lowest mean residual norm, or the pattern decision's (:mod:`qbot_lab.diagnosis.pattern`)."""
-        return [label_of(self, *self.evidence(run)[:2]) for run in runs]
+        return [label_of(self, self.evidence(run)) for run in runs]
 
 
 def _operator_json(op) -> dict:

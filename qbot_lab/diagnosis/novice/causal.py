@@ -23,7 +23,7 @@ import numpy as np
 from qbot_lab.diagnosis.expert.classifier import LAG_WEIGHTS, Evidence, Site, TransmissibilityExpert, fault_target
 from qbot_lab.diagnosis.operators.holds import hold_open, late_links
 from qbot_lab.diagnosis.operators.fir import check_runs, searched_lags, shift, signal
-from qbot_lab.diagnosis.pattern import label_of
+from qbot_lab.diagnosis.pattern import label_of, pick
 from qbot_lab.errors import QbotLabError
 from qbot_lab.runs import Run, write_bytes
 
@@ -312,10 +312,7 @@ class Novice:
         norms = self._gated(run, self.group_norms(run) if norms is None else norms, per_sample=True)
         anomaly = np.stack([norms[d] / level for d, level in zip(self.detectors, self.detector_levels_)])
         robots = np.asarray(self.detector_targets)[np.argmax(anomaly, axis=0)]
-        class_norms = self._located_class_norms(norms, per_sample=True)
-        picked = np.argmin(class_norms, axis=0) if self.pattern_ is None else self.pattern_.indices(class_norms,
-                                                                                                   anomaly)
-        return picked, robots
+        return pick(self.pattern_, self._located_class_norms(norms, per_sample=True), anomaly), robots
 
     def decisions(self, run: Run, norms: dict[Site, np.ndarray] | None = None) -> np.ndarray:
         """The online decision at every sample (index into :attr:`classes_`), from the past alone (from the
@@ -340,8 +337,8 @@ class Novice:
     def verdict(self, run: Run) -> tuple[np.ndarray, int | None]:
         """The per-run decision's basis (:meth:`run_scores`) and its robot (:meth:`locate`), the networks run
         once for both."""
-        norms = self.group_norms(run)
-        return self._run_scores(run, norms), self.locate(run, norms)
+        evidence = self.evidence(run)
+        return evidence.scores, evidence.located
 
     def evidence(self, run: Run, norms: dict[Site, np.ndarray] | None = None, since: int = 0) -> Evidence:
         """What the per-run decision reads (:mod:`qbot_lab.diagnosis.pattern`), from sample ``since`` on: the mean
@@ -360,7 +357,7 @@ class Novice:
     def predict(self, runs: Sequence[Run]) -> list[str]:
         """Per-run decisions: the class with the lowest mean norm, or the pattern decision's
         (:mod:`qbot_lab.diagnosis.pattern`)."""
-        return [label_of(self, *self.evidence(run)[:2]) for run in runs]
+        return [label_of(self, self.evidence(run)) for run in runs]
 
     # ---- checkpoints: state_dict + JSON, never a pickle --------------------------------------------------
 

@@ -15,7 +15,7 @@ import numpy as np
 
 from qbot_lab.diagnosis.expert.classifier import Site
 from qbot_lab.diagnosis.open_set import DEFAULT_ALPHA, UNKNOWN, Rejector, check_alpha, fit_rejector
-from qbot_lab.diagnosis.pattern import residual_pattern
+from qbot_lab.diagnosis.pattern import pick, residual_pattern
 from qbot_lab.diagnosis.operators.fir import check_runs
 from qbot_lab.diagnosis.operators.holds import HoldReader, LateWatch
 from qbot_lab.errors import QbotLabError
@@ -242,8 +242,7 @@ class OnlineClassifier:
         anomaly = means[self._detector_rows] / self._levels
         located = np.argmax(anomaly, axis=0)
         scores = means[self._class_rows[:, located], self._columns]  # (classes, runs)
-        picked = np.argmin(scores, axis=0) if self._pattern is None else self._pattern.indices(scores, anomaly)
-        decided = [self.classes[i] for i in picked]
+        decided = [self.classes[i] for i in pick(self._pattern, scores, anomaly)]
         return decided, np.stack([residual_pattern(scores[:, r], anomaly[:, r]) for r in range(self.runs)])
 
     @property
@@ -259,9 +258,7 @@ class OnlineClassifier:
         self._forward(v, yaw_rate, gyro, seq)
         located = np.argmax(self._anomaly, axis=0)
         class_norms = self._norms[self._class_rows[:, located], self._columns]
-        picked = np.argmin(class_norms, axis=0) if self._pattern is None else self._pattern.indices(class_norms,
-                                                                                                   self._anomaly)
-        return picked, self._targets[located], class_norms
+        return pick(self._pattern, class_norms, self._anomaly), self._targets[located], class_norms
 
     def _forward(self, v: np.ndarray, yaw_rate: np.ndarray, gyro: np.ndarray | None,
                  seq: np.ndarray | None) -> None:

@@ -35,15 +35,15 @@ def fit_pattern_decisions(folder: Path, runs: Sequence[Run],
     labels = [run.label for run in faulty]
     model = load_model(folder)
     classes = model.classes_
-    found = {PATTERN_METHODS[0]: [model[PATTERN_METHODS[0]].evidence(run) for run in faulty]}
-    explained = explained_classes(classes, labels, [decide(e.scores, classes) for e in found[PATTERN_METHODS[0]]])
+    expert = [model[PATTERN_METHODS[0]].evidence(run) for run in faulty]
+    explained = explained_classes(classes, labels, [decide(e.scores, classes) for e in expert])
     decisions = {}
     if len(explained) < len(classes):
         if progress:
             progress(f"classes no operator explains: {', '.join(c for c in classes if c not in explained)}; "
                      f"fitting the decisions on the residual pattern on {len(faulty)} held-out runs")
         for key in PATTERN_METHODS:
-            evidence = found[key] if key in found else [model[key].evidence(run) for run in faulty]
+            evidence = expert if key == PATTERN_METHODS[0] else [model[key].evidence(run) for run in faulty]
             decisions[key] = fit_pattern_decision(classes, labels, [e.scores for e in evidence],
                                                   [e.healthy for e in evidence], explained)
     write_pattern_decisions(folder, decisions)
