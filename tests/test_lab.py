@@ -263,6 +263,24 @@ def test_mixed_rollouts_spread_over_tiers_by_seed_and_replay_alike():
         np.testing.assert_array_equal(run.v, alone.v)
 
 
+def test_rollouts_can_spread_over_weaker_faults_in_every_tier():
+    from qbot_lab.diagnosis.training.config import MIXED_LAB_SCALES, TrainingConfig, rollout_config
+    from qbot_lab.errors import QbotLabError
+    from qbot_lab.sim.config import fault_scaled
+
+    config = ExperimentConfig().replace(sim={"duration": 3.0})
+    tiers = rollout_config(config, TrainingConfig(rollout_tier="mixed", rollout_fault_scales=(0.5, 1.0)))
+    assert len(tiers) == 2 * len(MIXED_LAB_SCALES) and tiers[1] is config and tiers[5] == lab_tier(config)
+    assert tiers[0].fault.motor.amplitude == 0.5 * config.fault.motor.amplitude
+    assert tiers[4].fault.fdi.amplitude == 0.5 * config.fault.fdi.amplitude and tiers[4].lab.enabled
+    assert tiers[0].fault.delay == config.fault.delay  # the delay class has no amplitude
+    weaker = rollout_config(config, TrainingConfig(rollout_fault_scales=(0.25,)))  # one tier: no tuple
+    assert weaker == fault_scaled(config, 0.25) and weaker.fault.fdi.amplitude == 0.25 * config.fault.fdi.amplitude
+    for bad in ((), (0.0,), (float("nan"),), (0.5, 0.5)):
+        with pytest.raises(QbotLabError, match="rollout_fault_scales"):
+            TrainingConfig(rollout_fault_scales=bad)
+
+
 def test_experts_can_read_the_gyro_instead_of_the_encoders_yaw_rate():
     import dataclasses as dc
 

@@ -297,6 +297,27 @@ def test_a_training_started_from_another_s_d0_stage_equals_one_from_scratch(trai
         assert len(taken) > d0[0].samples // 2 and taken == list(range(taken[0], taken[0] + len(taken)))
 
 
+def test_the_final_novice_can_be_the_mean_of_the_last_rounds_networks(trained, config, tmp_path):
+    from qbot_lab.diagnosis.training.dagger import start_from
+
+    root, d0, _ = trained
+    start_from(root / "model", tmp_path / "model")
+    settings = dataclasses.replace(TINY, dagger_epochs=3, average_rounds=2)
+    messages = []
+    log = train(d0, config, tmp_path / "model", settings, progress=messages.append).log
+    final, rounds = Novice.load(tmp_path / "model"), [Novice.load(tmp_path / "model", f"round-00{r}") for r in (2, 3)]
+    for name, value in final.net.state_dict().items():
+        theirs = [r.net.state_dict()[name] for r in rounds]
+        expected = (theirs[0] + theirs[1]) / 2 if name.startswith(("weights", "biases")) else theirs[1]
+        torch.testing.assert_close(value, expected, rtol=0, atol=1e-7)  # parameters averaged, scaling kept
+    assert not torch.equal(final.net.weights[0], rounds[1].net.weights[0])
+    assert log["averaged"]["rounds"] == [2, 3] and final.checkpoint_["averaged"]["rounds"] == [2, 3]
+    assert any("mean of rounds 2-3" in m for m in messages)
+    assert final.detector_levels_ != rounds[1].detector_levels_  # calibrated again on the averaged networks
+    with pytest.raises(QbotLabError, match="average_rounds"):
+        TrainingConfig(average_rounds=0)
+
+
 def test_a_delay_too_short_for_the_lag_search_is_named_by_the_late_link_offline_and_online(trained, config):
     from qbot_lab.diagnosis.models import load_model
     from qbot_lab.diagnosis.operators.holds import late_links

@@ -144,10 +144,10 @@ def train_command(args: argparse.Namespace) -> None:
     runs, config = load_datasets(args.data, args.max_per_class)
     log = train(runs, config, args.out, settings, progress=lambda text: print(text, flush=True),
                 threads=args.workers, executor=engine).log
-    last = log["epochs"][-1]
+    final = (log["averaged"] or log["epochs"][-1])["validation"]  # the final novice's: an average's, or the last's
     print(f"model in {args.out}: D0 {len(runs)} runs, {len(log['epochs']) - 1} DAgger epochs, validation accuracy "
-          f"{100 * last['validation']['accuracy']:.1f} %, per-sample agreement with the expert "
-          f"{100 * last['validation']['sample_agreement']:.1f} %; {log['wall_s']:.0f} s, "
+          f"{100 * final['accuracy']:.1f} %, per-sample agreement with the expert "
+          f"{100 * final['sample_agreement']:.1f} %; {log['wall_s']:.0f} s, "
           f"{log['network_sample_updates']:.3g} network-sample updates")
 
 
@@ -217,9 +217,9 @@ def add_class_command(args: argparse.Namespace) -> None:
     pick = np.random.default_rng(settings.seed).permutation(len(old))[: args.old_runs]
     log = add_class(args.model, new, [old[i] for i in sorted(pick)], config, args.out, settings,
                     progress=lambda text: print(text, flush=True))
-    last = log["epochs"][-1]
+    final = (log["averaged"] or log["epochs"][-1])["validation"]
     print(f"model with {', '.join(log['classes'])} in {args.out}: validation accuracy "
-          f"{100 * last['validation']['accuracy']:.1f} %; {log['wall_s']:.0f} s, "
+          f"{100 * final['accuracy']:.1f} %; {log['wall_s']:.0f} s, "
           f"{log['network_sample_updates']:.3g} network-sample updates")
 
 

@@ -29,7 +29,7 @@ from qbot_lab.sim.rangefinder import RangeConfig
 
 __all__ = ["SimConfig", "ReferenceConfig", "ControllerConfig", "PlatoonConfig", "FaultConfig", "ChannelConfig",
            "ToleranceConfig", "LabConfig", "RangeConfig", "ExperimentConfig", "MAX_ROBOTS", "experiment_config",
-           "with_members", "load_config", "lab_tier"]
+           "with_members", "load_config", "lab_tier", "fault_scaled"]
 
 #: The most robots a platoon may have: the largest the testbed is built and tested for (QBot platoons of 3-10;
 #: the highway platoons of 20-50 are the CAV model's).
@@ -328,3 +328,12 @@ def lab_tier(config: ExperimentConfig, scale: float = 1.0) -> ExperimentConfig:
     design = to_mapping(config)
     moved = scale_departures(design, read_toml(experiment_preset("lab")), scale)
     return experiment_config(merge(design, moved))
+
+
+def fault_scaled(config: ExperimentConfig, scale: float) -> ExperimentConfig:
+    """``config`` with the motor-noise and FDI amplitudes multiplied by ``scale`` (the delay class and the fault
+    zoo's as they are): a weaker or stronger version of the paper's two amplitude faults."""
+    check_non_negative("fault.scale", scale)
+    fault = config.fault
+    return config.replace(fault={"motor": {"amplitude": float(scale) * fault.motor.amplitude},
+                                 "fdi": {"amplitude": float(scale) * fault.fdi.amplitude}})

@@ -64,9 +64,9 @@ def _tolerance_scale(config, value):
 
 
 def _fault_scale(config, value):
-    check_non_negative("fault.scale", value)
-    motor, fdi = config.fault.motor.amplitude, config.fault.fdi.amplitude
-    return _set(_set(config, "fault.motor.amplitude", float(value) * motor), "fault.fdi.amplitude", float(value) * fdi)
+    from qbot_lab.sim.config import fault_scaled
+
+    return fault_scaled(config, value)
 
 
 def _channel_scale(config, value):

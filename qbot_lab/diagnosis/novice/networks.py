@@ -145,6 +145,14 @@ class EnsembleMLP(nn.Module):
         return losses
 
     @torch.no_grad()
+    def average_parameters(self, others: Sequence[EnsembleMLP]) -> None:
+        """Set every weight, bias and linear path to its mean over ``others`` (ensembles of the same shape, such
+        as one training's later rounds: stochastic weight averaging); the scaling buffers are kept."""
+        theirs = [dict(other.named_parameters()) for other in others]
+        for name, parameter in self.named_parameters():
+            parameter.copy_(torch.stack([params[name] for params in theirs]).mean(dim=0))
+
+    @torch.no_grad()
     def copy_networks(self, source: EnsembleMLP, pairs: Sequence[tuple[int, int]]) -> None:
         """Copy networks from ``source`` (same layer widths): ``pairs`` of (index here, index there)."""
         mine, theirs = [p for p in (*self.weights, *self.biases)], [p for p in (*source.weights, *source.biases)]

@@ -10,7 +10,7 @@ from pathlib import Path
 from typing import Any
 
 from qbot_lab.data.platforms import get_platform
-from qbot_lab.diagnosis.training.dagger import DaggerRun, ValidationRuns, dagger_epochs, plot_log
+from qbot_lab.diagnosis.training.dagger import DaggerRun, ValidationRuns, dagger_epochs, plot_log, save_final_novice
 from qbot_lab.diagnosis.expert.classifier import Hypothesis, TransmissibilityExpert, _robot_operators
 from qbot_lab.diagnosis.models import TrainingLog, read_expert_file, write_expert_file
 from qbot_lab.diagnosis.operators.rational import RationalTransmissibility
@@ -105,11 +105,12 @@ def add_class(model: Path, new: Sequence[Run], old: Sequence[Run], config: Any, 
     state = DaggerRun(out, rollout_config(config, settings), classes, expert, novice, runs, x_all, y_all,
                       x_all[:, :0], y_all[:, :0], settings, validation, log, header, say)
     updates += dagger_epochs(state, 0)
-    novice.save(out, "dagger", extra={"epochs": settings.dagger_epochs, "added_class": label})
+    averaged = save_final_novice(state, settings.dagger_epochs, {"epochs": settings.dagger_epochs,
+                                                                  "added_class": label})
     plot_log(log.entries, out / "dagger.png")
     fit_pattern_decisions(out, validation.runs, say)
     wall = time.perf_counter() - started
-    return {**header, "epochs": log.entries, "wall_s": wall, "network_sample_updates": updates}
+    return {**header, "epochs": log.entries, "wall_s": wall, "network_sample_updates": updates, "averaged": averaged}
 
 
 def operator_from_paper(paper: TransmissibilityExpert):

@@ -79,6 +79,15 @@ class TrainingConfig:
         :data:`MIXED_LAB_SCALES`, by its seed: a randomised tier, so that the novice meets departures on both
         sides of the lab's); QBot platform only but for ``"design"``. The expert labels them from their measured
         outputs alone; the validation runs stay in D0's configuration.
+    rollout_fault_scales : tuple of float
+        The motor-noise and FDI amplitudes' multiples the rollouts are spread over, in every rollout tier (each
+        rollout in one pair of tier and multiple, by its seed; default 1: D0's amplitudes), so that the novice
+        meets weaker faults than D0's. The rollouts are unlabelled, so any amplitude is allowed; the expert's
+        labels of a fault weaker than it can tell are what the novice then learns.
+    average_rounds : int
+        The final DAgger novice's networks are the mean of the last ``average_rounds`` rounds' (stochastic weight
+        averaging, then calibrated again; 1: the last round's alone): one round's networks differ from the next's
+        by more than the expert's margins on weak faults, and their mean keeps what the rounds share.
     yaw : str
         The yaw-rate channel the expert's operators (and so the novice's networks) read: ``"encoders"`` (the
         yaw rate from the wheel encoders, as the paper's velocity measurements) or ``"gyro"`` (QBot runs record
@@ -112,12 +121,14 @@ class TrainingConfig:
     beta_decay: float = 0.5
     seed: int = 0
     rollout_tier: str = "design"
+    rollout_fault_scales: tuple[float, ...] = (1.0,)
+    average_rounds: int = 1
     yaw: str = "encoders"
     in_the_loop: bool = False
 
     def __post_init__(self) -> None:
         for name in ("history", "older_step", "window", "stride", "d0_epochs", "batch", "validation_per_class",
-                     "validate_every", "search_per_class"):
+                     "validate_every", "search_per_class", "average_rounds"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value < 1:
                 raise QbotLabError(f"training.{name} must be a positive whole number, got {value!r}")
@@ -128,6 +139,12 @@ class TrainingConfig:
         if self.rollout_tier not in ROLLOUT_TIERS:
             raise QbotLabError(f"training.rollout_tier must be one of {', '.join(ROLLOUT_TIERS)}, "
                                f"got {self.rollout_tier!r}")
+        scales = self.rollout_fault_scales
+        if not scales or any(isinstance(v, bool) or not isinstance(v, (int, float)) or not 0 < v < float("inf")
+                             for v in scales):
+            raise QbotLabError(f"training.rollout_fault_scales must be one or more positive numbers, got {scales!r}")
+        if len(set(scales)) != len(scales):
+            raise QbotLabError(f"training.rollout_fault_scales repeats a value: {list(scales)}")
         if self.yaw not in YAW_SIGNALS:
             raise QbotLabError(f"training.yaw must be one of {', '.join(YAW_SIGNALS)}, got {self.yaw!r}")
         check_bool("training.in_the_loop", self.in_the_loop)
@@ -163,22 +180,25 @@ def load_training_config(path: Path | str | None) -> TrainingConfig:
 
 
 def rollout_config(config, settings: TrainingConfig):
-    """The configuration DAgger's rollouts run in: D0's, D0's moved to the lab tier, or (``mixed``) a tuple of
-    tiers that :func:`~qbot_lab.diagnosis.training.rollouts.rollouts` spreads the rollouts over by seed; refuses
-    settings the platform cannot run (the lab tier and the closed loop are the QBot testbed's)."""
+    """The configuration DAgger's rollouts run in: D0's, D0's moved to the lab tier, or (``mixed``, or more than
+    one of ``rollout_fault_scales``) a tuple of tiers that :func:`~qbot_lab.diagnosis.training.rollouts.rollouts`
+    spreads the rollouts over by seed; refuses settings the platform cannot run (the lab tier, the closed loop and
+    the fault multiples are the QBot testbed's)."""
     from qbot_lab.data.platforms import platform_of
 
     needs = [f"training.rollout_tier = {settings.rollout_tier!r}"] if settings.rollout_tier != "design" else []
     needs += ["training.in_the_loop"] if settings.in_the_loop else []
+    scales = tuple(float(v) for v in settings.rollout_fault_scales)
+    needs += [f"training.rollout_fault_scales = {list(scales)}"] if scales != (1.0,) else []
     if needs and platform_of(config) != "qbot":
         raise QbotLabError(f"{needs[0]} needs the QBot platform, not {platform_of(config)!r}")
-    if settings.rollout_tier == "design":
-        return config
-    from qbot_lab.sim.config import lab_tier
+    from qbot_lab.sim.config import fault_scaled, lab_tier
 
-    if settings.rollout_tier == "mixed":
-        return tuple(lab_tier(config, scale) for scale in MIXED_LAB_SCALES)
-    return lab_tier(config)
+    lab_scales = {"design": (0.0,), "lab": (1.0,), "mixed": MIXED_LAB_SCALES}[settings.rollout_tier]
+    tiers = tuple(lab_tier(config, scale) for scale in lab_scales)
+    if scales != (1.0,):
+        tiers = tuple(tier if s == 1.0 else fault_scaled(tier, s) for tier in tiers for s in scales)
+    return tiers[0] if len(tiers) == 1 else tiers
 
 
 class BetaSchedule:

@@ -41,8 +41,8 @@ from qbot_lab.runs import Run, write_bytes
 if TYPE_CHECKING:
     from qbot_lab.diagnosis.models import Model
 
-__all__ = ["DaggerTrainer", "train", "start_from", "DaggerRun", "DaggerRounds", "dagger_epochs", "ValidationRuns",
-           "plot_log"]
+__all__ = ["DaggerTrainer", "train", "start_from", "DaggerRun", "DaggerRounds", "dagger_epochs", "save_final_novice",
+           "averaged_novice", "ValidationRuns", "plot_log"]
 
 
 class ValidationRuns:
@@ -237,7 +237,7 @@ class DaggerTrainer:
         from qbot_lab.diagnosis.training.decisions import fit_pattern_decisions
 
         state = self.state
-        state.novice.save(self.out, "dagger", extra={"epochs": self.round_num})
+        averaged = save_final_novice(state, self.round_num, {"epochs": self.round_num})
         plot_log(state.log.entries, self.out / "dagger.png")
         wall = time.perf_counter() - self._started
         breakdown: dict[str, float] = {}
@@ -251,7 +251,7 @@ class DaggerTrainer:
         fit_pattern_decisions(self.out, state.validation.runs, self.progress)
         model = load_model(self.out)
         model.log = {**state.header, "epochs": state.log.entries, "wall_s": wall,
-                     "network_sample_updates": self.updates, "breakdown_s": breakdown}
+                     "network_sample_updates": self.updates, "breakdown_s": breakdown, "averaged": averaged}
         return model
 
 
@@ -357,6 +357,31 @@ def dagger_epochs(state: DaggerRun, last: int) -> int:
     for epoch in range(last + 1, state.settings.dagger_epochs + 1):
         updates += rounds.run(state, epoch)[1]
     return updates
+
+
+def save_final_novice(state: DaggerRun, last: int, extra: dict[str, Any]) -> dict[str, Any] | None:
+    """Write the final DAgger novice (``dagger``, with ``extra`` in its JSON): round ``last``'s networks, or with
+    ``training.average_rounds`` k > 1 the mean of rounds ``last - k + 1 .. last`` (``round-NNN``, the D0 stage
+    never among them), calibrated again and scored on the validation runs. Returns the average's rounds and
+    validation (None for one round); ``state.novice`` is the final novice afterwards."""
+    rounds = list(range(max(1, last - state.settings.average_rounds + 1), last + 1))
+    averaged = None
+    if len(rounds) > 1:
+        state.novice = averaged_novice(state.out, rounds, state.calibration)
+        averaged = {"rounds": rounds, "validation": state.validation.score(state.novice)}
+        state.say(f"the DAgger novice: the mean of rounds {rounds[0]}-{rounds[-1]}'s networks, validation "
+                  f"{100 * averaged['validation']['accuracy']:.1f} %")
+    state.novice.save(state.out, "dagger", extra={**extra, **({"averaged": averaged} if averaged else {})})
+    return averaged
+
+
+def averaged_novice(folder: Path, rounds: Sequence[int], calibration: Sequence[Run]) -> Novice:
+    """The novice whose networks are the mean of DAgger rounds ``rounds``' (``round-NNN`` in ``folder``; the
+    scaling of the last), calibrated on ``calibration`` (the training's D0 runs)."""
+    novice = Novice.load(folder, f"round-{rounds[-1]:03d}")
+    novice.net.average_parameters([Novice.load(folder, f"round-{r:03d}").net for r in rounds])
+    novice.calibrate(calibration)
+    return novice
 
 
 def retraining_set(x0: np.ndarray, y0: np.ndarray, xa: np.ndarray, ya: np.ndarray, new: int, replay: int,
