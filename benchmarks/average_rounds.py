@@ -21,7 +21,7 @@ import numpy as np
 
 from qbot_lab.data.dataset import Dataset
 from qbot_lab.diagnosis.scoring import score
-from qbot_lab.diagnosis.training.dagger import averaged_novice
+from qbot_lab.diagnosis.training.dagger import averaged_novice, final_rounds
 from qbot_lab.errors import QbotLabError
 from qbot_lab.runs import write_bytes
 
@@ -59,7 +59,7 @@ def main() -> None:
         figures["seeds"][str(s)] = {"expert": expert, "k": {}}
         for k in ks:
             try:
-                novice = averaged_novice(folder / "model", list(range(max(1, last - k + 1), last + 1)), d0)
+                novice = averaged_novice(folder / "model", final_rounds(last, k), d0)
             except QbotLabError as exc:
                 sys.exit(f"error: {exc}")
             figures["seeds"][str(s)]["k"][str(k)] = [accuracy(novice, runs) for runs in [*points, lab]]

@@ -42,7 +42,7 @@ if TYPE_CHECKING:
     from qbot_lab.diagnosis.models import Model
 
 __all__ = ["DaggerTrainer", "train", "start_from", "DaggerRun", "DaggerRounds", "dagger_epochs", "save_final_novice",
-           "averaged_novice", "ValidationRuns", "plot_log"]
+           "final_rounds", "averaged_novice", "ValidationRuns", "plot_log"]
 
 
 class ValidationRuns:
@@ -364,7 +364,7 @@ def save_final_novice(state: DaggerRun, last: int, extra: dict[str, Any]) -> dic
     ``training.average_rounds`` k > 1 the mean of rounds ``last - k + 1 .. last`` (``round-NNN``, the D0 stage
     never among them), calibrated again and scored on the validation runs. Returns the average's rounds and
     validation (None for one round); ``state.novice`` is the final novice afterwards."""
-    rounds = list(range(max(1, last - state.settings.average_rounds + 1), last + 1))
+    rounds = final_rounds(last, state.settings.average_rounds)
     averaged = None
     if len(rounds) > 1:
         state.novice = averaged_novice(state.out, rounds, state.calibration)
@@ -375,11 +375,18 @@ def save_final_novice(state: DaggerRun, last: int, extra: dict[str, Any]) -> dic
     return averaged
 
 
+def final_rounds(last: int, count: int) -> list[int]:
+    """The DAgger rounds whose networks make the final novice: the last ``count`` up to round ``last``, never the
+    D0 stage (round 0)."""
+    return list(range(max(1, last - count + 1), last + 1))
+
+
 def averaged_novice(folder: Path, rounds: Sequence[int], calibration: Sequence[Run]) -> Novice:
     """The novice whose networks are the mean of DAgger rounds ``rounds``' (``round-NNN`` in ``folder``; the
     scaling of the last), calibrated on ``calibration`` (the training's D0 runs)."""
-    novice = Novice.load(folder, f"round-{rounds[-1]:03d}")
-    novice.net.average_parameters([Novice.load(folder, f"round-{r:03d}").net for r in rounds])
+    saved = [Novice.load(folder, f"round-{r:03d}") for r in rounds]
+    novice = saved[-1]
+    novice.net.average_parameters([n.net for n in saved])
     novice.calibrate(calibration)
     return novice
 
