@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from qbot_lab.cli import main
-from qbot_lab.diagnosis.detection import Detector, calibrate, first_alarm, held
+from qbot_lab.diagnosis.detection import Detector, calibrate, calibrate_unlabelled, first_alarm, held
 from qbot_lab.errors import ConfigError, QbotLabError
 from qbot_lab.sim.experiment import simulate
 
@@ -75,6 +75,32 @@ def test_calibration_sits_above_every_healthy_maximum_and_refuses_bad_settings()
         calibrate(healthy[:5], 0.1)
 
 
+def test_unlabelled_runs_calibrate_on_every_robot_but_the_located_one():
+    rng = np.random.default_rng(1)
+
+    def runs(level):  # two watched robots; in each run a fault at one of them, drawn, or none
+        out = []
+        for i in range(60):
+            values = level * (1.0 + 0.1 * rng.standard_normal((2, 501)))
+            if i % 3:
+                values[i % 2] *= 8.0
+            out.append(values)
+        return out
+
+    design, lab = runs(1.0), runs(10.0)
+    adapted = calibrate_unlabelled(lab, 0.1, rate=0.1, hold=5)
+    healthy = [v[j] for v in lab for j in range(2) if j != np.argmax(v.mean(axis=1))]  # healthy runs: the lower
+    assert adapted.runs == 60 and adapted.largest == max(np.max(held(s, 5)) for s in healthy)
+    assert adapted.threshold < 8.0 * 10 * 0.7  # the faults' robots were set aside
+    assert 8.0 < adapted.threshold / calibrate_unlabelled(design, 0.1).threshold < 12.0  # it follows the tier
+    # each robot takes half the run's false-alarm chance: above a calibration on the same maxima as whole runs
+    assert adapted.threshold >= calibrate(healthy, 0.1, rate=0.1, hold=5).threshold
+    with pytest.raises(QbotLabError, match="at least 2 watched robots"):
+        calibrate_unlabelled([v[:1] for v in lab], 0.1)
+    with pytest.raises(QbotLabError, match="at least 10"):
+        calibrate_unlabelled(lab[:5], 0.1)
+
+
 @pytest.mark.slow
 def test_detect_and_evaluate_report_false_alarms_and_delays(tmp_path, capsys):
     from qbot_lab.data.dataset import Dataset, DatasetSpec, generate
@@ -99,16 +125,21 @@ def test_detect_and_evaluate_report_false_alarms_and_delays(tmp_path, capsys):
     assert main(["detect", "--model", folder, "--runs", "12", "--commission", str(faults)]) == 2
     assert not (tmp_path / "model" / "detection.json").exists()
     assert main(["detect", "--model", folder, "--runs", "12", "--commission", str(healthy)]) == 2  # 12 > 10
+    assert main(["detect", "--model", folder, "--runs", "12", "--adapt", str(faults)]) == 2  # 9 < 10
+    assert not (tmp_path / "model" / "detection.json").exists()
     capsys.readouterr()
-    assert main(["detect", "--model", folder, "--runs", "12"]) == 0
+    assert main(["detect", "--model", folder, "--runs", "12", "--adapt", str(healthy)]) == 0
     saved = json.loads((tmp_path / "model" / "detection.json").read_text())
-    assert set(saved["methods"]) == {"transmissibility_extended", "novice_d0", "dagger"}
+    assert set(saved["methods"]) == set(saved["adapted"]) == {"transmissibility_extended", "novice_d0", "dagger"}
+    assert saved["calibration"]["adapt"] == str(healthy)
     out = tmp_path / "eval.json"
     roc = tmp_path / "roc.png"
     assert main(["evaluate", "--model", folder, "--data", str(healthy), str(faults), "--out", str(out),
                  "--roc", str(roc)]) == 0
     assert "false alarms" in capsys.readouterr().out and roc.read_bytes()[:4] == b"\x89PNG"
-    block = json.loads(out.read_text())["detection"]["dagger"]
+    evaluated = json.loads(out.read_text())
+    assert set(evaluated["detection_adapted"]) == set(saved["adapted"])
+    block = evaluated["detection"]["dagger"]
     assert block["healthy_runs"] == 12 and block["fault_runs"] == 9 and 0 <= block["false_alarms"] <= 12
     assert block["four_class"]["classes"] == ["none", "motor", "fdi", "delay"]
     assert all(0.0 <= block["roc"][c]["auc"] <= 1.0 for c in ("motor", "fdi", "delay"))

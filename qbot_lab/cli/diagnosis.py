@@ -62,6 +62,10 @@ def register(commands) -> None:
     detect.add_argument("--commission", type=Path,
                         help="a dataset of 10 healthy runs of the robots themselves (the lab tier): "
                              "calibrated again on them alone, reported as a row of its own")
+    detect.add_argument("--adapt", type=Path,
+                        help="a dataset of at least 10 runs of the robots themselves, faulty or healthy (labels are "
+                             "not read): the threshold adapted to them, every robot but the one a fault is located "
+                             "at counted healthy, reported as a row of its own")
     detect.add_argument("--unknown", type=float, metavar="ALPHA",
                         help="also calibrate the online novices' unknown answer (unknown.json) to answer unknown on "
                              "this share of known faults, in (0, 1), on training-tier runs of the known classes")
@@ -153,7 +157,7 @@ def train_command(args: argparse.Namespace) -> None:
 
 def detect_command(args: argparse.Namespace) -> None:
     from qbot_lab.diagnosis.detection import calibrate_methods, calibration_runs, check_rate, healthy_runs
-    from qbot_lab.diagnosis.models import load_model, write_detection
+    from qbot_lab.diagnosis.models import check_compatible, load_model, write_detection
     from qbot_lab.diagnosis.novice.online import calibrate_online_rejector
     from qbot_lab.diagnosis.open_set import UNKNOWN_FILE, check_alpha, write_rejectors
     from qbot_lab.study.open_set import smallest_calibration
@@ -171,6 +175,12 @@ def detect_command(args: argparse.Namespace) -> None:
         if len(lab) != 10 or any(run.label != "none" for run in lab):
             raise QbotLabError(f"--commission takes 10 healthy runs (class none); {args.commission} holds "
                                f"{len(lab)} runs of {', '.join(sorted({run.label for run in lab}))}")
+    adapted = None
+    if args.adapt is not None:
+        own, own_config = load_datasets([args.adapt])
+        check_compatible(model, own_config, args.adapt)
+        if len(own) < 10:
+            raise QbotLabError(f"--adapt takes at least 10 runs of the robots; {args.adapt} holds {len(own)}")
     if args.unknown is not None:
         check_alpha(args.unknown)
         evidence = int(round(args.evidence / model.config.sim.sample_time))
@@ -181,6 +191,8 @@ def detect_command(args: argparse.Namespace) -> None:
     detectors = calibrate_methods(model.classifiers, runs, args.rate, args.hold)
     if args.commission is not None:
         commissioned = calibrate_methods(model.classifiers, lab, args.rate, args.hold)
+    if args.adapt is not None:
+        adapted = calibrate_methods(model.classifiers, own, args.rate, args.hold, unlabelled=True)
     rejectors = {}
     if args.unknown is not None:
         known = [run for label in model.classes_
@@ -188,8 +200,9 @@ def detect_command(args: argparse.Namespace) -> None:
         rejectors = {method: calibrate_online_rejector(model[method], known, detectors[method], evidence,
                                                        args.unknown) for method in ("novice_d0", "dagger")}
     about = {"tier": "training", "runs": len(runs), "seed": args.seed, "rate_per_hour": args.rate,
-             "hold": args.hold, "commission": str(args.commission) if commissioned else None}
-    write_detection(args.model, detectors, about, commissioned)
+             "hold": args.hold, "commission": str(args.commission) if commissioned else None,
+             "adapt": str(args.adapt) if adapted else None}
+    write_detection(args.model, detectors, about, commissioned, adapted)
     if rejectors:
         write_rejectors(args.model, rejectors, {"tier": "training", "alpha": args.unknown, "evidence": evidence,
                                                 "per_class": args.unknown_per_class, "seed": args.seed})
@@ -198,10 +211,11 @@ def detect_command(args: argparse.Namespace) -> None:
     elif (args.model / UNKNOWN_FILE).exists():  # judged on the alarms of the detectors just replaced
         (args.model / UNKNOWN_FILE).unlink()
         print(f"removed {args.model / UNKNOWN_FILE}: calibrated on the detectors replaced (add --unknown)")
-    for name, found in (("training tier", detectors), ("commissioned", commissioned or {})):
+    for name, found in (("training tier", detectors), ("commissioned", commissioned or {}),
+                        ("adapted", adapted or {})):
         for method, detector in found.items():
             print(f"{name:>13} {method:<26} threshold {detector.threshold:7.3f}  (healthy maxima: largest "
-                  f"{detector.largest:.3f} of {detector.runs} runs of {detector.run_s:.0f} s)")
+                  f"{detector.largest:.3f} of {detector.runs}, runs of {detector.run_s:.0f} s)")
     print(f"wrote {args.model / 'detection.json'}: {args.rate:g} false alarms per hour, held {args.hold} samples")
 
 
@@ -240,7 +254,8 @@ def evaluate_command(args: argparse.Namespace) -> None:
     print(f"{len(runs)} runs of {', '.join(map(str, args.data))}, model {args.model}")
     print(format_scores(results["methods"]))
     for key, title in (("detection", "calibrated on healthy training-tier runs"),
-                       ("detection_commissioned", "commissioned on healthy runs of the robots")):
+                       ("detection_commissioned", "commissioned on healthy runs of the robots"),
+                       ("detection_adapted", "adapted on unlabelled runs of the robots")):
         if key in results:
             print(f"\ndetection, {title}:")
             print(format_detection(results[key]))

@@ -13,6 +13,11 @@ ten hours by counting; the fitted tail extrapolates it, and the threshold is nev
 calibration runs showed (Basseville and Nikiforov, *Detection of Abrupt Changes*, 1993, Ch. 2 frames the trade-off of
 false alarms against delay).
 
+A lab can also adapt the threshold to its own robots without labels (:func:`calibrate_unlabelled`): a fault
+enters one member (every fault class here does), so in any run of the platoon, faulty or not, every robot but the
+one the method locates the fault at shows healthy residuals; their maxima, pooled over unlabelled runs, are the
+calibration's healthy maxima, each robot given its share of the run's false-alarm chance.
+
 The novices' statistic is causal (the window ``k - w .. k``); the offline expert's windows are noncausal, so its
 statistic at sample k is that of the window ending at k, and the FIR's look-ahead (``d`` samples) comes on top.
 """
@@ -29,8 +34,9 @@ import numpy as np
 from qbot_lab.errors import QbotLabError
 from qbot_lab.runs import Run
 
-__all__ = ["Detector", "statistic", "held", "calibrate", "first_alarm", "site_decisions", "since_alarm", "diagnose",
-           "score_detection", "format_detection", "plot_roc", "healthy_runs", "calibration_runs", "calibrate_methods",
+__all__ = ["Detector", "statistic", "robot_statistics", "held", "calibrate", "calibrate_unlabelled", "first_alarm",
+           "site_decisions", "since_alarm", "diagnose", "score_detection", "format_detection", "plot_roc",
+           "healthy_runs", "calibration_runs", "calibrate_methods",
            "DETECTING", "DEFAULT_RATE", "DEFAULT_HOLD", "check_rate"]
 
 #: False alarms per hour of platoon operation the threshold is calibrated to, unless told otherwise.
@@ -49,6 +55,12 @@ def check_rate(rate: float) -> float:
 def statistic(classifier: Any, run: Run) -> np.ndarray:
     """Per sample, the largest healthy-operator norm over the robots relative to its healthy level, shape (N,);
     NaN where no full window ends (the novices' own causal windows; the expert's window ending at the sample)."""
+    return _largest(robot_statistics(classifier, run))
+
+
+def robot_statistics(classifier: Any, run: Run) -> np.ndarray:
+    """Per detector robot and sample, its healthy-operator norm relative to its healthy level, shape (robots, N),
+    for the window ending at the sample (NaN where none does)."""
     from qbot_lab.diagnosis.expert.classifier import TransmissibilityExpert
 
     if isinstance(classifier, TransmissibilityExpert):
@@ -56,12 +68,16 @@ def statistic(classifier: Any, run: Run) -> np.ndarray:
         w = classifier.window
         ending = np.full(anomaly.shape, np.nan)
         ending[:, w:] = anomaly[:, :-w]
-    else:
-        norms = classifier.group_norms(run, networks=[i for i, s in enumerate(classifier.specs)
-                                                      if s.label == "healthy"])
-        ending = np.stack([norms[d] / level for d, level in zip(classifier.detectors, classifier.detector_levels_)])
-        ending[:, : classifier.params.window] = np.nan
-    largest = np.where(np.isnan(ending), -np.inf, ending).max(axis=0)
+        return ending
+    norms = classifier.group_norms(run, networks=[i for i, s in enumerate(classifier.specs) if s.label == "healthy"])
+    ending = np.stack([norms[d] / level for d, level in zip(classifier.detectors, classifier.detector_levels_)])
+    ending[:, : classifier.params.window] = np.nan
+    return ending
+
+
+def _largest(values: np.ndarray) -> np.ndarray:
+    """Per column of ``values`` (rows, N), the largest defined value; NaN where none is."""
+    largest = np.where(np.isnan(values), -np.inf, values).max(axis=0)
     return np.where(np.isneginf(largest), np.nan, largest)
 
 
@@ -116,18 +132,48 @@ def calibrate(statistics: Sequence[np.ndarray], sample_time: float, rate: float 
               hold: int = DEFAULT_HOLD) -> Detector:
     """The threshold for ``rate`` false alarms per hour from healthy runs' statistics (each (N,), sampled every
     ``sample_time`` s)."""
-    from scipy.stats import gumbel_r
+    rate, hold = check_rate(rate), _check_hold(hold)
+    maxima = np.array([np.max(held(s, hold)) for s in statistics])
+    run_s = float(np.median([len(s) for s in statistics])) * sample_time
+    return _fitted(maxima, 1, rate, hold, run_s)
 
-    rate = check_rate(rate)
+
+def calibrate_unlabelled(statistics: Sequence[np.ndarray], sample_time: float, rate: float = DEFAULT_RATE,
+                         hold: int = DEFAULT_HOLD) -> Detector:
+    """The threshold for ``rate`` false alarms per hour from unlabelled runs of the platoon, faulty or healthy: in
+    each run's per-robot statistics (each (robots, N), :func:`robot_statistics`) the robot with the largest mean
+    is set aside as the one a fault may enter, and the others' held maxima are healthy maxima; each of a run's
+    robots is given 1/robots of its false-alarm chance, so that the largest over them keeps the run's."""
+    rate, hold = check_rate(rate), _check_hold(hold)
+    robots = {len(s) for s in statistics}
+    if len(robots) != 1 or min(robots) < 2:
+        raise QbotLabError(f"calibrating on unlabelled runs needs one platoon of at least 2 watched robots, got "
+                           f"{sorted(robots)}")
+    maxima = []
+    for values in statistics:
+        means = [np.nanmean(row) if np.isfinite(row).any() else -np.inf for row in values]
+        located = int(np.argmax(means))
+        maxima += [np.max(held(row, hold)) for i, row in enumerate(values) if i != located]
+    run_s = float(np.median([values.shape[1] for values in statistics])) * sample_time
+    return _fitted(np.array(maxima), min(robots), rate, hold, run_s)
+
+
+def _check_hold(hold: int) -> int:
     if isinstance(hold, bool) or not isinstance(hold, int) or hold < 1:
         raise QbotLabError(f"hold must be a whole number of samples, at least 1, got {hold!r}")
-    maxima = np.array([np.max(held(s, hold)) for s in statistics])
+    return hold
+
+
+def _fitted(maxima: np.ndarray, shares: int, rate: float, hold: int, run_s: float) -> Detector:
+    """The detector whose threshold a healthy maximum of ``maxima`` exceeds with probability ``rate * run_s /
+    3600 / shares`` (a Gumbel fitted to them), never below the largest of them."""
+    from scipy.stats import gumbel_r
+
     maxima = maxima[np.isfinite(maxima)]
     if len(maxima) < 10:
-        raise QbotLabError(f"calibrating a detector takes at least 10 healthy runs with a full window, got "
+        raise QbotLabError(f"calibrating a detector takes at least 10 healthy maxima with a full window, got "
                            f"{len(maxima)}")
-    run_s = float(np.median([len(s) for s in statistics])) * sample_time
-    per_run = min(rate * run_s / 3600.0, 0.5)  # the chance that a healthy run raises an alarm
+    per_run = min(rate * run_s / 3600.0, 0.5) / shares  # the chance that a healthy run (robot) raises an alarm
     location, scale = gumbel_r.fit(maxima)
     threshold = float(max(gumbel_r.ppf(1.0 - per_run, location, scale), maxima.max()))
     return Detector(threshold, hold, rate, int(len(maxima)), run_s, float(maxima.max()), float(location),
@@ -343,10 +389,17 @@ def calibration_runs(config: Any, label: str, count: int, seed: int = 0, threads
 
 
 def calibrate_methods(classifiers: dict[str, Any], runs: Sequence[Run], rate: float = DEFAULT_RATE,
-                      hold: int = DEFAULT_HOLD) -> dict[str, Detector]:
-    """A detector per method of :data:`DETECTING` in ``classifiers``, calibrated on the healthy ``runs``."""
-    if any(run.label != "none" for run in runs):
+                      hold: int = DEFAULT_HOLD, unlabelled: bool = False) -> dict[str, Detector]:
+    """A detector per method of :data:`DETECTING` in ``classifiers``, calibrated on the healthy ``runs``; with
+    ``unlabelled``, on runs whatever their labels, which are never read (:func:`calibrate_unlabelled`)."""
+    if not runs:
+        raise QbotLabError("calibrating detectors takes runs, got none")
+    if not unlabelled and any(run.label != "none" for run in runs):
         raise QbotLabError("detectors are calibrated on healthy runs alone (class none)")
     sample_time = float(runs[0].t[1] - runs[0].t[0])
+    if unlabelled:
+        return {method: calibrate_unlabelled([robot_statistics(classifiers[method], run) for run in runs],
+                                             sample_time, rate, hold)
+                for method in DETECTING if method in classifiers}
     return {method: calibrate([statistic(classifiers[method], run) for run in runs], sample_time, rate, hold)
             for method in DETECTING if method in classifiers}

@@ -97,9 +97,12 @@ class Model(Mapping):
 
     def __init__(self, classifiers: dict[str, Any], config: Any, folder: Path | None = None,
                  detectors: dict[str, Any] | None = None, commissioned: dict[str, Any] | None = None,
-                 rejectors: dict[str, Any] | None = None, evidence: int = 0):
+                 rejectors: dict[str, Any] | None = None, evidence: int = 0, adapted: dict[str, Any] | None = None):
         self.classifiers, self.config, self.folder = dict(classifiers), config, folder
+        #: detectors calibrated on healthy training-tier runs, on healthy runs of the robots (commissioned), and on
+        #: unlabelled runs of the robots (adapted; :func:`qbot_lab.diagnosis.detection.calibrate_unlabelled`)
         self.detectors, self.commissioned = dict(detectors or {}), dict(commissioned or {})
+        self.adapted = dict(adapted or {})
         #: the novices' online unknown answers (``qbot-lab detect --unknown``) and the samples they judge
         self.rejectors, self.evidence = dict(rejectors or {}), int(evidence)
         self.log: dict[str, Any] | None = None
@@ -214,10 +217,10 @@ def load_model(folder: Path) -> Model:
     }
     for key, decision in read_pattern_decisions(folder).items():
         classifiers[key].pattern_ = decision
-    detectors, commissioned = read_detection(folder)
+    detectors, commissioned, adapted = read_detection(folder)
     rejectors, about = read_rejectors(folder)
     return Model(classifiers, config_from_mapping(saved["experiment"], saved.get("platform", "qbot")), folder,
-                 detectors, commissioned, rejectors, int(about.get("evidence", 0)))
+                 detectors, commissioned, rejectors, int(about.get("evidence", 0)), adapted)
 
 
 #: A model folder's decisions on the whole residual pattern (:mod:`qbot_lab.diagnosis.pattern`), per method.
@@ -251,25 +254,28 @@ DETECTION_FILE = "detection.json"
 
 
 def write_detection(folder: Path, detectors: dict[str, Any], about: dict[str, Any],
-                    commissioned: dict[str, Any] | None = None) -> None:
+                    commissioned: dict[str, Any] | None = None, adapted: dict[str, Any] | None = None) -> None:
     """Write ``detection.json``: the detectors per method calibrated on healthy training-tier runs (``about``
-    says which), and those commissioned on a few healthy runs of the robots themselves, if any."""
+    says which), and, if any, those commissioned on a few healthy runs of the robots themselves and those adapted
+    to them on unlabelled runs."""
     data = {"kind": "qbot_lab.detection", "schema_version": 1, "calibration": about,
             "methods": {k: d.to_json() for k, d in detectors.items()}}
-    if commissioned:
-        data["commissioned"] = {k: d.to_json() for k, d in commissioned.items()}
+    for key, found in (("commissioned", commissioned), ("adapted", adapted)):
+        if found:
+            data[key] = {k: d.to_json() for k, d in found.items()}
     write_bytes(Path(folder) / DETECTION_FILE, json.dumps(data, indent=1).encode())
 
 
-def read_detection(folder: Path) -> tuple[dict[str, Any], dict[str, Any]]:
-    """The detectors of ``detection.json`` (empty where the model has none): calibrated, commissioned."""
+def read_detection(folder: Path) -> tuple[dict[str, Any], dict[str, Any], dict[str, Any]]:
+    """The detectors of ``detection.json`` (empty where the model has none): calibrated, commissioned, adapted."""
     from qbot_lab.diagnosis.detection import Detector
 
-    found = read_kind(Path(folder) / DETECTION_FILE, "qbot_lab.detection", lambda data: (
-        {k: Detector.from_json(v) for k, v in data["methods"].items()},
-        {k: Detector.from_json(v) for k, v in data.get("commissioned", {}).items()}), "a detector file",
-        CheckpointError)
-    return found if found is not None else ({}, {})
+    def sets(data: dict) -> tuple[dict[str, Any], ...]:
+        return tuple({k: Detector.from_json(v) for k, v in found.items()}
+                     for found in (data["methods"], data.get("commissioned", {}), data.get("adapted", {})))
+
+    found = read_kind(Path(folder) / DETECTION_FILE, "qbot_lab.detection", sets, "a detector file", CheckpointError)
+    return found if found is not None else ({}, {}, {})
 
 
 def evaluate_model(model: Model | Path, runs: Sequence[Run]) -> dict[str, Any]:
@@ -292,7 +298,8 @@ def evaluate_model(model: Model | Path, runs: Sequence[Run]) -> dict[str, Any]:
     if model.detectors:
         from qbot_lab.diagnosis.detection import score_detection
 
-        sets = {"detection": model.detectors, "detection_commissioned": model.commissioned}
+        sets = {"detection": model.detectors, "detection_commissioned": model.commissioned,
+                "detection_adapted": model.adapted}
         extra = score_detection(model.classifiers, {k: v for k, v in sets.items() if v}, runs)
         runs = [run for run in runs if run.label != "none"]  # the classification tables: the fault runs
         truth = [run.label for run in runs]

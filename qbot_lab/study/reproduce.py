@@ -307,7 +307,7 @@ def reproduce(out: Path, scale: Scale | str = "quick", seed: int = 0, workers: i
             generate(healthy_d0, DatasetSpec(config, classes=("none",), per_class=train_per_class,
                                              seed=seeds["detection"] + 2), simulations())
             fitted = fit_baselines([*runs("train"), *Dataset(healthy_d0)], seed)
-            result, baselines = {}, {}
+            result, adapted, baselines = {}, {}, {}
             for name, tier in (("paper", lab), ("same", config)):
                 held_out = []
                 for kind, spec in (("healthy", DatasetSpec(tier, classes=("none",), seed=seeds["detection"],
@@ -317,9 +317,18 @@ def reproduce(out: Path, scale: Scale | str = "quick", seed: int = 0, workers: i
                     folder = out / "data" / f"{kind}_{PROTOCOLS[name]}"
                     generate(folder, spec, simulations())
                     held_out += list(Dataset(folder))
-                result[name] = score_detection(model.classifiers, {name: detectors}, held_out)[name]
+                # the scoring tier's own runs, their labels never read, as many as the calibration's: the faults
+                # of D0's classes from t = 0, as DAgger's rollouts (a lab records its platoon, faults or not)
+                own = out / "data" / f"unlabelled_{PROTOCOLS[name]}"
+                generate(own, DatasetSpec(tier, per_class=-(-len(calibration) // len(model.classes_)),
+                                          seed=seeds["detection"] + 3), simulations())
+                sets = {name: detectors, "adapted": calibrate_methods(model.classifiers, list(Dataset(own)),
+                                                                      unlabelled=True)}
+                scored = score_detection(model.classifiers, sets, held_out)
+                result[name], adapted[name] = scored[name], scored["adapted"]
                 baselines[name] = score_baselines(fitted, held_out, ["none", *model.classes_])["methods"]
-            write_bytes(out / "detection.json", json.dumps({"protocols": result, "baselines": baselines}).encode())
+            write_bytes(out / "detection.json", json.dumps({"protocols": result, "adapted": adapted,
+                                                            "baselines": baselines}).encode())
 
         def open_set_stage() -> None:
             from qbot_lab.diagnosis.baselines import fit_baselines
@@ -443,7 +452,7 @@ def _report(out: Path, seeds: dict[str, int], asked: dict[str, Any],
     saved = out / "detection.json"
     saved = json.loads(saved.read_text(encoding="utf-8")) if saved.exists() else {}
     detection = saved.get("protocols")
-    four_class = saved.get("baselines", {})  # (none in folders of earlier versions)
+    four_class, adapted = saved.get("baselines", {}), saved.get("adapted", {})  # (none in earlier folders)
     if detection is not None:
         plot_roc(detection[protocol], figures / "detection_roc.png")
     opened = {name: json.loads((out / "open_set" / name / "open_set.json").read_text(encoding="utf-8"))
@@ -476,6 +485,10 @@ def _report(out: Path, seeds: dict[str, int], asked: dict[str, Any],
                          "runs beside D0 (as many as D0 has of a class)",
                          markdown_four_class({**{m: b["four_class"] for m, b in detection[name].items()},
                                               **four_class.get(name, {})})]
+            if name in adapted:
+                sections += ["#### The same runs, the detectors adapted to the scoring tier on unlabelled runs of it "
+                             "(every robot but the one a fault is located at counted healthy)",
+                             format_detection(adapted[name], markdown=True)]
         if name in opened:
             sections += ["### Faults nobody trained for: the unknown answer against the fault zoo",
                          format_open_set(opened[name], markdown=True)]
@@ -511,10 +524,12 @@ def _report(out: Path, seeds: dict[str, int], asked: dict[str, Any],
     for name, block in opened.items():
         results["protocols"][name]["open_set"] = block
     if detection is not None:  # the ROC curves stay in detection.json; their areas come along
-        for name, block in detection.items():
-            results["protocols"][name]["detection"] = {
-                method: {**b, "roc": {c: None if r is None else {"auc": r["auc"]} for c, r in b["roc"].items()}}
-                for method, b in block.items()}
+        for key, blocks in (("detection", detection), ("detection_adapted", adapted)):
+            for name, block in blocks.items():
+                results["protocols"][name][key] = {
+                    method: {**b, "roc": {c: None if r is None else {"auc": r["auc"]} for c, r in b["roc"].items()}}
+                    for method, b in block.items()}
+        for name in detection:
             if name in four_class:
                 results["protocols"][name]["baselines_four_class"] = _summary(four_class[name])
     write_bytes(out / "results.json", json.dumps(results, indent=1).encode())
