@@ -78,23 +78,27 @@ def test_calibration_sits_above_every_healthy_maximum_and_refuses_bad_settings()
 def test_unlabelled_runs_calibrate_on_every_robot_but_the_located_one():
     rng = np.random.default_rng(1)
 
-    def runs(level):  # two watched robots; in each run a fault at one of them, drawn, or none
+    def runs(level, count=60, faulty=True, robots=(1.0, 1.0)):
+        """Per-robot statistics of two watched robots at their own levels; two runs in three with a fault at
+        one of them (eight times its level)."""
         out = []
-        for i in range(60):
-            values = level * (1.0 + 0.1 * rng.standard_normal((2, 501)))
-            if i % 3:
+        for i in range(count):
+            values = level * np.array(robots)[:, None] * (1.0 + 0.1 * rng.standard_normal((2, 501)))
+            if faulty and i % 3:
                 values[i % 2] *= 8.0
             out.append(values)
         return out
 
     design, lab = runs(1.0), runs(10.0)
     adapted = calibrate_unlabelled(lab, 0.1, rate=0.1, hold=5)
-    healthy = [v[j] for v in lab for j in range(2) if j != np.argmax(v.mean(axis=1))]  # healthy runs: the lower
-    assert adapted.runs == 60 and adapted.largest == max(np.max(held(s, 5)) for s in healthy)
+    assert adapted.runs == 60 and adapted.threshold >= adapted.largest
     assert adapted.threshold < 8.0 * 10 * 0.7  # the faults' robots were set aside
     assert 8.0 < adapted.threshold / calibrate_unlabelled(design, 0.1).threshold < 12.0  # it follows the tier
-    # each robot takes half the run's false-alarm chance: above a calibration on the same maxima as whole runs
-    assert adapted.threshold >= calibrate(healthy, 0.1, rate=0.1, hold=5).threshold
+    # robots at levels of their own, all healthy: the higher robot is counted too, and fresh runs raise no alarm
+    uneven = calibrate_unlabelled(runs(1.0, 100, faulty=False, robots=(1.6, 1.0)), 0.1)
+    fresh = runs(1.0, 100, faulty=False, robots=(1.6, 1.0))
+    assert uneven.threshold > max(np.max(held(v[0], 5)) for v in fresh[:50])
+    assert sum(first_alarm(v.max(axis=0), uneven) is not None for v in fresh) <= 1
     with pytest.raises(QbotLabError, match="at least 2 watched robots"):
         calibrate_unlabelled([v[:1] for v in lab], 0.1)
     with pytest.raises(QbotLabError, match="at least 10"):

@@ -136,8 +136,16 @@ def test_detection_is_added_to_a_finished_reproduction(replica, monkeypatch):
         four = again["protocols"][name]["baselines_four_class"]  # the baselines learnt none from healthy runs
         assert set(four) == set(BASELINES) and all(b["total"] == 50 for b in four.values())
         assert all(b["per_class"]["none"]["total"] == 20 for b in four.values())
+        adapted = again["protocols"][name]["detection_adapted"]  # on unlabelled runs of the scoring tier
+        assert set(adapted) == set(again["protocols"][name]["detection"])
+        assert adapted["dagger"]["healthy_runs"] == 20 and adapted["dagger"]["fault_runs"] == 30
+    # the lab's healthy residuals are several times the design tier's: adapted there, every threshold rises
+    paper = again["protocols"]["paper"]
+    assert all(paper["detection_adapted"][m]["threshold"] > 2 * paper["detection"][m]["threshold"]
+               for m in paper["detection"])
     table = (out / "table2.md").read_text()
     assert "### Detection" in table and "| Q-SVM |" in table.split("### Detection")[1]
+    assert table.count("adapted to the scoring tier on unlabelled runs") == 2
     assert (out / "figures" / "detection_roc.png").is_file() and (out / "model" / "detection.json").is_file()
 
 

@@ -15,8 +15,8 @@ false alarms against delay).
 
 A lab can also adapt the threshold to its own robots without labels (:func:`calibrate_unlabelled`): a fault
 enters one member (every fault class here does), so in any run of the platoon, faulty or not, every robot but the
-one the method locates the fault at shows healthy residuals; their maxima, pooled over unlabelled runs, are the
-calibration's healthy maxima, each robot given its share of the run's false-alarm chance.
+one furthest above its usual level shows healthy residuals; their maxima over unlabelled runs calibrate each
+robot's threshold, each robot given its share of the run's false-alarm chance.
 
 The novices' statistic is causal (the window ``k - w .. k``); the offline expert's windows are noncausal, so its
 statistic at sample k is that of the window ending at k, and the FIR's look-ahead (``d`` samples) comes on top.
@@ -26,7 +26,7 @@ from __future__ import annotations
 
 import functools
 from collections.abc import Sequence
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from typing import Any
 
 import numpy as np
@@ -140,22 +140,28 @@ def calibrate(statistics: Sequence[np.ndarray], sample_time: float, rate: float 
 
 def calibrate_unlabelled(statistics: Sequence[np.ndarray], sample_time: float, rate: float = DEFAULT_RATE,
                          hold: int = DEFAULT_HOLD) -> Detector:
-    """The threshold for ``rate`` false alarms per hour from unlabelled runs of the platoon, faulty or healthy: in
-    each run's per-robot statistics (each (robots, N), :func:`robot_statistics`) the robot with the largest mean
-    is set aside as the one a fault may enter, and the others' held maxima are healthy maxima; each of a run's
-    robots is given 1/robots of its false-alarm chance, so that the largest over them keeps the run's."""
+    """The threshold for ``rate`` false alarms per hour from unlabelled runs of the platoon, faulty or healthy
+    (each run's per-robot statistics, (robots, N), :func:`robot_statistics`).
+
+    A fault enters one member, so a robot is healthy in most runs, and its lower quartile of run means is a
+    healthy level of its own. In each run the robot furthest above its level is set aside as the one a fault may
+    enter; every other robot's held maximum is a healthy maximum of that robot. Each robot gets a threshold from
+    its own maxima at 1/robots of a run's false-alarm chance (robots differ on another tier, and set aside by the
+    raw largest, the higher robot of a healthy platoon would never be counted), and the detector takes the
+    highest."""
     rate, hold = check_rate(rate), _check_hold(hold)
     robots = {len(s) for s in statistics}
     if len(robots) != 1 or min(robots) < 2:
         raise QbotLabError(f"calibrating on unlabelled runs needs one platoon of at least 2 watched robots, got "
                            f"{sorted(robots)}")
-    maxima = []
-    for values in statistics:
-        means = [np.nanmean(row) if np.isfinite(row).any() else -np.inf for row in values]
-        located = int(np.argmax(means))
-        maxima += [np.max(held(row, hold)) for i, row in enumerate(values) if i != located]
+    means = np.array([[np.nanmean(row) if np.isfinite(row).any() else np.nan for row in s] for s in statistics])
+    level = np.nanpercentile(means, 25, axis=0)
+    located = np.argmax(np.nan_to_num(means / level, nan=-np.inf), axis=1)
     run_s = float(np.median([values.shape[1] for values in statistics])) * sample_time
-    return _fitted(np.array(maxima), min(robots), rate, hold, run_s)
+    per_robot = [_fitted(np.array([np.max(held(values[i], hold)) for values, a in zip(statistics, located)
+                                   if a != i]), len(level), rate, hold, run_s) for i in range(len(level))]
+    chosen = max(per_robot, key=lambda d: d.threshold)
+    return replace(chosen, runs=len(statistics), largest=max(d.largest for d in per_robot))
 
 
 def _check_hold(hold: int) -> int:
