@@ -32,7 +32,8 @@ def register(commands) -> None:
     cav_ops.add_argument("--out", type=Path, required=True, help="folder for operators.json and operators.png")
     cav_ops.set_defaults(handler=cav_operators)
     cav_ex = cav_commands.add_parser("example", help="Section 7's switching example, classified window by window")
-    cav_ex.add_argument("--train", type=Path, required=True, help="CAV training dataset (for the expert)")
+    cav_ex.add_argument("--train", type=Path, required=True,
+                        help="CAV training dataset (its platoon; the expert is fitted on it unless --model gives one)")
     cav_ex.add_argument("--model", type=Path, help="a model trained on CAV runs (qbot-lab train): adds its novice")
     cav_ex.add_argument("--seed", type=seed, default=0, help="run seed (default 0)")
     cav_ex.add_argument("--out", type=Path, required=True, help="folder for example.json, example.png, run file")

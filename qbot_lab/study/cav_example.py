@@ -85,10 +85,11 @@ def plot_example(results: dict[str, dict[str, Any]], path: Path) -> None:
 
 
 def run_example(train: Path, model: Path | None, seed: int, out: Path) -> dict[str, dict[str, Any]]:
-    """The whole example: fit the extended expert on the CAV dataset ``train`` (orders by validation), simulate
-    the switching run, classify it window by window with the expert and, given a trained ``model``, its DAgger
-    novice; write ``example.json``, ``example_run.npz``, ``example.png`` (Fig. 5) and, with a model,
-    ``fig4_estimates.png`` (a run of each class with the novice's online estimates) into ``out``."""
+    """The whole example: the extended expert of a trained ``model`` (the one its novices imitated), or without
+    one fitted on the CAV dataset ``train`` (orders by validation); simulate the switching run, classify it window
+    by window with the expert and, given the ``model``, its DAgger novice; write ``example.json``,
+    ``example_run.npz``, ``example.png`` (Fig. 5) and, with a model, ``fig4_estimates.png`` (a run of each class
+    with the novice's online estimates) into ``out``."""
     import json
 
     from qbot_lab.data.dataset import Dataset
@@ -99,19 +100,25 @@ def run_example(train: Path, model: Path | None, seed: int, out: Path) -> dict[s
     dataset = Dataset(train)
     if dataset.platform != "cav":
         raise QbotLabError(f"{train} holds {dataset.platform} runs, not CAV runs (qbot-lab cav dataset)")
-    runs = list(dataset)
-    classes = list(dict.fromkeys(run.label for run in runs))
-    expert = fit_experts(runs, classes, rng=np.random.default_rng(seed))["experts"]["transmissibility_extended"]
+    if model is not None:
+        from qbot_lab.diagnosis.models import check_compatible, load_model
+
+        trained = load_model(model)
+        check_compatible(trained, dataset.config, train)
+        expert = trained["transmissibility_extended"]
+    else:
+        runs = list(dataset)
+        classes = list(dict.fromkeys(run.label for run in runs))
+        expert = fit_experts(runs, classes, rng=np.random.default_rng(seed))["experts"]["transmissibility_extended"]
     run = switching_example(dataset.config, seed)
     results = {"transmissibility_extended (offline)": classify_windows(expert, run, expert.window)}
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     if model is not None:
         from qbot_lab.cav.simulate import simulate
-        from qbot_lab.diagnosis.novice.causal import Novice
         from qbot_lab.study.figures import plot_estimates
 
-        novice = Novice.load(model)
+        novice = trained["dagger"]
         results["dagger (online)"] = classify_windows(novice, run, novice.params.window)
         examples = [simulate(dataset.config.replace(fault={"name": c}), [seed])[0] for c in novice.classes_]
         plot_estimates(novice, examples, out / "fig4_estimates.png", "CAV platoon: online estimates (DAgger)")
