@@ -295,3 +295,25 @@ def test_a_long_cav_platoon_places_each_fault_at_any_member():
     assert len(struck["motor"]) >= 3 and len(struck["fdi"]) >= 8  # drawn along the platoon, not at one member
     with pytest.raises(ConfigError, match="3 to 100"):
         platoon_models(101)
+
+
+@pytest.mark.slow
+def test_the_section_7_example_scores_a_models_own_expert_and_novice(rational, tmp_path):
+    from qbot_lab.diagnosis.models import load_model
+    from qbot_lab.diagnosis.training.config import TrainingConfig
+    from qbot_lab.diagnosis.training.dagger import train
+    from qbot_lab.study.cav_example import run_example
+
+    d0, _, _ = rational
+    tiny = TrainingConfig(history=20, hidden=(8,), linear=True, d0_epochs=1, dagger_epochs=1, rollouts=2,
+                          retrain_epochs=1, validation_per_class=1, stride=10, search_per_class=10)
+    train(d0, CAVConfig(), tmp_path / "model", tiny)
+    generate(tmp_path / "d", DatasetSpec(CAVConfig(), per_class=2, seed=5), InlineExecutor())
+    results = run_example(tmp_path / "d", tmp_path / "model", seed=3, out=tmp_path / "example")
+    model, run = load_model(tmp_path / "model"), switching_example(CAVConfig(), 3)
+    expert = model["transmissibility_extended"]  # the one the novices imitated, not a fit on the 6 runs given
+    for method, classifier, window in (("transmissibility_extended (offline)", expert, expert.window),
+                                       ("dagger (online)", model["dagger"], 100)):
+        again = classify_windows(classifier, run, window)
+        assert [results[method][k] for k in ("decisions", "segments")] == [again["decisions"], again["segments"]]
+    assert (tmp_path / "example" / "example.json").is_file()
