@@ -64,8 +64,8 @@ def register(commands) -> None:
                              "calibrated again on them alone, reported as a row of its own")
     detect.add_argument("--adapt", type=Path,
                         help="a dataset of at least 10 runs of the robots themselves, faulty or healthy (labels are "
-                             "not read): the threshold adapted to them, every robot but the one a fault is located "
-                             "at counted healthy, reported as a row of its own")
+                             "not read): the threshold adapted to them, in each run every robot but the one furthest "
+                             "above its usual level counted healthy, reported as a row of its own")
     detect.add_argument("--unknown", type=float, metavar="ALPHA",
                         help="also calibrate the online novices' unknown answer (unknown.json) to answer unknown on "
                              "this share of known faults, in (0, 1), on training-tier runs of the known classes")

@@ -487,7 +487,7 @@ def _report(out: Path, seeds: dict[str, int], asked: dict[str, Any],
                                               **four_class.get(name, {})})]
             if name in adapted:
                 sections += ["#### The same runs, the detectors adapted to the scoring tier on unlabelled runs of it "
-                             "(every robot but the one a fault is located at counted healthy)",
+                             "(in each run every robot but the one furthest above its usual level counted healthy)",
                              format_detection(adapted[name], markdown=True)]
         if name in opened:
             sections += ["### Faults nobody trained for: the unknown answer against the fault zoo",
