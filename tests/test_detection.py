@@ -121,6 +121,8 @@ def test_detect_and_evaluate_report_false_alarms_and_delays(tmp_path, capsys):
     healthy, faults = tmp_path / "healthy", tmp_path / "faults"
     generate(healthy, DatasetSpec(config, classes=("none",), per_class=12, seed=31))
     generate(faults, DatasetSpec(config.replace(fault={"onset": [10.0, 30.0]}), per_class=3, seed=32))
+    recorded = tmp_path / "recorded"  # runs of the robots, faulty or not, for --adapt
+    generate(recorded, DatasetSpec(config, classes=("none", "motor", "fdi", "delay"), per_class=8, seed=33))
     folder = str(tmp_path / "model")
     # healthy runs need a detector; bad settings write nothing
     assert main(["evaluate", "--model", folder, "--data", str(healthy)]) == 2
@@ -132,10 +134,10 @@ def test_detect_and_evaluate_report_false_alarms_and_delays(tmp_path, capsys):
     assert main(["detect", "--model", folder, "--runs", "12", "--adapt", str(faults)]) == 2  # 9 < 10
     assert not (tmp_path / "model" / "detection.json").exists()
     capsys.readouterr()
-    assert main(["detect", "--model", folder, "--runs", "12", "--adapt", str(healthy)]) == 0
+    assert main(["detect", "--model", folder, "--runs", "12", "--adapt", str(recorded)]) == 0
     saved = json.loads((tmp_path / "model" / "detection.json").read_text())
     assert set(saved["methods"]) == set(saved["adapted"]) == {"transmissibility_extended", "novice_d0", "dagger"}
-    assert saved["calibration"]["adapt"] == str(healthy)
+    assert saved["calibration"]["adapt"] == str(recorded)
     out = tmp_path / "eval.json"
     roc = tmp_path / "roc.png"
     assert main(["evaluate", "--model", folder, "--data", str(healthy), str(faults), "--out", str(out),

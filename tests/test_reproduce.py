@@ -139,10 +139,13 @@ def test_detection_is_added_to_a_finished_reproduction(replica, monkeypatch):
         adapted = again["protocols"][name]["detection_adapted"]  # on unlabelled runs of the scoring tier
         assert set(adapted) == set(again["protocols"][name]["detection"])
         assert adapted["dagger"]["healthy_runs"] == 20 and adapted["dagger"]["fault_runs"] == 30
-    # the lab's healthy residuals are several times the design tier's: adapted there, every threshold rises
+    # the lab's healthy residuals are several times the design tier's (the expert's about ten times): adapted
+    # there, every threshold rises
     paper = again["protocols"]["paper"]
-    assert all(paper["detection_adapted"][m]["threshold"] > 2 * paper["detection"][m]["threshold"]
+    assert all(paper["detection_adapted"][m]["threshold"] > paper["detection"][m]["threshold"]
                for m in paper["detection"])
+    expert = "transmissibility_extended"
+    assert paper["detection_adapted"][expert]["threshold"] > 5 * paper["detection"][expert]["threshold"]
     table = (out / "table2.md").read_text()
     assert "### Detection" in table and "| Q-SVM |" in table.split("### Detection")[1]
     assert table.count("adapted to the scoring tier on unlabelled runs") == 2

@@ -158,6 +158,11 @@ def calibrate_unlabelled(statistics: Sequence[np.ndarray], sample_time: float, r
     level = np.nanpercentile(means, 25, axis=0)
     located = np.argmax(np.nan_to_num(means / level, nan=-np.inf), axis=1)
     run_s = float(np.median([values.shape[1] for values in statistics])) * sample_time
+    counted = [int(np.sum(located != i)) for i in range(len(level))]
+    if min(counted) < 10:
+        raise QbotLabError(f"calibrating on unlabelled runs takes at least 10 runs in which each watched robot is "
+                           f"counted healthy; of {len(statistics)} runs, watched robot {int(np.argmin(counted)) + 1} "
+                           f"is counted in {min(counted)}: give more runs")
     per_robot = [_fitted(np.array([np.max(held(values[i], hold)) for values, a in zip(statistics, located)
                                    if a != i]), len(level), rate, hold, run_s) for i in range(len(level))]
     chosen = max(per_robot, key=lambda d: d.threshold)
