@@ -156,6 +156,25 @@ def test_detect_and_evaluate_report_false_alarms_and_delays(tmp_path, capsys):
     assert isinstance(loaded, diagnosis) and set(loaded.detectors) == set(saved["methods"])
     verdict = loaded.diagnose(list(Dataset(faults))[0])
     assert verdict["class"] in ("healthy", *loaded.classes_)
+    # the adapted thresholds raise the alarms where asked; the model itself keeps the training tier's
+    lab = loaded.using("adapted")
+    assert lab.detectors == loaded.adapted != loaded.detectors and lab.commissioned == loaded.commissioned
+    training = {key: Detector.from_json(value) for key, value in saved["methods"].items()}
+    assert lab.streamer()().detector == loaded.adapted["dagger"] and loaded.detectors == training
+    for bad, message in (("commissioned", "no commissioned detectors"), ("lab", "unknown detector set")):
+        with pytest.raises(QbotLabError, match=message):
+            loaded.using(bad)
+    decisions = tmp_path / "decisions.json"
+    capsys.readouterr()
+    assert main(["classify", "--model", folder, "--data", str(faults), "--detectors", "commissioned",
+                 "--out", str(decisions)]) == 2
+    assert "detect --commission" in capsys.readouterr().err and not decisions.exists()
+    assert main(["classify", "--model", folder, "--data", str(faults), "--detectors", "adapted",
+                 "--out", str(decisions)]) == 0
+    rows = json.loads(decisions.read_text())
+    assert rows["detectors"] == "adapted"
+    adapted_alarms = [lab.diagnose(run)["alarm_s"] for run in Dataset(faults)]
+    assert [row["alarm_s"] for row in rows["runs"]] == adapted_alarms
 
 
 @pytest.mark.slow

@@ -275,6 +275,23 @@ def test_the_closed_loop_command_writes_its_results(model, tmp_path, capsys):
     if importlib.util.find_spec("distributed"):  # the same batches as tasks of a local Dask cluster: the same scores
         assert main([*argv, "--workers", "2", "--executor", "dask", "--out", str(tmp_path / "dask")]) == 0
         assert json.loads((tmp_path / "dask" / "closed_loop.json").read_text()) == result
+    # on the lab tier with a lab's own thresholds (here set so high that nothing alarms): no novice acts, and the
+    # loop runs the lab tier's physics; a set the model lacks, or a bad tier, is refused with nothing written
+    write_detection(model, detectors, {"tier": "training"},
+                    adapted={key: dataclasses.replace(d, threshold=1e9) for key, d in detectors.items()})
+    lab_argv = [*argv[:5], "--lab-scale", "1", "--no-video"]
+    for bad, message in ((["--detectors", "commissioned"], "no commissioned detectors"),
+                         (["--detectors", "adapted", "--lab-scale", "-1"], "--lab-scale must not be negative")):
+        assert main([*lab_argv, *bad, "--out", str(tmp_path / "bad")]) == 2
+        assert message in capsys.readouterr().err and not (tmp_path / "bad").exists()
+    assert main([*lab_argv, "--detectors", "adapted", "--out", str(tmp_path / "lab")]) == 0
+    lab = json.loads((tmp_path / "lab" / "closed_loop.json").read_text())
+    assert lab["lab_scale"] == 1.0 and lab["detectors"] == "adapted"
+    assert all(lab["drivers"][name][label]["mitigated"] == 0 for name in ("novice_d0", "dagger")
+               for label in lab["classes"])
+    assert sum(result["drivers"][name][label]["mitigated"] for name in ("novice_d0", "dagger")  # the low
+               for label in ("motor", "fdi", "delay")) > 0  # threshold acts on the design tier
+    assert lab["drivers"]["none"]["none"]["spacing_rms"] != result["drivers"]["none"]["none"]["spacing_rms"]
     # the same folder asked otherwise is refused before anything runs, as is a corrupt calibration
     assert main(["closed-loop", "--model", str(model), "--per-class", "3", "--no-video", "--out", str(out)]) == 2
     (model / "unknown.json").write_text('{"kind": "qbot_lab.unknown", "methods": {}}')

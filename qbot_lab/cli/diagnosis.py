@@ -12,6 +12,8 @@ from qbot_lab.errors import QbotLabError
 
 def register(commands) -> None:
     """Add this group's commands to the ``qbot-lab`` subparsers."""
+    from qbot_lab.diagnosis.detection import DETECTOR_SETS
+
     expert = commands.add_parser("expert", help="fit the transmissibility experts and score them on held-out runs")
     expert.add_argument("--train", type=Path, required=True, help="training dataset folder")
     expert.add_argument("--test", type=Path, required=True, help="held-out dataset folder (other seeds)")
@@ -46,6 +48,10 @@ def register(commands) -> None:
     classify.add_argument("--data", type=Path, nargs="+", required=True, help="dataset folder(s) (qbot-lab import)")
     classify.add_argument("--method", default="dagger", help="which classifier decides (default dagger, the online "
                           "novice; transmissibility_extended: the offline expert)")
+    classify.add_argument("--detectors", choices=DETECTOR_SETS, default="training",
+                          help="with calibrated detectors, the set that raises the alarm: calibrated on the training "
+                               "tier (default), commissioned on healthy runs of the robots or adapted on unlabelled "
+                               "ones (qbot-lab detect --commission / --adapt)")
     classify.add_argument("--out", type=Path, help="write the decisions as JSON here")
     classify.set_defaults(handler=classify_command)
 
@@ -278,6 +284,8 @@ def classify_command(args: argparse.Namespace) -> None:
 
     out = check_writable(args.out) if args.out else None
     model = load_model(args.model)
+    if model.detectors or args.detectors != "training":  # without any, the whole run decides (no alarm)
+        model = model.using(args.detectors)
     rows = []
     for folder in args.data:
         dataset = Dataset(folder)
@@ -285,7 +293,8 @@ def classify_command(args: argparse.Namespace) -> None:
         for i, entry in enumerate(dataset.entries):
             answer = model.classify(dataset.run(i), args.method)
             rows.append({"data": str(folder), "file": entry["file"], "label": entry["label"], **answer})
-    print(f"{len(rows)} runs, model {args.model}, method {args.method}")
+    alarms = f", {args.detectors} detectors" if model.detectors else ""
+    print(f"{len(rows)} runs, model {args.model}, method {args.method}{alarms}")
     width = max(len(r["file"]) for r in rows)
     print(f"{'run':<{width}}  {'decision':<14} {'alarm (s)':>9}  label")
     for r in rows:
@@ -293,6 +302,7 @@ def classify_command(args: argparse.Namespace) -> None:
         alarm = "-" if r["alarm_s"] is None else f"{r['alarm_s']:.1f}"
         print(f"{r['file']:<{width}}  {decision:<14} {alarm:>9}  {r['label']}")
     if out is not None:
-        data = {"kind": "qbot_lab.decisions", "model": str(args.model), "method": args.method, "runs": rows}
+        data = {"kind": "qbot_lab.decisions", "model": str(args.model), "method": args.method,
+                "detectors": args.detectors if model.detectors else None, "runs": rows}
         write_bytes(out, json.dumps(data, indent=1).encode())
         print(f"wrote {out}")

@@ -16,6 +16,7 @@ from qbot_lab.cli.args import add_executor, duration, positive_count, seed, stag
 
 def register(commands) -> None:
     """Add this group's commands to the ``qbot-lab`` subparsers."""
+    from qbot_lab.diagnosis.detection import DETECTOR_SETS
     from qbot_lab.study.reproduce import PROTOCOLS, SCALES
 
     switch = commands.add_parser("switching", help="the switching-fault experiment with a trained model")
@@ -95,6 +96,13 @@ def register(commands) -> None:
     loop.add_argument("--zoo", default="",
                       help="comma-separated fault-zoo classes the model does not know, run beside its own (the "
                            "right decision for them is unknown: qbot-lab detect --unknown; default none)")
+    loop.add_argument("--lab-scale", type=float, default=0.0,
+                      help="run the loop on the lab tier, its departures times this (default 0: the model's own "
+                           "tier); pair it with a lab's detectors (--detectors adapted)")
+    loop.add_argument("--detectors", choices=DETECTOR_SETS, default="training",
+                      help="the detector set the novices alarm with: calibrated on the training tier (default), "
+                           "commissioned on healthy runs of the robots or adapted on unlabelled ones (qbot-lab "
+                           "detect --commission / --adapt)")
     loop.add_argument("--no-video", action="store_true", help="skip the example video")
     loop.add_argument("--workers", type=int, default=os.cpu_count() or 1,
                       help="MuJoCo threads here, or Dask workers of a local cluster (default: all cores)")
@@ -249,21 +257,25 @@ def open_set_command(args: argparse.Namespace) -> None:
 
 
 def closed_loop_command(args: argparse.Namespace) -> None:
+    from qbot_lab.config import check_non_negative
     from qbot_lab.data.executors import make_executor
     from qbot_lab.errors import QbotLabError
     from qbot_lab.study.loop_comparison import closed_loop
 
     if args.workers < 1:
         raise QbotLabError(f"--workers must be at least 1, got {args.workers}")
+    check_non_negative("--lab-scale", args.lab_scale)
     engine = make_executor(args.executor, args.workers, args.scheduler) if args.executor == "dask" else None
     closed_loop(args.model, args.out, per_class=args.per_class, seed=args.seed, hold=args.hold,
                 latch=not args.no_latch, threads=args.workers, progress=print, executor=engine,
-                zoo=[name for name in args.zoo.split(",") if name])
+                zoo=[name for name in args.zoo.split(",") if name], lab_scale=args.lab_scale,
+                detectors=args.detectors)
     if not args.no_video:
         from qbot_lab.viz.loop_video import example_video
 
         print("rendering the example video")
-        example_video(args.model, args.seed, args.hold, args.out / "example.mp4", latch=not args.no_latch)
+        example_video(args.model, args.seed, args.hold, args.out / "example.mp4", latch=not args.no_latch,
+                      lab_scale=args.lab_scale, detectors=args.detectors)
     print(f"wrote {args.out}/closed_loop.json, spacing.png" + ("" if args.no_video else ", example.mp4"))
 
 

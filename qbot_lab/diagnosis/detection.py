@@ -37,7 +37,12 @@ from qbot_lab.runs import Run
 __all__ = ["Detector", "statistic", "robot_statistics", "held", "calibrate", "calibrate_unlabelled", "first_alarm",
            "site_decisions", "since_alarm", "diagnose", "score_detection", "format_detection", "plot_roc",
            "healthy_runs", "calibration_runs", "calibrate_methods",
-           "DETECTING", "DEFAULT_RATE", "DEFAULT_HOLD", "check_rate"]
+           "DETECTING", "DETECTOR_SETS", "DEFAULT_RATE", "DEFAULT_HOLD", "check_rate"]
+
+#: The detector sets a model can carry (``qbot-lab detect``), as :meth:`qbot_lab.diagnosis.models.Model.using`
+#: names them: calibrated on healthy training-tier runs, commissioned on healthy runs of the robots, adapted on
+#: unlabelled runs of the robots.
+DETECTOR_SETS = ("training", "commissioned", "adapted")
 
 #: False alarms per hour of platoon operation the threshold is calibrated to, unless told otherwise.
 DEFAULT_RATE = 0.1

@@ -9,6 +9,7 @@ folders of earlier versions), ``aggregate-NNN.json`` (which rollout samples each
 
 from __future__ import annotations
 
+import copy
 import functools
 import json
 from collections.abc import Mapping, Sequence
@@ -16,6 +17,7 @@ from pathlib import Path
 from typing import Any
 
 from qbot_lab.data.platforms import config_from_mapping
+from qbot_lab.diagnosis.detection import DETECTOR_SETS
 from qbot_lab.diagnosis.expert.classifier import TransmissibilityExpert
 from qbot_lab.diagnosis.novice.causal import CheckpointError, Novice
 from qbot_lab.diagnosis.open_set import read_rejectors
@@ -24,8 +26,8 @@ from qbot_lab.diagnosis.scoring import score, score_positions
 from qbot_lab.folders import read_kind
 from qbot_lab.runs import UNLABELLED, Run, fault_member, write_bytes
 
-__all__ = ["Model", "load_model", "check_compatible", "current_keys", "evaluate_model", "experiment_config",
-           "read_expert_file", "write_expert_file", "TrainingLog"]
+__all__ = ["Model", "load_model", "check_compatible", "current_keys", "evaluate_model",
+           "experiment_config", "read_expert_file", "write_expert_file", "TrainingLog"]
 
 #: Table 2 method keys and where each comes from in a model folder.
 METHODS = ("transmissibility", "transmissibility_extended", "novice_d0", "dagger")
@@ -93,6 +95,7 @@ class Model(Mapping):
     >>> model.predict(runs)                                # per run, the DAgger novice's class
     >>> model.decisions(run, "transmissibility_extended")  # per sample, the offline expert's
     >>> stream = model.stream()                            # live: stream.step(v, yaw_rate, seq=seq) per sample
+    >>> lab = model.using("adapted")                       # the same, alarms from the thresholds adapted to a lab
     """
 
     def __init__(self, classifiers: dict[str, Any], config: Any, folder: Path | None = None,
@@ -123,6 +126,21 @@ class Model(Mapping):
     def classes_(self) -> list[str]:
         """The fault classes the model decides between, in its order."""
         return list(self["dagger"].classes_)
+
+    def using(self, detectors: str) -> Model:
+        """This model with the detector set ``detectors`` (one of :data:`DETECTOR_SETS`) in place of the training
+        tier's, for everything that raises alarms (:meth:`stream`, :meth:`diagnose`, :meth:`classify`, the closed
+        loop's drivers); the model itself is left as it is. A set the model lacks is refused."""
+        if detectors not in DETECTOR_SETS:
+            raise CheckpointError(f"unknown detector set {detectors!r}; known: {', '.join(DETECTOR_SETS)}")
+        found = {"training": self.detectors, "commissioned": self.commissioned, "adapted": self.adapted}[detectors]
+        if not found:
+            how = {"training": "qbot-lab detect", "commissioned": "qbot-lab detect --commission DATA",
+                   "adapted": "qbot-lab detect --adapt DATA"}[detectors]
+            raise CheckpointError(f"the model has no {detectors} detectors: calibrate them with {how}")
+        chosen = copy.copy(self)
+        chosen.detectors = dict(found)
+        return chosen
 
     def _method(self, method: str):
         if LEGACY_METHODS.get(method, method) not in self.classifiers:

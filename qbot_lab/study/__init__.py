@@ -6,12 +6,12 @@ takes from here it takes from this package alone (:data:`__all__`), loaded on fi
 May import: every layer below it (core, :mod:`qbot_lab.sim`, :mod:`qbot_lab.cav`, :mod:`qbot_lab.data`,
 :mod:`qbot_lab.loop`, :mod:`qbot_lab.diagnosis`); never :mod:`qbot_lab.viz` or :mod:`qbot_lab.cli`."""
 
-__all__ = ["make_driver"]
+__all__ = ["make_driver", "loop_model"]
 
 
 def __getattr__(name: str):
-    if name == "make_driver":  # the closed loop's drivers, for the example video
-        from qbot_lab.study.loop_comparison import make_driver
+    if name in __all__:  # the closed loop's model, tier and drivers, for the example video
+        from qbot_lab.study import loop_comparison
 
-        return make_driver
+        return getattr(loop_comparison, name)
     raise AttributeError(f"module 'qbot_lab.study' has no attribute {name!r}")

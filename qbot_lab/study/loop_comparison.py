@@ -8,7 +8,7 @@ from __future__ import annotations
 import json
 from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -23,7 +23,7 @@ from qbot_lab.study.open_set import check_zoo
 if TYPE_CHECKING:
     from qbot_lab.diagnosis.models import Model
 
-__all__ = ["DRIVERS", "make_driver", "closed_loop", "plot_spacing"]
+__all__ = ["DRIVERS", "make_driver", "loop_model", "closed_loop", "plot_spacing"]
 
 #: The drivers compared, in order.
 DRIVERS = ("none", "oracle", "novice_d0", "dagger")
@@ -42,29 +42,35 @@ def make_driver(name: str, model: Model, hold: float, latch: bool = True) -> Dri
 
 def closed_loop(model: Path, out: Path, per_class: int = 40, seed: int = 0, hold: float = 2.0, latch: bool = True,
                 threads: int = 2, progress: Callable[[str], None] | None = None, executor=None,
-                zoo: Sequence[str] = ()) -> dict:
+                zoo: Sequence[str] = (), lab_scale: float = 0.0, detectors: str = "training") -> dict:
     """Every class of ``model``, the fault-zoo classes ``zoo`` it does not know (for them the right decision is
     ``unknown``) and healthy runs under each of :data:`DRIVERS`, ``per_class`` held-out runs each; writes
     ``closed_loop.json`` and ``spacing.png`` into ``out``. Each (driver, class) batch runs here on ``threads``
-    MuJoCo threads, or as a task of ``executor`` (:mod:`qbot_lab.data.executors`; the same results),
+    MuJoCo threads, or as a task of ``executor`` (:mod:`qbot_lab.data.executors`; the same results), on the
+    model's tier or the lab tier times ``lab_scale``, the novices alarming with the ``detectors`` set
+    (:func:`loop_model`),
     and is kept in ``out/parts`` as it finishes, so an interrupted call resumes; ``out/asked.json`` holds the
     settings, and a folder asked otherwise is refused."""
     from qbot_lab.data.executors import InlineExecutor
-    from qbot_lab.diagnosis.models import load_model
 
     say = progress or (lambda text: None)
     out, model = Path(out), Path(model)
-    trained = load_model(model)  # its calibrations too: a corrupt one is refused before the folder is claimed
-    config, novice = trained.config, trained["dagger"]
+    # its calibrations too: a corrupt one, or a detector set it lacks, is refused before the folder is claimed
+    trained, config = loop_model(model, lab_scale, detectors)
+    novice = trained["dagger"]
     check_zoo(zoo, novice.classes_, required=False)
     classes, window = [*novice.classes_, *zoo, "none"], novice.params.window  # the healthy runs last
     settings = {"per_class": per_class, "seed": seed, "hold_s": hold, "latch": latch}
-    if zoo:  # a study without zoo classes is asked as before they existed
-        settings["zoo"] = list(zoo)
+    if zoo:  # a study without zoo classes, on the model's tier with its training-tier detectors, is asked as
+        settings["zoo"] = list(zoo)  # before those settings existed
+    if lab_scale:
+        settings["lab_scale"] = float(lab_scale)
+    if detectors != "training":
+        settings["detectors"] = detectors
     asked = {**settings, "model": str(model.resolve())}
     with executor if executor is not None else InlineExecutor() as engine:  # reached before anything is written
-        if claim_folder(out, "asked.json", asked, "closed-loop study", QbotLabError,
-                        differs="another model, per-class count, seed, hold, latch or zoo") is None:
+        differs = "another model, per-class count, seed, hold, latch, zoo, tier or detector set"
+        if claim_folder(out, "asked.json", asked, "closed-loop study", QbotLabError, differs=differs) is None:
             write_bytes(out / "asked.json", json.dumps({"asked": asked}).encode())
         (out / "parts").mkdir(exist_ok=True)
         parts = {(name, label): read_json(out / "parts" / f"{name}-{label}.json") for name in DRIVERS
@@ -88,6 +94,19 @@ def closed_loop(model: Path, out: Path, per_class: int = 40, seed: int = 0, hold
     write_bytes(out / "closed_loop.json", json.dumps(results, indent=1).encode())
     plot_spacing(curves, config.sim.sample_time, out / "spacing.png")
     return results
+
+
+def loop_model(model: Path, lab_scale: float = 0.0, detectors: str = "training") -> tuple[Model, Any]:
+    """The trained ``model`` with the detector set its drivers raise alarms with (:meth:`Model.using`) and the
+    experiment its loop runs: the model's own (its D0's tier), or moved to the lab tier times ``lab_scale``
+    (:func:`qbot_lab.sim.config.lab_tier`), where a lab's adapted or commissioned detectors belong."""
+    from qbot_lab.diagnosis.models import load_model
+    from qbot_lab.sim.config import ExperimentConfig, lab_tier
+
+    trained = load_model(model).using(detectors)
+    if lab_scale and not isinstance(trained.config, ExperimentConfig):
+        raise QbotLabError("only a QBot model's loop has a lab tier (--lab-scale)")
+    return trained, lab_tier(trained.config, lab_scale)
 
 
 def _loop_part(task) -> tuple[str, str, dict]:

@@ -11,15 +11,16 @@ from qbot_lab.runs import fault_member
 __all__ = ["example_video"]
 
 
-def example_video(model: Path, seed: int, hold: float, path: Path, latch: bool = True) -> str:
-    """One motor-fault run (or the model's first fault class) under the DAgger novice of ``model``, written to
+def example_video(model: Path, seed: int, hold: float, path: Path, latch: bool = True, lab_scale: float = 0.0,
+                  detectors: str = "training") -> str:
+    """One motor-fault run (or the model's first fault class) under the DAgger novice of ``model``, on the tier
+    and with the detectors the closed loop ran (:func:`qbot_lab.study.loop_comparison.loop_model`), written to
     ``path``; returns the codec."""
-    from qbot_lab.diagnosis.models import load_model
-    from qbot_lab.study import make_driver
+    from qbot_lab.study import loop_model, make_driver
     from qbot_lab.viz.render import RunRenderer, write_video
 
-    trained = load_model(model)
-    config, classes = trained.config, trained.classes_
+    trained, config = loop_model(model, lab_scale, detectors)
+    classes = trained.classes_
     label = "motor" if "motor" in classes else next(c for c in classes if c != "none")
     driver = make_driver("dagger", trained, hold, latch)
     batch = run_closed_loop(config.replace(fault={"name": label}), loop_seeds(seed, label, 1), driver)
