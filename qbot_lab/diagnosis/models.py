@@ -26,8 +26,8 @@ from qbot_lab.diagnosis.scoring import score, score_positions
 from qbot_lab.folders import read_kind
 from qbot_lab.runs import UNLABELLED, Run, fault_member, write_bytes
 
-__all__ = ["Model", "load_model", "check_compatible", "current_keys", "evaluate_model",
-           "experiment_config", "read_expert_file", "write_expert_file", "TrainingLog"]
+__all__ = ["Model", "load_model", "check_compatible", "current_keys", "evaluate_model", "experiment_config",
+           "read_expert_file", "write_expert_file", "TrainingLog"]
 
 #: Table 2 method keys and where each comes from in a model folder.
 METHODS = ("transmissibility", "transmissibility_extended", "novice_d0", "dagger")
@@ -130,7 +130,8 @@ class Model(Mapping):
     def using(self, detectors: str) -> Model:
         """This model with the detector set ``detectors`` (one of :data:`DETECTOR_SETS`) in place of the training
         tier's, for everything that raises alarms (:meth:`stream`, :meth:`diagnose`, :meth:`classify`, the closed
-        loop's drivers); the model itself is left as it is. A set the model lacks is refused."""
+        loop's drivers); the model itself is left as it is, and the online unknown answer stays the one
+        ``detect --unknown`` calibrated on the training tier's alarms. A set the model lacks is refused."""
         if detectors not in DETECTOR_SETS:
             raise CheckpointError(f"unknown detector set {detectors!r}; known: {', '.join(DETECTOR_SETS)}")
         found = {"training": self.detectors, "commissioned": self.commissioned, "adapted": self.adapted}[detectors]
