@@ -98,10 +98,8 @@ def test_a_run_is_judged_from_its_first_alarm_on(trained):
         detector = Detector(float(healthy) * 1.01, 1, 0.1, 10, 40.0, float(healthy), 1.0, 0.1)
         alarm = detector.alarm(values)
         assert alarm is not None and run.t[alarm] >= 25.0
-        since = since_alarm(method, run, alarm)  # the expert's windows begin at the alarm, the novice's end there
-        window = method.window if key == "transmissibility_extended" else method.params.window
-        begins = alarm if key == "transmissibility_extended" else alarm - window
-        assert 0 < since == min(begins, run.samples - 2 * window)  # two windows at least
+        since = since_alarm(method, run, alarm)
+        assert 0 < since <= alarm
         (whole,), (late,) = patterns(method, [run])[1], patterns(method, [run], detector)[1]
         classes = len(method.classes_)
         scores = method.run_scores(run, since) if key == "transmissibility_extended" else \

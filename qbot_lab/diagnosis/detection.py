@@ -241,17 +241,11 @@ class _Evidence:
 
 
 def since_alarm(classifier: Any, run: Run, alarm: int) -> int:
-    """The sample a detected run is classified from (the windows that begin there or later): the first window
-    whose decision comes at the alarm or after it, so that the healthy stretch before a fault's onset does not
-    enter the class (a delay that begins mid-run looks healthy, not delayed, before it). An offline expert
-    decides at k on the window k .. k + w, so from the alarm on; a causal novice on k - w .. k, so from a window
-    before it, as its online decisions after the alarm are (:class:`~qbot_lab.diagnosis.novice.online.
-    OnlineClassifier`). Earlier only where fewer than two of the classifier's windows follow."""
-    from qbot_lab.diagnosis.expert.classifier import TransmissibilityExpert
-
-    offline = isinstance(classifier, TransmissibilityExpert)
-    window = classifier.window if offline else classifier.params.window
-    return max(0, min(alarm if offline else alarm - window, run.samples - 2 * window))
+    """The sample a detected run is classified from (the windows that begin there or later): its alarm, so that
+    the healthy stretch before a fault's onset does not enter the class (a delay that begins mid-run looks
+    healthy, not delayed, before it); earlier only where fewer than two of the classifier's windows follow."""
+    window = classifier.window if hasattr(classifier, "window") else classifier.params.window
+    return max(0, min(alarm, run.samples - 2 * window))
 
 
 def located_member(robots: np.ndarray) -> int | None:
