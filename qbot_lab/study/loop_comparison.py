@@ -48,9 +48,8 @@ def closed_loop(model: Path, out: Path, per_class: int = 40, seed: int = 0, hold
     ``closed_loop.json`` and ``spacing.png`` into ``out``. Each (driver, class) batch runs here on ``threads``
     MuJoCo threads, or as a task of ``executor`` (:mod:`qbot_lab.data.executors`; the same results), on the
     model's tier or the lab tier times ``lab_scale``, the novices alarming with the ``detectors`` set
-    (:func:`loop_model`),
-    and is kept in ``out/parts`` as it finishes, so an interrupted call resumes; ``out/asked.json`` holds the
-    settings, and a folder asked otherwise is refused."""
+    (:func:`loop_model`), and is kept in ``out/parts`` as it finishes, so an interrupted call resumes;
+    ``out/asked.json`` holds the settings, and a folder asked otherwise is refused."""
     from qbot_lab.data.executors import InlineExecutor
 
     say = progress or (lambda text: None)
