@@ -118,6 +118,9 @@ def test_detect_and_evaluate_report_false_alarms_and_delays(tmp_path, capsys):
                           validation_per_class=1, stride=4)
     model = train(list(Dataset(tmp_path / "d0")), config, tmp_path / "model", tiny)
     assert model.classes_ == ["motor", "fdi", "delay"] and model.log["d0_runs"] == 32
+    assert model.using("training").detectors == {}  # none calibrated yet: no alarms, as the model decides alone
+    with pytest.raises(QbotLabError, match="detect --adapt"):
+        model.using("adapted")
     healthy, faults = tmp_path / "healthy", tmp_path / "faults"
     generate(healthy, DatasetSpec(config, classes=("none",), per_class=12, seed=31))
     generate(faults, DatasetSpec(config.replace(fault={"onset": [10.0, 30.0]}), per_class=3, seed=32))

@@ -283,9 +283,7 @@ def classify_command(args: argparse.Namespace) -> None:
     from qbot_lab.runs import check_writable, write_bytes
 
     out = check_writable(args.out) if args.out else None
-    model = load_model(args.model)
-    if model.detectors or args.detectors != "training":  # without any, the whole run decides (no alarm)
-        model = model.using(args.detectors)
+    model = load_model(args.model).using(args.detectors)
     rows = []
     for folder in args.data:
         dataset = Dataset(folder)

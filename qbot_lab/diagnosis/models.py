@@ -131,14 +131,15 @@ class Model(Mapping):
         """This model with the detector set ``detectors`` (one of :data:`DETECTOR_SETS`) in place of the training
         tier's, for everything that raises alarms (:meth:`stream`, :meth:`diagnose`, :meth:`classify`, the closed
         loop's drivers); the model itself is left as it is, and the online unknown answer stays the one
-        ``detect --unknown`` calibrated on the training tier's alarms. A set the model lacks is refused."""
+        ``detect --unknown`` calibrated on the training tier's alarms. A lab's set the model lacks is refused; the
+        training tier's may be empty (no alarms: runs are decided as a model without ``qbot-lab detect`` decides)."""
         if detectors not in DETECTOR_SETS:
             raise CheckpointError(f"unknown detector set {detectors!r}; known: {', '.join(DETECTOR_SETS)}")
         found = {"training": self.detectors, "commissioned": self.commissioned, "adapted": self.adapted}[detectors]
-        if not found:
-            how = {"training": "qbot-lab detect", "commissioned": "qbot-lab detect --commission DATA",
-                   "adapted": "qbot-lab detect --adapt DATA"}[detectors]
-            raise CheckpointError(f"the model has no {detectors} detectors: calibrate them with {how}")
+        if not found and detectors != "training":
+            option = {"commissioned": "--commission", "adapted": "--adapt"}[detectors]
+            raise CheckpointError(f"the model has no {detectors} detectors: calibrate them with qbot-lab detect "
+                                  f"{option} DATA")
         chosen = copy.copy(self)
         chosen.detectors = dict(found)
         return chosen
