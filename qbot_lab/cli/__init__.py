@@ -7,6 +7,7 @@ from __future__ import annotations
 import argparse
 import sys
 
+from qbot_lab.blas import one_thread
 from qbot_lab.cli import cav, data, diagnosis, recordings, runs, study, viz
 from qbot_lab.cli.args import Parser
 from qbot_lab.errors import QbotLabError
@@ -31,7 +32,8 @@ def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
-        args.handler(args)
+        with one_thread():  # numpy's BLAS: the same bits on any machine (qbot_lab.blas)
+            args.handler(args)
     except QbotLabError as exc:
         print(f"qbot-lab {args.command}: error: {exc}", file=sys.stderr)
         return 2

@@ -16,6 +16,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from qbot_lab.blas import serial
 from qbot_lab.data.metrics import best_lag
 from qbot_lab.errors import QbotLabError
 from qbot_lab.runs import Run
@@ -146,6 +147,7 @@ class FIRTransmissibility:
         skip = min(lag, len(rows))
         return rows[skip:], slice(self.r + skip, run.samples - self.d)
 
+    @serial
     def fit(self, runs: Sequence[Run]) -> FIRTransmissibility:
         """Identify the taps from runs (least squares over all their samples, (5.22)-(5.25)).
 
@@ -176,6 +178,7 @@ class FIRTransmissibility:
         """False: a lag-aware FIR realigns its input inside :meth:`predict`, by the lag its reference shows."""
         return False
 
+    @serial
     def predict(self, run: Run) -> tuple[np.ndarray, slice]:
         """The estimate of the output (NaN outside the valid range) and the valid sample range."""
         if not hasattr(self, "taps_"):

@@ -22,6 +22,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from qbot_lab.blas import serial
 from qbot_lab.diagnosis.operators.fir import check_runs, searched_lags, shift, signal, windowed_norm
 from qbot_lab.errors import QbotLabError, UnstableFitError
 from qbot_lab.runs import Run
@@ -75,6 +76,7 @@ class RationalTransmissibility:
         return np.stack([shift(signal(run, name), lag) if name == self.lag_input else signal(run, name)
                          for name in self.inputs])
 
+    @serial
     def fit(self, runs: Sequence[Run]) -> RationalTransmissibility:
         """Identify A and the B_m on runs at lag 0 (equation-error least squares, accumulated run by run)."""
         check_runs(runs, need=self.length + 1)

@@ -38,19 +38,20 @@ class TrainingJob:
 
 
 def _train(job: TrainingJob, cores: int, messages: Any, alone: Any) -> None:
-    """Worker side: ``job``'s training, torch and BLAS on all ``cores`` until its D0 stage is saved (on half of them
-    for a job that starts from another's) and on half after, its simulations on half, and everything on all of them
-    from the first DAgger epoch that starts once ``alone`` (an event) is set; its lines go to ``messages`` as (name,
-    text), the D0 stage's end as (name, _D0_SAVED)."""
+    """Worker side: ``job``'s training, torch on all ``cores`` until its D0 stage is saved (on half of them for a job
+    that starts from another's) and on half after, its simulations on half, and everything on all of them from the
+    first DAgger epoch that starts once ``alone`` (an event) is set; numpy's BLAS on one thread throughout
+    (:mod:`qbot_lab.blas`); its lines go to ``messages`` as (name, text), the D0 stage's end as (name, _D0_SAVED)."""
     import torch
     from threadpoolctl import threadpool_limits
 
+    from qbot_lab.blas import one_thread
     from qbot_lab.data.dataset import Dataset
     from qbot_lab.diagnosis.training.dagger import start_from, train
 
     def use(count: int) -> int:
         torch.set_num_threads(count)
-        threadpool_limits(count)
+        threadpool_limits(count, user_api="openmp")
         return count
 
     shared = max(1, cores // 2)
@@ -65,9 +66,10 @@ def _train(job: TrainingJob, cores: int, messages: Any, alone: Any) -> None:
     use(cores if job.start_from is None else shared)
     if job.start_from is not None:
         start_from(job.start_from, job.out)
-    train(list(Dataset(job.data)), job.config, job.out, job.settings,
-          progress=lambda text: messages.put((job.name, text)), d0_saved=d0_saved, threads=shared,
-          epoch_threads=epoch_threads)
+    with one_thread():
+        train(list(Dataset(job.data)), job.config, job.out, job.settings,
+              progress=lambda text: messages.put((job.name, text)), d0_saved=d0_saved, threads=shared,
+              epoch_threads=epoch_threads)
 
 
 def train_side_by_side(first: TrainingJob, second: TrainingJob, cores: int, say: Callable[[str], None],
