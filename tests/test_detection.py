@@ -98,7 +98,17 @@ def test_unlabelled_runs_calibrate_on_every_robot_but_the_located_one():
     uneven = calibrate_unlabelled(runs(1.0, 100, faulty=False, robots=(1.6, 1.0)), 0.1)
     fresh = runs(1.0, 100, faulty=False, robots=(1.6, 1.0))
     assert uneven.threshold > max(np.max(held(v[0], 5)) for v in fresh[:50])
-    assert sum(first_alarm(v.max(axis=0), uneven) is not None for v in fresh) <= 1
+    assert sum(uneven.alarm(uneven.watch(v)) is not None for v in fresh) <= 1
+    # each robot alarms at its own threshold: the lower robot's, scaled up to the higher's by its weight
+    assert uneven.weights[0] == 1.0 and 1.3 < uneven.weights[1] < 2.0
+    quiet = fresh[0].copy()
+    quiet[1] *= 1.8  # a fault on the lower robot, under the higher robot's threshold
+    assert first_alarm(quiet.max(axis=0), uneven) is None and uneven.alarm(uneven.watch(quiet)) is not None
+    assert Detector.from_json(uneven.to_json()) == uneven
+    saved = {key: value for key, value in uneven.to_json().items() if key != "weights"}  # an older model's
+    assert Detector.from_json(saved).weights is None
+    with pytest.raises(QbotLabError, match="watches 2 robots"):
+        uneven.watch(quiet[:1])
     with pytest.raises(QbotLabError, match="at least 2 watched robots"):
         calibrate_unlabelled([v[:1] for v in lab], 0.1)
     with pytest.raises(QbotLabError, match="at least 10"):
@@ -193,9 +203,10 @@ def test_the_online_alarm_comes_at_the_sample_the_whole_run_gives(tmp_path, conf
     novice = train(list(Dataset(tmp_path / "d0")), config, tmp_path / "model", tiny)["dagger"]
     (run,) = simulate(config.replace(sim={"duration": 40.0}, fault={"name": "fdi", "onset": 15.0}), [9])
     values = statistic(novice, run)
-    # a threshold the run crosses for a while (a tiny model's calibrated one may never be): the two must agree
-    detector = Detector(float(np.nanpercentile(values, 80)), 5, 0.1, 10, 40.0, 1.0, 1.0, 0.1)
-    expected = detector.alarm(values)
+    # a threshold the run crosses for a while (a tiny model's calibrated one may never be), robot 3 at a lower
+    # threshold of its own (weights): the two must agree
+    detector = Detector(float(np.nanpercentile(values, 80)), 5, 0.1, 10, 40.0, 1.0, 1.0, 0.1, weights=(1.0, 1.5))
+    expected = detector.alarm(statistic(novice, run, detector))
     online = OnlineClassifier(novice, run.robots, detector=detector)
     flags = [online.step(run.v[:, k], run.yaw_rate[:, k], seq=run.msg_seq[:, k]).detected for k in range(run.samples)]
     first = flags.index(True) if True in flags else None

@@ -57,10 +57,12 @@ def check_rate(rate: float) -> float:
     return float(rate)
 
 
-def statistic(classifier: Any, run: Run) -> np.ndarray:
+def statistic(classifier: Any, run: Run, detector: Detector | None = None) -> np.ndarray:
     """Per sample, the largest healthy-operator norm over the robots relative to its healthy level, shape (N,);
-    NaN where no full window ends (the novices' own causal windows; the expert's window ending at the sample)."""
-    return _largest(robot_statistics(classifier, run))
+    NaN where no full window ends (the novices' own causal windows; the expert's window ending at the sample).
+    With a ``detector``, the statistic it watches (:meth:`Detector.watch`)."""
+    robots = robot_statistics(classifier, run)
+    return _largest(robots) if detector is None else detector.watch(robots)
 
 
 def robot_statistics(classifier: Any, run: Run) -> np.ndarray:
@@ -100,7 +102,9 @@ def held(values: np.ndarray, hold: int) -> np.ndarray:
 class Detector:
     """A calibrated alarm: ``threshold`` on the statistic held for ``hold`` samples, set for ``rate`` false alarms
     per hour on ``runs`` healthy runs of ``run_s`` s each, the Gumbel ``location`` and ``scale`` fitted to their
-    maxima, and the ``largest`` of those (the threshold is never below it)."""
+    maxima, and the ``largest`` of those (the threshold is never below it). ``weights``, one per watched robot
+    (None: 1 each), multiply the robots' statistics before the largest is taken (:meth:`watch`): with each the
+    threshold over that robot's own, every robot alarms at its own threshold."""
 
     threshold: float
     hold: int
@@ -110,6 +114,7 @@ class Detector:
     largest: float
     location: float
     scale: float
+    weights: tuple[float, ...] | None = None
 
     def to_json(self) -> dict[str, Any]:
         return asdict(self)
@@ -117,9 +122,21 @@ class Detector:
     @classmethod
     def from_json(cls, data: dict[str, Any]) -> Detector:
         try:
-            return cls(**{key: data[key] for key in cls.__dataclass_fields__})
-        except (KeyError, TypeError) as exc:
+            found = {key: data[key] for key in cls.__dataclass_fields__ if key != "weights"}
+            weights = data.get("weights")  # absent from a model saved before robots had thresholds of their own
+            return cls(**found, weights=None if weights is None else tuple(float(w) for w in weights))
+        except (KeyError, TypeError, ValueError) as exc:
             raise QbotLabError(f"not a saved detector: {exc}") from None
+
+    def watch(self, robots: np.ndarray) -> np.ndarray:
+        """The statistic this detector watches, from the per-robot statistics (robots, N)
+        (:func:`robot_statistics`): per sample, the largest robot's, each multiplied by its weight."""
+        if self.weights is None:
+            return _largest(robots)
+        if len(self.weights) != len(robots):
+            raise QbotLabError(f"this detector watches {len(self.weights)} robots, the statistics are of "
+                               f"{len(robots)}")
+        return _largest(robots * np.asarray(self.weights)[:, None])
 
     def alarm(self, values: np.ndarray) -> int | None:
         """The first sample at which the statistic ``values`` (N,) has stayed above the threshold for ``hold``
@@ -152,8 +169,8 @@ def calibrate_unlabelled(statistics: Sequence[np.ndarray], sample_time: float, r
     healthy level of its own. In each run the robot furthest above its level is set aside as the one a fault may
     enter; every other robot's held maximum is a healthy maximum of that robot. Each robot gets a threshold from
     its own maxima at 1/robots of a run's false-alarm chance (robots differ on another tier, and set aside by the
-    raw largest, the higher robot of a healthy platoon would never be counted), and the detector takes the
-    highest."""
+    raw largest, the higher robot of a healthy platoon would never be counted), and alarms at it: the detector's
+    threshold is the highest, and its weights scale each robot's statistic to it."""
     rate, hold = check_rate(rate), _check_hold(hold)
     robots = {len(s) for s in statistics}
     if len(robots) != 1 or min(robots) < 2:
@@ -171,7 +188,8 @@ def calibrate_unlabelled(statistics: Sequence[np.ndarray], sample_time: float, r
     per_robot = [_fitted(np.array([np.max(held(values[i], hold)) for values, a in zip(statistics, located)
                                    if a != i]), len(level), rate, hold, run_s) for i in range(len(level))]
     chosen = max(per_robot, key=lambda d: d.threshold)
-    return replace(chosen, runs=len(statistics), largest=max(d.largest for d in per_robot))
+    return replace(chosen, runs=len(statistics), largest=max(d.largest for d in per_robot),
+                   weights=tuple(chosen.threshold / d.threshold for d in per_robot))
 
 
 def _check_hold(hold: int) -> int:
@@ -211,11 +229,11 @@ def site_decisions(classifier: Any, run: Run) -> tuple[np.ndarray, np.ndarray]:
 
 class _Evidence:
     """What a classifier computes of one run for detection, each at most once whatever the detectors asking:
-    the statistic, the per-sample sites and the per-run class."""
+    the per-robot statistics, the per-sample sites and the per-run class."""
 
     def __init__(self, classifier: Any, run: Run):
         self.classifier, self.run = classifier, run
-        self.values = statistic(classifier, run)
+        self.robots = robot_statistics(classifier, run)
         self._decided: dict[int, str] = {}
 
     @functools.cached_property
@@ -233,7 +251,7 @@ class _Evidence:
 
     def verdict(self, detector: Detector) -> dict[str, Any]:
         """:func:`diagnose`'s answer for ``detector``."""
-        alarm = detector.alarm(self.values)
+        alarm = detector.alarm(detector.watch(self.robots))
         if alarm is None:
             return {"alarm": None, "alarm_s": None, "class": "healthy", "member": None}
         return {"alarm": alarm, "alarm_s": float(self.run.t[alarm]), "class": self.decided(alarm),
@@ -285,7 +303,7 @@ def score_detection(classifiers: dict[str, Any], detector_sets: dict[str, dict[s
             false, predicted, delays, to_correct, peaks, diagnosed = 0, [], [], [], [], 0
             by_class = {c: [0, labels.count(c)] for c in classes if c in labels}
             for run, facts in zip(runs, evidence[method]):
-                peaks.append(float(np.max(held(facts.values, detector.hold))))
+                peaks.append(float(np.max(held(detector.watch(facts.robots), detector.hold))))
                 verdict = facts.verdict(detector)
                 alarm = verdict["alarm"]
                 predicted.append("none" if alarm is None else verdict["class"])

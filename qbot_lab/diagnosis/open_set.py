@@ -70,7 +70,7 @@ def _pattern(classifier: Any, run: Run, detector: Any = None) -> tuple[str, np.n
     """The decided class and the log residual pattern of one run (from ``detector``'s first alarm on)."""
     from qbot_lab.diagnosis.detection import since_alarm, statistic
 
-    alarm = None if detector is None else detector.alarm(statistic(classifier, run))
+    alarm = None if detector is None else detector.alarm(statistic(classifier, run, detector))
     since = 0 if alarm is None else since_alarm(classifier, run, alarm)  # the windows that begin there or later
     evidence = classifier.evidence(run, since=since)
     return label_of(classifier, evidence), residual_pattern(evidence.scores, evidence.healthy)

@@ -136,6 +136,11 @@ class OnlineClassifier:
         self._detector_rows = np.array([groups.index(d) for d in novice.detectors])
         self._levels = np.asarray(novice.detector_levels_, dtype=float)[:, None]
         self._anomaly = np.zeros((len(self._detector_rows), runs))
+        weights = None if detector is None else detector.weights  # each robot's statistic as the detector sees it
+        if weights is not None and len(weights) != len(self._detector_rows):
+            raise QbotLabError(f"the detector watches {len(weights)} robots, this novice {len(self._detector_rows)}")
+        self._watched = np.ones((len(self._detector_rows), 1)) if weights is None else \
+            np.asarray(weights, dtype=float)[:, None]
         self._class_rows = np.array([[groups.index(Site(c, t)) if Site(c, t) in groups else len(groups)
                                       for t in self._targets] for c in self.classes])
         self._ring = np.zeros((4 * robots, 2 * span, runs), dtype=f32)
@@ -305,7 +310,7 @@ class OnlineClassifier:
         np.take(self._norms, self._detector_rows, axis=0, out=self._anomaly, mode="clip")
         np.divide(self._anomaly, self._levels, out=self._anomaly)
         if self.detector is not None and self._k > self.window:  # a full window ends at this sample
-            above = self._anomaly.max(axis=0) >= self.detector.threshold
+            above = (self._anomaly * self._watched).max(axis=0) >= self.detector.threshold
             self._above = np.where(above, self._above + 1, 0)
             self._alarm = np.where((self._alarm < 0) & (self._above >= self.detector.hold), self._k - 1,
                                    self._alarm)
