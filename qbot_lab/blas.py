@@ -32,6 +32,7 @@ def one_thread() -> Iterator[None]:
     global _depth, _limiter, _controller
     with _lock:
         if _depth == 0:
+            import numpy  # noqa: F401  (its BLAS must be loaded to be found and limited)
             from threadpoolctl import ThreadpoolController
 
             _controller = _controller or ThreadpoolController()

@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import subprocess
+import sys
+
 import numpy as np
 from threadpoolctl import threadpool_info, threadpool_limits
 
@@ -35,3 +38,12 @@ def test_one_thread_nests_and_gives_the_threads_back():
             assert set(_blas_threads()) <= {1}
         assert set(_blas_threads()) <= {1}  # the outer caller is still inside
     assert _blas_threads() == before
+
+
+def test_one_thread_limits_a_blas_loaded_after_the_package():
+    # the command line enters one_thread before any command has imported numpy
+    code = ("import sys\nfrom qbot_lab.blas import one_thread\nassert 'numpy' not in sys.modules\n"
+            "with one_thread():\n    from threadpoolctl import threadpool_info\n"
+            "    print(sorted({i['num_threads'] for i in threadpool_info() if i['user_api'] == 'blas'}))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    assert out.strip() == "[1]"
