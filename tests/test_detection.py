@@ -151,6 +151,8 @@ def test_detect_and_evaluate_report_false_alarms_and_delays(tmp_path, capsys):
     saved = json.loads((tmp_path / "model" / "detection.json").read_text())
     assert set(saved["methods"]) == set(saved["adapted"]) == {"transmissibility_extended", "novice_d0", "dagger"}
     assert saved["calibration"]["adapt"] == str(recorded)
+    assert all(len(d["weights"]) == 2 for d in saved["adapted"].values())  # each robot at its own threshold
+    assert capsys.readouterr().out.count("(per robot: ") == 3
     out = tmp_path / "eval.json"
     roc = tmp_path / "roc.png"
     assert main(["evaluate", "--model", folder, "--data", str(healthy), str(faults), "--out", str(out),

@@ -220,7 +220,9 @@ def detect_command(args: argparse.Namespace) -> None:
     for name, found in (("training tier", detectors), ("commissioned", commissioned or {}),
                         ("adapted", adapted or {})):
         for method, detector in found.items():
-            print(f"{name:>13} {method:<26} threshold {detector.threshold:7.3f}  (healthy maxima: largest "
+            own = "" if detector.weights is None else \
+                f" (per robot: {', '.join(f'{detector.threshold / w:.3f}' for w in detector.weights)})"
+            print(f"{name:>13} {method:<26} threshold {detector.threshold:7.3f}{own}  (healthy maxima: largest "
                   f"{detector.largest:.3f} of {detector.runs}, runs of {detector.run_s:.0f} s)")
     print(f"wrote {args.model / 'detection.json'}: {args.rate:g} false alarms per hour, held {args.hold} samples")
 
