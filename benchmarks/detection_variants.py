@@ -1,7 +1,7 @@
 """Other detection statistics on a finished ``reproduce --detection`` folder: a novice's lab-tier detection, adapted
 on the folder's unlabelled lab runs as ``calibrate_unlabelled`` does, with the statistic's window shortened, and
 as a CUSUM of the per-robot statistic (each robot's relative norm over its healthy level, less a drift, summed and
-floored at 0), against the statistic as it is.
+floored at 0), against the statistic as it is; each robot alarms at its own threshold, as the adapted detectors do.
 
 python benchmarks/detection_variants.py --reproduction R [--method dagger] [--windows 20,30,50] [--drifts 1.2]
 
@@ -35,12 +35,6 @@ def cusum(statistics: np.ndarray, level: np.ndarray, drift: float) -> np.ndarray
     return out
 
 
-def largest(statistics: np.ndarray) -> np.ndarray:
-    """Per sample, the largest robot's statistic (NaN where no robot has a window), as the detectors watch."""
-    filled = np.where(np.isnan(statistics), -np.inf, statistics).max(axis=0)
-    return np.where(np.isneginf(filled), np.nan, filled)
-
-
 def score(name: str, unlabelled, healthy, faulty, onsets, dt: float, hold: int) -> None:
     """One variant's line: calibrated on ``unlabelled`` (per-robot statistics), scored on the others."""
     try:
@@ -48,8 +42,8 @@ def score(name: str, unlabelled, healthy, faulty, onsets, dt: float, hold: int) 
     except QbotLabError as exc:
         print(f"{name:24s} not calibrated: {exc}")
         return
-    false = sum(detector.alarm(largest(s)) is not None for s in healthy)
-    alarms = [detector.alarm(largest(s)) for s in faulty]
+    false = sum(detector.alarm(detector.watch(s)) is not None for s in healthy)
+    alarms = [detector.alarm(detector.watch(s)) for s in faulty]
     delays = np.array([a * dt - onset for a, onset in zip(alarms, onsets) if a is not None])
     early = int(np.sum(delays < 0))
     print(f"{name:24s} threshold {detector.threshold:7.2f}  false alarms {false}/{len(healthy)}  detected "
