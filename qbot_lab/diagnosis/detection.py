@@ -128,15 +128,19 @@ class Detector:
         except (KeyError, TypeError, ValueError) as exc:
             raise QbotLabError(f"not a saved detector: {exc}") from None
 
+    def factors(self, robots: int) -> np.ndarray:
+        """Each of ``robots`` watched robots' weight, shape (robots, 1) (1 each without weights); refused where the
+        detector was calibrated on another number of robots."""
+        if self.weights is None:
+            return np.ones((robots, 1))
+        if len(self.weights) != robots:
+            raise QbotLabError(f"this detector watches {len(self.weights)} robots, the statistics are of {robots}")
+        return np.asarray(self.weights, dtype=float)[:, None]
+
     def watch(self, robots: np.ndarray) -> np.ndarray:
         """The statistic this detector watches, from the per-robot statistics (robots, N)
         (:func:`robot_statistics`): per sample, the largest robot's, each multiplied by its weight."""
-        if self.weights is None:
-            return _largest(robots)
-        if len(self.weights) != len(robots):
-            raise QbotLabError(f"this detector watches {len(self.weights)} robots, the statistics are of "
-                               f"{len(robots)}")
-        return _largest(robots * np.asarray(self.weights)[:, None])
+        return _largest(robots if self.weights is None else robots * self.factors(len(robots)))
 
     def alarm(self, values: np.ndarray) -> int | None:
         """The first sample at which the statistic ``values`` (N,) has stayed above the threshold for ``hold``

@@ -136,11 +136,8 @@ class OnlineClassifier:
         self._detector_rows = np.array([groups.index(d) for d in novice.detectors])
         self._levels = np.asarray(novice.detector_levels_, dtype=float)[:, None]
         self._anomaly = np.zeros((len(self._detector_rows), runs))
-        weights = None if detector is None else detector.weights  # each robot's statistic as the detector sees it
-        if weights is not None and len(weights) != len(self._detector_rows):
-            raise QbotLabError(f"the detector watches {len(weights)} robots, this novice {len(self._detector_rows)}")
-        self._watched = np.ones((len(self._detector_rows), 1)) if weights is None else \
-            np.asarray(weights, dtype=float)[:, None]
+        # each robot's statistic as the detector sees it (its weight)
+        self._watched = None if detector is None else detector.factors(len(self._detector_rows))
         self._class_rows = np.array([[groups.index(Site(c, t)) if Site(c, t) in groups else len(groups)
                                       for t in self._targets] for c in self.classes])
         self._ring = np.zeros((4 * robots, 2 * span, runs), dtype=f32)
