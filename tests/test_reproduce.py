@@ -21,8 +21,7 @@ from qbot_lab.study.reproduce import ReproductionError, Scale, reproduce, scale
 # without the lab-rollout model, which the tiny reproductions of test_reproduce_resume.py train and score
 REDUCED = Scale("reduced", train_per_class=60, test_per_class=10, switching_segment=40.0, ladder_per_class=2,
                 training=TrainingConfig(hidden=(128,) * 4, d0_epochs=4, dagger_epochs=1, rollouts=6,
-                                        retrain_epochs=1, validation_per_class=2, stride=3, search_per_class=40),
-                lab_rollouts=False)
+                                        retrain_epochs=1, validation_per_class=2, stride=3, search_per_class=40))
 METHODS = ("transmissibility", "transmissibility_extended", "novice_d0", "dagger", *BASELINES)
 
 
@@ -213,7 +212,7 @@ def test_presets_are_the_training_files():
     paper = scale("paper")
     assert (paper.train_per_class, paper.test_per_class) == (2000, 40)
     assert (paper.training.dagger_epochs, paper.training.rollouts) == (40, 100)
-    assert scale("quick").lab_rollouts and not paper.lab_rollouts, "the paper scale: the paper's protocol alone"
+    assert not scale("quick").lab_rollouts and not paper.lab_rollouts, "the main model alone unless asked"
 
 
 def test_cli_asks_for_the_lab_rollout_model_or_leaves_it_to_the_scale(tmp_path, monkeypatch):

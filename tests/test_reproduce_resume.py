@@ -21,7 +21,8 @@ pytestmark = pytest.mark.slow  # the fast tier (pytest -m "not slow") leaves the
 
 TINY = Scale("tiny", train_per_class=30, test_per_class=2, switching_segment=15.0,
              training=TrainingConfig(hidden=(16, 16), d0_epochs=1, dagger_epochs=1, rollouts=3, retrain_epochs=1,
-                                     validation_per_class=1, stride=5, search_per_class=10))
+                                     validation_per_class=1, stride=5, search_per_class=10),
+             lab_rollouts=True)
 #: A small suite: the lab tier (shared by the three axes), one harsher lab tier, weaker faults, a lossier radio.
 SUITE = {"lab.scale": (1.0, 2.0), "fault.scale": (1.0, 0.5), "channel.scale": (1.0, 10.0)}
 

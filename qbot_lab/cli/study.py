@@ -56,8 +56,8 @@ def register(commands) -> None:
                             "protocols (qbot-lab open-set); may be added to a finished reproduction")
     repro.add_argument("--lab-rollouts", action=argparse.BooleanOptionalAction, default=None,
                        help="train the second model, whose DAgger rollouts come from the lab tier (this project's "
-                            "addition, not the paper's; it doubles DAgger's rollouts); default: yes at the quick "
-                            "scale, no at the paper scale; a later call with it adds it to the same folder")
+                            "addition, not the paper's; it doubles DAgger's rollouts and training; default: no); a "
+                            "later call with it adds it to the same folder")
 
     sweep = commands.add_parser("sweep", help="every method of Table 2 along one difficulty axis (resumable)")
     sweep.add_argument("--model", type=Path, required=True, help="trained model folder (qbot-lab train)")

@@ -13,9 +13,8 @@ protocols:
 
 A second model, trained the same way but with DAgger's rollouts from the lab tier alone (``rollout_tier =
 "lab"``), shows what the rollouts' tier does; its novices before and after DAgger are scored under both protocols
-too. It is this project's addition, not the paper's, and it doubles DAgger's rollouts: the quick scale trains it
-unless told not to, the paper scale only when asked (``lab_rollouts``), and a later call that asks for it adds it
-to the same folder.
+too. It is this project's addition, not the paper's, and it doubles DAgger's rollouts and training: either scale
+trains it only when asked (``lab_rollouts``), and a later call that asks for it adds it to the same folder.
 
 One call runs every stage in turn, each reading the previous stages' files, and records each stage as it
 finishes, so an interrupted reproduction resumes from the first unfinished stage (and the dataset and training
@@ -27,7 +26,7 @@ stages resume inside themselves)::
     DIR/model/               experts, novice before and after DAgger, DAgger log and plot (qbot-lab train)
     DIR/model_lab/           the same with DAgger's rollouts from the lab tier alone (it starts from model/'s D0 stage;
                              with two workers or more, both train at once: diagnosis/training/side_by_side.py); made
-                             only with lab_rollouts (by default at the quick scale)
+                             only with lab_rollouts
     DIR/evaluation.json      per protocol: every method's per-class k/n, confusion, per-run decisions and norms
     DIR/switching/           the switching-fault run, its online decisions and Fig. 10
     DIR/figures/             Figs. 8, 9, 11, 12, confusion matrices, DAgger progress, the transfer's cost
@@ -94,19 +93,19 @@ class Scale:
     training: TrainingConfig = field(default_factory=TrainingConfig)
     switching_segment: float = 90.0
     ladder_per_class: int = 20
-    lab_rollouts: bool = True
+    lab_rollouts: bool = False
 
 
 def scale(name: str) -> Scale:
-    """``quick`` (D0 of 100 runs per class, ``training/quick.toml``, both models) or ``paper`` (the paper's D0 of
-    2000 runs per class, K_e = 40 x K_r = 100, the paper's protocol alone unless the lab-rollout model is asked
-    for); what each takes is in ``docs/benchmarks.md``."""
+    """``quick`` (D0 of 100 runs per class, ``training/quick.toml``) or ``paper`` (the paper's D0 of 2000 runs per
+    class, K_e = 40 x K_r = 100), each the main model alone unless the lab-rollout model is asked for; what each
+    takes is in ``docs/benchmarks.md``."""
     from qbot_lab.paths import training_preset
 
     sizes = {"quick": 100, "paper": 2000}
     if name not in sizes:
         raise ReproductionError(f"unknown scale {name!r}; known: {', '.join(SCALES)}")
-    return Scale(name, sizes[name], training=load_training_config(training_preset(name)), lab_rollouts=name == "quick")
+    return Scale(name, sizes[name], training=load_training_config(training_preset(name)))
 
 
 _named = scale  # for reproduce(), whose argument of that name may be a scale's name
