@@ -4,7 +4,7 @@
 
 The quick preset's validation runs come from the design tier, where every round scores 100 %, so they cannot
 choose a round. Runs of the rollouts' (randomised) tier can, without a label: the expert names each from its
-measured speeds, as it labels DAgger's rollouts. For each seed folder of a finished ``qbot-lab robustness`` suite,
+measured speeds, as it labels DAgger's rollouts. For each seed a ``qbot-lab robustness`` suite has finished,
 every candidate (the D0 novice, each round's networks, the final DAgger novice) is run on ``--per-class`` fresh
 runs a class of that tier (seeds of their own, never a dataset's nor a rollout's) and its agreement with the
 expert measured: the share of runs whose class both name, and of samples whose decisions agree. The
@@ -61,19 +61,20 @@ def accuracy(novice: Novice, runs) -> float:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--suite", type=Path, required=True, help="a finished qbot-lab robustness folder")
+    parser.add_argument("--suite", type=Path, required=True, help="a qbot-lab robustness folder")
     parser.add_argument("--per-class", type=int, default=20, help="selection runs per class (default 20)")
-    parser.add_argument("--seeds", default=None, help="the suite's training seeds, comma-separated (default all)")
+    parser.add_argument("--seeds", default=None, help="training seeds the suite has finished, comma-separated "
+                        "(default: all it has)")
     parser.add_argument("--threads", type=int, default=2, help="MuJoCo threads of the selection runs (default 2)")
     parser.add_argument("--out", type=Path, required=True)
     args = parser.parse_args()
     try:
         suite = json.loads((args.suite / "robustness.json").read_text())
-        seeds = suite["asked"]["seeds"] if args.seeds is None else [int(s) for s in args.seeds.split(",")]
+        seeds = suite["seeds_done"] if args.seeds is None else [int(s) for s in args.seeds.split(",")]
     except (OSError, json.JSONDecodeError, ValueError, KeyError) as exc:
         sys.exit(f"error: {exc}")
-    if not suite.get("complete") or args.per_class < 1 or not set(seeds) <= set(suite["asked"]["seeds"]):
-        sys.exit("error: the suite must be finished, --per-class at least 1 and every seed one of the suite's")
+    if args.per_class < 1 or not set(seeds) <= set(suite["seeds_done"]):
+        sys.exit("error: --per-class must be at least 1 and every seed one the suite has finished")
     points = [list(Dataset(args.suite / point["dataset"])) for point in suite["points"]]
     names = [" / ".join(point["at"]) for point in suite["points"]] + ["Table 2, lab tier"]
     figures: dict = {"suite": str(args.suite), "per_class": args.per_class, "points": names, "seeds": {}}
