@@ -318,6 +318,25 @@ def test_the_final_novice_can_be_the_mean_of_the_last_rounds_networks(trained, c
         TrainingConfig(average_rounds=0)
 
 
+def test_each_dagger_round_retrains_at_the_decayed_learning_rate(trained, config, tmp_path, monkeypatch):
+    from qbot_lab.diagnosis.training.dagger import start_from
+
+    root, d0, _ = trained
+    start_from(root / "model", tmp_path / "model")
+    asked, partial_fit = [], Novice.partial_fit
+
+    def recorded(self, *args, **kwargs):
+        asked.append(kwargs["lr"])
+        return partial_fit(self, *args, **kwargs)
+
+    monkeypatch.setattr(Novice, "partial_fit", recorded)
+    train(d0, config, tmp_path / "model", dataclasses.replace(TINY, dagger_epochs=2, lr_decay=0.5))
+    assert asked == [TINY.lr * 0.5, TINY.lr * 0.25]
+    for bad in (0.0, 1.5, float("nan"), True):
+        with pytest.raises(QbotLabError, match="lr_decay"):
+            TrainingConfig(lr_decay=bad)
+
+
 def test_a_delay_too_short_for_the_lag_search_is_named_by_the_late_link_offline_and_online(trained, config):
     from qbot_lab.diagnosis.models import load_model
     from qbot_lab.diagnosis.operators.holds import late_links

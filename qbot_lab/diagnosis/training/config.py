@@ -67,6 +67,11 @@ class TrainingConfig:
         then fitted on all of D0): the search fits dozens of candidate experts, so its cost would grow with D0.
     batch, lr : int, float
         Minibatch size and Adam learning rate.
+    lr_decay : float
+        DAgger round e retrains at ``lr * lr_decay**e`` (1: every round at ``lr``). Each round's retraining
+        starts a fresh Adam, whose first steps are of about ``lr`` whatever the networks have learnt, so the
+        rounds' networks move apart by more than the expert's margins on weak faults; a decay makes the later
+        rounds refine what the earlier ones learnt.
     beta : float
         Initial chance that the expert labels a sample regardless of agreement; decays as beta * decay^epoch.
     beta_decay : float
@@ -117,6 +122,7 @@ class TrainingConfig:
     search_per_class: int = 100
     batch: int = 256
     lr: float = 1e-3
+    lr_decay: float = 1.0
     beta: float = 0.0
     beta_decay: float = 0.5
     seed: int = 0
@@ -151,6 +157,9 @@ class TrainingConfig:
         check_bool("training.linear", self.linear)
         if not (0.0 <= self.beta <= 1.0 and 0.0 <= self.beta_decay <= 1.0) or not 0 < self.lr < 1:
             raise QbotLabError("training.beta and beta_decay must lie in [0, 1], lr in (0, 1)")
+        if isinstance(self.lr_decay, bool) or not isinstance(self.lr_decay, (int, float)) \
+                or not 0 < self.lr_decay <= 1:
+            raise QbotLabError(f"training.lr_decay must lie in (0, 1], got {self.lr_decay!r}")
 
     @classmethod
     def preset(cls, name: str) -> TrainingConfig:

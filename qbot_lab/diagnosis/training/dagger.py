@@ -327,8 +327,8 @@ class DaggerRounds:
             s.xa, s.ya = np.concatenate([s.xa, xn], axis=1), np.concatenate([s.ya, yn], axis=1)
             x, y = retraining_set(s.x0, s.y0, s.xa, s.ya, xn.shape[1], settings.replay,
                                   np.random.default_rng([settings.seed, 13, epoch]))
-            losses = novice.partial_fit(x, y, epochs=settings.retrain_epochs, batch=settings.batch, lr=settings.lr,
-                                        seed=settings.seed + epoch).losses_
+            losses = novice.partial_fit(x, y, epochs=settings.retrain_epochs, batch=settings.batch,
+                                        lr=settings.lr * settings.lr_decay**epoch, seed=settings.seed + epoch).losses_
         updates = len(novice.specs) * x.shape[1] * settings.retrain_epochs
         with watch("calibration"):
             novice.calibrate(s.calibration)
