@@ -7,7 +7,7 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
-from qbot_lab.config import check_bool, from_mapping, read_toml
+from qbot_lab.config import check_bool, check_positive, from_mapping, read_toml
 from qbot_lab.errors import QbotLabError
 
 __all__ = ["TrainingConfig", "ROLLOUT_TIERS", "MIXED_LAB_SCALES", "YAW_SIGNALS", "load_training_config",
@@ -157,8 +157,8 @@ class TrainingConfig:
         check_bool("training.linear", self.linear)
         if not (0.0 <= self.beta <= 1.0 and 0.0 <= self.beta_decay <= 1.0) or not 0 < self.lr < 1:
             raise QbotLabError("training.beta and beta_decay must lie in [0, 1], lr in (0, 1)")
-        if isinstance(self.lr_decay, bool) or not isinstance(self.lr_decay, (int, float)) \
-                or not 0 < self.lr_decay <= 1:
+        check_positive("training.lr_decay", self.lr_decay)
+        if self.lr_decay > 1:
             raise QbotLabError(f"training.lr_decay must lie in (0, 1], got {self.lr_decay!r}")
 
     @classmethod
