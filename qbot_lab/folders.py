@@ -11,7 +11,7 @@ from typing import Any
 
 from qbot_lab.errors import QbotLabError
 
-__all__ = ["claim_folder", "read_json", "read_kind", "as_json"]
+__all__ = ["claim_folder", "with_defaults", "read_json", "read_kind", "as_json"]
 
 
 def as_json(value: Any) -> Any:
@@ -44,13 +44,23 @@ def read_kind(path: Path, kind: str, parse: Callable[[dict], Any], what: str,
         raise error(f"{path} is not {what} (corrupt, or lacks {exc})") from None
 
 
+def with_defaults(saved: Any, defaults: Any) -> Any:
+    """``saved`` with every key of ``defaults`` (nested mappings, placed as in ``saved``) that it lacks added at its
+    default: a job saved before a setting existed ran as that setting's default runs."""
+    if not isinstance(saved, dict) or not isinstance(defaults, dict):
+        return saved
+    filled = {key: with_defaults(value, defaults.get(key)) for key, value in saved.items()}
+    return {**{key: value for key, value in defaults.items() if key not in saved}, **filled}
+
+
 def claim_folder(out: Path, marker: str, asked: Any, kind: str, error: type[QbotLabError] = QbotLabError,
-                 key: str | None = "asked", differs: str = "") -> Any | None:
+                 key: str | None = "asked", differs: str = "", defaults: Any = None) -> Any | None:
     """Make ``out`` the folder of the job ``asked`` (a JSON value): returns what ``out/marker`` holds where the same
     job was begun there (to resume), or None for a new job (``out`` created, empty or absent before).
 
-    ``marker`` holds ``asked`` under ``key`` (or is ``asked`` itself, with ``key`` None). Refused with ``error``: a
-    marker that asked otherwise (``differs`` says how), an unreadable one, and a non-empty folder without one."""
+    ``marker`` holds ``asked`` under ``key`` (or is ``asked`` itself, with ``key`` None); a key it lacks that
+    ``defaults`` holds (:func:`with_defaults`) reads as that default. Refused with ``error``: a marker that asked
+    otherwise (``differs`` says how), an unreadable one, and a non-empty folder without one."""
     out = Path(out)
     path = out / marker
     if path.exists():
@@ -62,7 +72,7 @@ def claim_folder(out: Path, marker: str, asked: Any, kind: str, error: type[Qbot
             earlier = saved if key is None else saved[key]
         except (KeyError, TypeError):
             raise error(f"{path} is unreadable (no {key!r}); choose another --out") from None
-        if earlier != as_json(asked):
+        if with_defaults(earlier, as_json(defaults)) != as_json(asked):
             raise error(f"{out} holds a {kind} asked otherwise{f' ({differs})' if differs else ''}; "
                         "choose another --out")
         return saved

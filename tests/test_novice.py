@@ -165,6 +165,30 @@ def test_resume_continues_from_the_last_epoch(trained, config):
     assert {"accuracy", "sample_agreement"} <= set(log["epochs"][3]["validation"])
 
 
+def test_resuming_with_other_settings_is_refused_but_a_later_field_at_its_default_is_not(trained, config, tmp_path):
+    import shutil
+
+    root, d0, _ = trained
+    before = {p.name: p.read_bytes() for p in (root / "model").iterdir() if p.is_file()}
+    for changed, named in ((dict(hidden=(16, 16)), "hidden"), (dict(rollouts=4), "rollouts"),
+                           (dict(lr_decay=0.5, seed=1), "lr_decay, seed")):
+        with pytest.raises(QbotLabError, match=rf"other settings \({named}\)"):
+            train(d0, config, root / "model", dataclasses.replace(TINY, **changed))
+    assert {p.name: p.read_bytes() for p in (root / "model").iterdir() if p.is_file()} == before, "nothing written"
+    # a folder of a version before training.lr_decay: its log lacks the field, which ran at its default
+    old = shutil.copytree(root / "model", tmp_path / "old")
+    saved = json.loads((old / "log.json").read_text())
+    saved["settings"].pop("lr_decay")
+    saved["epochs"] = saved["epochs"][:1]  # interrupted after the D0 stage
+    (old / "log.json").write_text(json.dumps(saved))
+    messages = []
+    train(d0, config, old, dataclasses.replace(TINY, rollout_tier="mixed"), progress=messages.append)
+    assert "resuming after epoch 0" in messages  # only the D0 stage's settings count before a round is done
+    (old / "log.json").write_text("{not json")
+    with pytest.raises(QbotLabError, match="log.json is unreadable"):
+        train(d0, config, old, TINY)
+
+
 def test_evaluate_scores_all_four_methods(trained):
     root, d0, _ = trained
     results = evaluate_model(root / "model", d0[:6])

@@ -118,6 +118,10 @@ def test_the_robustness_suite_scores_each_seeds_models_on_shared_points(suite, m
 
     monkeypatch.setattr("qbot_lab.study.reproduce.reproduce", again)
     assert robustness(out, [0], TINY, per_class=2, seed=3, workers=1, suite=SUITE)["scores"] == result["scores"]
+    saved = json.loads((out / "robustness.json").read_text())  # a suite begun before training.lr_decay existed:
+    del saved["asked"]["scale"]["training"]["lr_decay"]  # it ran at the default, as TINY asks, so it resumes
+    (out / "robustness.json").write_text(json.dumps(saved))
+    assert robustness(out, [0], TINY, per_class=2, seed=3, workers=1, suite=SUITE)["scores"] == result["scores"]
     with pytest.raises(QbotLabError, match="asked otherwise"):
         robustness(out, [0, 1], TINY, per_class=2, seed=3, workers=1, suite=SUITE)
 

@@ -23,7 +23,8 @@ from qbot_lab.diagnosis.novice.causal import CheckpointError, Novice
 from qbot_lab.diagnosis.open_set import read_rejectors
 from qbot_lab.diagnosis.pattern import label_of
 from qbot_lab.diagnosis.scoring import score, score_positions
-from qbot_lab.folders import read_kind
+from qbot_lab.errors import QbotLabError
+from qbot_lab.folders import read_json, read_kind
 from qbot_lab.runs import UNLABELLED, Run, fault_member, write_bytes
 
 __all__ = ["Model", "load_model", "check_compatible", "current_keys", "evaluate_model", "experiment_config",
@@ -54,7 +55,9 @@ class TrainingLog:
 
     def __init__(self, path: Path):
         self.path = Path(path)
-        saved = json.loads(self.path.read_text()) if self.path.exists() else {"epochs": []}
+        saved = read_json(self.path) if self.path.exists() else {"epochs": []}
+        if not isinstance(saved, dict) or not isinstance(saved.get("epochs"), list):
+            raise QbotLabError(f"{self.path} is not a training log (no epochs); choose another --out")
         self.entries: list[dict[str, Any]] = saved.pop("epochs")
         self.header: dict[str, Any] = saved
 

@@ -65,7 +65,7 @@ def platoons(out: Path, members: Sequence[int], seeds: Sequence[int], scale=None
     from dataclasses import asdict
 
     from qbot_lab.sim.config import MAX_ROBOTS
-    from qbot_lab.study.reproduce import reproduce
+    from qbot_lab.study.reproduce import reproduce, scale_defaults
     from qbot_lab.study.reproduce import scale as named
 
     out, say = Path(out), say or (lambda text: None)
@@ -77,7 +77,7 @@ def platoons(out: Path, members: Sequence[int], seeds: Sequence[int], scale=None
     scale = scale if scale is not None else named("quick")
     asked = as_json({"scale": asdict(scale), "lab_rollouts": lab_rollouts})
     saved = claim_folder(out, _FILE, asked, "platoon-size study", PlatoonsError,
-                         differs="another scale or lab-rollout choice")
+                         differs="another scale or lab-rollout choice", defaults=scale_defaults())
     runs: dict[str, dict[str, Any]] = {} if saved is None else dict(saved["runs"])
     _save(out, asked, runs, members)  # the folder is this study's from now on: an interrupted first size resumes
     start = time.perf_counter()

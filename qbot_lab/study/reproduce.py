@@ -111,13 +111,20 @@ def scale(name: str) -> Scale:
 _named = scale  # for reproduce(), whose argument of that name may be a scale's name
 
 
+def scale_defaults() -> dict[str, Any]:
+    """What a folder's saved ``scale`` lacking a later training setting ran with: that setting's default (the
+    ``defaults`` of :func:`~qbot_lab.folders.claim_folder` for the jobs that keep a :class:`Scale`)."""
+    return {"scale": {"training": asdict(TrainingConfig())}}
+
+
 class _Stages:
     """``DIR/stages.json``: the reproduction asked for and the stages finished (atomically rewritten)."""
 
     def __init__(self, out: Path, wanted: dict[str, Any]):
         self.path = out / _STATE
         saved = claim_folder(out, _STATE, wanted, "reproduction", ReproductionError,
-                             differs="other settings: another scale, seed, protocol or configuration")
+                             differs="other settings: another scale, seed, protocol or configuration",
+                             defaults=scale_defaults())
         try:
             self.done = {} if saved is None else dict(saved["done"])
         except (KeyError, TypeError, ValueError):

@@ -106,6 +106,7 @@ def robustness(out: Path, seeds: Sequence[int], scale=None, per_class: int = 20,
     from qbot_lab.sim.config import ExperimentConfig
     from qbot_lab.study.reproduce import reproduce
     from qbot_lab.study.reproduce import scale as named
+    from qbot_lab.study.reproduce import scale_defaults
     from qbot_lab.study.sweep import dataset_seed
 
     out, say = Path(out), say or (lambda text: None)
@@ -125,7 +126,7 @@ def robustness(out: Path, seeds: Sequence[int], scale=None, per_class: int = 20,
     asked = as_json({"seeds": list(seeds), "scale": asdict(scale), "per_class": per_class, "seed": seed,
                      "suite": {k: list(v) for k, v in suite.items()}, "methods": methods})
     saved = claim_folder(out, _FILE, asked, "robustness suite", RobustnessError,
-                         differs="other seeds, training, points or sizes")
+                         differs="other seeds, training, points or sizes", defaults=scale_defaults())
     state = {"scores": {}, "table2": {}} if saved is None else {"scores": saved["scores"], "table2": saved["table2"]}
     _save(out, asked, state, where, specs)  # the folder is the suite's from now on: an interrupted first point resumes
     start = time.perf_counter()

@@ -4,14 +4,14 @@ from __future__ import annotations
 
 import contextlib
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 from pathlib import Path
 
 from qbot_lab.config import check_bool, check_positive, from_mapping, read_toml
-from qbot_lab.errors import QbotLabError
+from qbot_lab.errors import ConfigError, QbotLabError
 
 __all__ = ["TrainingConfig", "ROLLOUT_TIERS", "MIXED_LAB_SCALES", "YAW_SIGNALS", "load_training_config",
-           "BetaSchedule", "rollout_config", "Stopwatch"]
+           "resume_conflicts", "BetaSchedule", "rollout_config", "Stopwatch"]
 
 #: Where DAgger's rollouts may come from.
 ROLLOUT_TIERS = ("design", "lab", "mixed")
@@ -186,6 +186,26 @@ def load_training_config(path: Path | str | None) -> TrainingConfig:
     if unknown:
         raise QbotLabError(f"unknown table(s) {sorted(unknown)} in {path}; expected [training]")
     return from_mapping(values.get("training", {}), TrainingConfig, "training.")
+
+
+#: The settings a training may change when it resumes in a folder: how many DAgger rounds, how often they are scored.
+RESUME_FREE = ("dagger_epochs", "validate_every")
+#: The settings of the D0 stage (its experts, samples, D0 novice and its validation): all that a folder holding
+#: no DAgger round must share with a training resumed in it (a lab-rollout model starts from another's D0 stage).
+D0_STAGE = ("history", "older", "older_step", "hidden", "linear", "window", "stride", "d0_epochs",
+            "validation_per_class", "search_per_class", "batch", "lr", "seed", "yaw")
+
+
+def resume_conflicts(saved: dict, settings: TrainingConfig, rounds: bool) -> list[str]:
+    """The names of the settings ``settings`` changes from ``saved`` (a training log's ``settings``) where resuming
+    with them would mix two trainings in one model: those of the D0 stage, and once a DAgger round is finished
+    (``rounds``) every other but :data:`RESUME_FREE`. A setting ``saved`` lacks (added later) ran at its default."""
+    try:
+        earlier = from_mapping(saved, TrainingConfig, "training.")
+    except ConfigError as exc:
+        raise QbotLabError(f"the folder's training settings are not this version's ({exc})") from None
+    names = [f.name for f in fields(TrainingConfig) if f.name not in RESUME_FREE] if rounds else D0_STAGE
+    return [name for name in names if getattr(earlier, name) != getattr(settings, name)]
 
 
 def rollout_config(config, settings: TrainingConfig):

@@ -34,7 +34,8 @@ from qbot_lab.diagnosis.novice.causal import Novice, NoviceParams, operator_spec
 from qbot_lab.diagnosis.scoring import decide, score
 from qbot_lab.diagnosis.training.rollouts import (disagreement, expert_decisions, record_aggregate,
                                                   replay_aggregate, rollouts, training_samples)
-from qbot_lab.diagnosis.training.config import YAW_SIGNALS, BetaSchedule, Stopwatch, TrainingConfig, rollout_config
+from qbot_lab.diagnosis.training.config import (YAW_SIGNALS, BetaSchedule, Stopwatch, TrainingConfig,
+                                                resume_conflicts, rollout_config)
 from qbot_lab.errors import QbotLabError
 from qbot_lab.runs import Run, write_bytes
 
@@ -162,6 +163,12 @@ class DaggerTrainer:
         params = self.params
         log = TrainingLog(out / "log.json")
         done = [e["epoch"] for e in log.entries]
+        if done and not isinstance(log.header.get("settings"), dict):
+            raise QbotLabError(f"{out / 'log.json'} records no training settings; choose another --out")
+        changed = resume_conflicts(log.header["settings"], settings, max(done) > 0) if done else []
+        if changed:
+            raise QbotLabError(f"{out} holds a training with other settings ({', '.join(changed)}); resume it with "
+                               "its own, or choose another --out")
         resuming = 0 in done and (out / "novice_d0.pt").exists() and "expert_orders" in log.header
         if resuming:  # the D0 stage's experts as it saved them (fitting them again gives the same)
             saved = read_expert_file(out)
