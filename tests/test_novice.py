@@ -115,13 +115,42 @@ def test_a_linear_path_extrapolates_where_tanh_layers_flatten():
     assert errors[1] < 0.25 * errors[0]
 
 
+def test_a_linear_path_holds_an_inverse_relation_and_training_leaves_it_as_fitted():
+    from scipy.signal import lfilter
+
+    from qbot_lab.diagnosis.novice.networks import EnsembleMLP
+
+    # a smooth input (a double pole at 0.95, as a car's speed) and the inverse filter of it as the target: the
+    # backward relation of the CAV platoon's detectors, which lives in the inputs' nearly collinear directions
+    noise = np.random.default_rng(0).standard_normal(6000)
+    u = lfilter([1.0], [1.0, -1.9, 0.9025], noise)
+    x = np.lib.stride_tricks.sliding_window_view(u, 12)[:, ::-1][None].copy()  # newest first
+    y = (x[0, :, 0] - 1.9 * x[0, :, 1] + 0.9025 * x[0, :, 2])[None]
+    net = EnsembleMLP(1, 12, (16, 16), seed=1, linear=True)
+    net.set_scaling(x[:, :4000], y[:, :4000])
+    fitted = net.linear.detach().clone()
+    def error():
+        return np.sqrt(np.mean((net.predict(x[:, 4000:])[0] - y[0, 4000:]) ** 2)) / y.std()
+
+    assert error() < 1e-3, "the layers start from adding nothing to the least-squares map"
+    net.fit(x[:, :4000], y[:, :4000], epochs=2, batch=128, lr=1e-3, seed=2)
+    assert torch.equal(net.linear, fitted) and error() < 1e-2
+
+
 def test_a_linear_path_streams_online_as_offline_and_survives_its_checkpoint(trained, tmp_path):
     root, d0, _ = trained
     linear = _linear_novice(trained)
     run = d0[5]
     online = OnlineClassifier(linear, run.robots)
-    streamed = [online.step(run.v[:, k], run.yaw_rate[:, k], run.gyro[:, k]).index for k in range(run.samples)]
-    assert np.array_equal(streamed, linear.decisions(run))
+    steps = [online.step(run.v[:, k], run.yaw_rate[:, k], run.gyro[:, k]) for k in range(run.samples)]
+    online, offline = np.stack([s.norms for s in steps], axis=1), linear.class_norms(run)
+    # at rest (the first sample) the scaled inputs are -mean/std, whose product with a large least-squares
+    # coefficient (QBot's encoder channels are nearly collinear) cancels to rounding: the offline path's float32
+    # leaves up to 1e-3 m/s there, the online path's folded float64 constant less, and their near-zero norms tie
+    # either way; from the next sample on, both paths give the same norms and decisions
+    assert np.abs(online[:, 0]).max() < 1e-3 and np.abs(offline[:, 0]).max() < 1e-3
+    assert np.allclose(online[:, 1:], offline[:, 1:], rtol=1e-4, atol=1e-6)
+    assert np.array_equal([s.index for s in steps][1:], linear.decisions(run)[1:])
     linear.save(tmp_path, "novice")
     back = Novice.load(tmp_path, "novice")
     meta = back.checkpoint_

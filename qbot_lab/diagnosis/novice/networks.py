@@ -13,7 +13,13 @@ import numpy as np
 import torch
 from torch import nn
 
-__all__ = ["EnsembleMLP"]
+__all__ = ["EnsembleMLP", "LINEAR_RIDGE"]
+
+#: The linear path's ridge, relative to the samples, in scaled units. An inverse relation (the CAV platoon's
+#: backward detectors: a car's predecessor's speed from its own, a differentiating filter) lives in the small
+#: directions of the inputs' Gram matrix, which neighbouring samples of a smooth speed make nearly collinear: a
+#: ridge of 1e-3 left 0.77 m/s rms of vehicle 2's detector estimate unexplained (1e-5: 0.10; 1e-8: 0.005).
+LINEAR_RIDGE = 1e-8
 
 
 def _tanh_of_doubled(doubled: torch.Tensor) -> torch.Tensor:
@@ -62,8 +68,11 @@ class EnsembleMLP(nn.Module):
         Seed of the initial weights.
     linear : bool
         Add a linear path from each network's scaled inputs to its scaled output, fitted by least squares in
-        :meth:`set_scaling`: the layers then learn what a linear map leaves, and an estimate extrapolates
-        linearly where the inputs leave the training data's range (tanh layers flatten there).
+        :meth:`set_scaling` and kept so (training leaves it): the layers, whose output starts at zero, learn what
+        the linear map leaves, and an estimate extrapolates linearly where the inputs leave the training data's
+        range (tanh layers flatten there). Trained with randomly started layers, two CAV networks with the same
+        target ended 0.003 and 0.5-0.7 m/s rms off it on a held-out run; kept, with the layers at zero, both
+        0.002-0.008.
     """
 
     def __init__(self, networks: int, features: int, hidden: Sequence[int], seed: int = 0, linear: bool = False):
@@ -77,7 +86,10 @@ class EnsembleMLP(nn.Module):
             self.weights.append(nn.Parameter((torch.rand(networks, fan_in, fan_out, generator=generator,
                                                          dtype=torch.float32) * 2 - 1) * bound))
             self.biases.append(nn.Parameter(torch.zeros(networks, 1, fan_out, dtype=torch.float32)))
-        self.linear = nn.Parameter(torch.zeros(networks, features, 1, dtype=torch.float32)) if linear else None
+        self.linear = None
+        if linear:  # the least-squares map is kept as fitted, and the layers start from adding nothing to it
+            self.linear = nn.Parameter(torch.zeros(networks, features, 1, dtype=torch.float32), requires_grad=False)
+            self.weights[-1].data.zero_()
         for name, shape in (("x_mean", (networks, 1, features)), ("x_std", (networks, 1, features)),
                             ("y_mean", (networks, 1, 1)), ("y_std", (networks, 1, 1))):
             self.register_buffer(name, torch.zeros(shape, dtype=torch.float32) if "mean" in name
@@ -108,10 +120,10 @@ class EnsembleMLP(nn.Module):
             self.x_std[g, 0] = torch.from_numpy(np.maximum(xs.std(axis=0), 1e-6).astype(np.float32))
             self.y_mean[g, 0, 0] = float(ys.mean())
             self.y_std[g, 0, 0] = float(max(ys.std(), 1e-6))
-            if self.linear is not None:  # ridge least squares in scaled units (a small ridge: inputs overlap)
+            if self.linear is not None:  # ridge least squares in scaled units (LINEAR_RIDGE)
                 xs = (xs - self.x_mean[g, 0].numpy()) / self.x_std[g, 0].numpy()
                 ys = (ys - float(self.y_mean[g, 0, 0])) / float(self.y_std[g, 0, 0])
-                gram = xs.T.astype(np.float64) @ xs + 1e-3 * len(xs) * np.eye(xs.shape[1])
+                gram = xs.T.astype(np.float64) @ xs + LINEAR_RIDGE * len(xs) * np.eye(xs.shape[1])
                 self.linear.data[g, :, 0] = torch.from_numpy(np.linalg.solve(gram, xs.T @ ys).astype(np.float32))
 
     def fit(self, x: np.ndarray, y: np.ndarray, *, epochs: int, batch: int = 512, lr: float = 1e-3, seed: int = 0,
@@ -123,7 +135,7 @@ class EnsembleMLP(nn.Module):
         xt = torch.from_numpy(np.ascontiguousarray(x, dtype=np.float32))
         yt = torch.from_numpy(np.nan_to_num(y).astype(np.float32))
         mask = torch.from_numpy(np.isfinite(y).astype(np.float32))
-        optimiser = torch.optim.Adam(self.parameters(), lr=lr)
+        optimiser = torch.optim.Adam([p for p in self.parameters() if p.requires_grad], lr=lr)
         generator = torch.Generator().manual_seed(seed)
         samples, losses = x.shape[1], []
         scale = self.y_std[..., 0]

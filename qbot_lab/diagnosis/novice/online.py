@@ -2,7 +2,8 @@
 
 It runs the novice's networks in numpy on ring buffers of the samples they read (back to the oldest) and of the
 last ``window + 1`` squared residuals, so a step costs a handful of small matrix products and never looks at a
-future sample. Its decisions equal :meth:`qbot_lab.diagnosis.novice.causal.Novice.decisions` on the whole run.
+future sample. Its decisions equal :meth:`qbot_lab.diagnosis.novice.causal.Novice.decisions` on the whole run (but
+for ties at rounding level, which a platoon at rest can give networks with a linear path).
 """
 
 from __future__ import annotations
