@@ -129,6 +129,7 @@ def test_a_linear_path_holds_an_inverse_relation_and_training_leaves_it_as_fitte
     net = EnsembleMLP(1, 12, (16, 16), seed=1, linear=True)
     net.set_scaling(x[:, :4000], y[:, :4000])
     fitted = net.linear.detach().clone()
+
     def error():
         return np.sqrt(np.mean((net.predict(x[:, 4000:])[0] - y[0, 4000:]) ** 2)) / y.std()
 
@@ -141,8 +142,8 @@ def test_a_linear_path_streams_online_as_offline_and_survives_its_checkpoint(tra
     root, d0, _ = trained
     linear = _linear_novice(trained)
     run = d0[5]
-    online = OnlineClassifier(linear, run.robots)
-    steps = [online.step(run.v[:, k], run.yaw_rate[:, k], run.gyro[:, k]) for k in range(run.samples)]
+    classifier = OnlineClassifier(linear, run.robots)
+    steps = [classifier.step(run.v[:, k], run.yaw_rate[:, k], run.gyro[:, k]) for k in range(run.samples)]
     online, offline = np.stack([s.norms for s in steps], axis=1), linear.class_norms(run)
     # at rest (the first sample) the scaled inputs are -mean/std, whose product with a large least-squares
     # coefficient (QBot's encoder channels are nearly collinear) cancels to rounding: the offline path's float32
