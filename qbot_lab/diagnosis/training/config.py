@@ -6,9 +6,10 @@ import contextlib
 import time
 from dataclasses import dataclass, fields
 from pathlib import Path
+from typing import Any
 
 from qbot_lab.config import check_bool, check_positive, from_mapping, read_toml
-from qbot_lab.errors import ConfigError, QbotLabError
+from qbot_lab.errors import QbotLabError
 
 __all__ = ["TrainingConfig", "ROLLOUT_TIERS", "MIXED_LAB_SCALES", "YAW_SIGNALS", "load_training_config",
            "resume_conflicts", "BetaSchedule", "rollout_config", "Stopwatch"]
@@ -196,14 +197,12 @@ D0_STAGE = ("history", "older", "older_step", "hidden", "linear", "window", "str
             "validation_per_class", "search_per_class", "batch", "lr", "seed", "yaw")
 
 
-def resume_conflicts(saved: dict, settings: TrainingConfig, rounds: bool) -> list[str]:
+def resume_conflicts(saved: Any, settings: TrainingConfig, rounds: bool) -> list[str]:
     """The names of the settings ``settings`` changes from ``saved`` (a training log's ``settings``) where resuming
     with them would mix two trainings in one model: those of the D0 stage, and once a DAgger round is finished
-    (``rounds``) every other but :data:`RESUME_FREE`. A setting ``saved`` lacks (added later) ran at its default."""
-    try:
-        earlier = from_mapping(saved, TrainingConfig, "training.")
-    except ConfigError as exc:
-        raise QbotLabError(f"the folder's training settings are not this version's ({exc})") from None
+    (``rounds``) every other but :data:`RESUME_FREE`. A setting ``saved`` lacks (added later) ran at its default;
+    one this version does not know, or no mapping at all, is a :class:`~qbot_lab.errors.ConfigError`."""
+    earlier = from_mapping(saved, TrainingConfig, "training.")
     names = [f.name for f in fields(TrainingConfig) if f.name not in RESUME_FREE] if rounds else D0_STAGE
     return [name for name in names if getattr(earlier, name) != getattr(settings, name)]
 

@@ -36,7 +36,7 @@ from qbot_lab.diagnosis.training.rollouts import (disagreement, expert_decisions
                                                   replay_aggregate, rollouts, training_samples)
 from qbot_lab.diagnosis.training.config import (YAW_SIGNALS, BetaSchedule, Stopwatch, TrainingConfig,
                                                 resume_conflicts, rollout_config)
-from qbot_lab.errors import QbotLabError
+from qbot_lab.errors import ConfigError, QbotLabError
 from qbot_lab.runs import Run, write_bytes
 
 if TYPE_CHECKING:
@@ -163,9 +163,11 @@ class DaggerTrainer:
         params = self.params
         log = TrainingLog(out / "log.json")
         done = [e["epoch"] for e in log.entries]
-        if done and not isinstance(log.header.get("settings"), dict):
-            raise QbotLabError(f"{out / 'log.json'} records no training settings; choose another --out")
-        changed = resume_conflicts(log.header["settings"], settings, max(done) > 0) if done else []
+        try:
+            changed = resume_conflicts(log.header.get("settings"), settings, max(done) > 0) if done else []
+        except ConfigError as exc:
+            raise QbotLabError(f"{out / 'log.json'} holds no training settings this version reads ({exc}); choose "
+                               "another --out") from None
         if changed:
             raise QbotLabError(f"{out} holds a training with other settings ({', '.join(changed)}); resume it with "
                                "its own, or choose another --out")
